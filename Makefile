@@ -1,0 +1,50 @@
+# gpmpc — two commands from a fresh clone:  `make reproduce-tables`  and  `make test`.
+# Every target creates the virtual environment .venv (pip) when it is missing or pyproject.toml changed.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+GPMPC  := $(BIN)/gpmpc
+# Extra Hydra overrides for every stage, e.g. `make reproduce-tables ARGS="seed=1"`.
+ARGS   ?=
+
+.PHONY: all venv test test-all lint bench reproduce-tables clean-results
+
+all: reproduce-tables
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check torch==2.13.0
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -m "slow or not slow"
+
+lint: $(STAMP)
+	$(BIN)/ruff check gpmpc pipeline tests
+
+reproduce-tables: $(STAMP)
+	$(GPMPC) collect experiment=planar2_train $(ARGS)
+	$(GPMPC) collect experiment=planar2_test $(ARGS)
+	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
+	$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(ARGS)
+	$(GPMPC) tabulate $(ARGS)
+	@echo "tables: results/tables.md (and results/tables.csv); figures: results/figures/"
+
+data/planar2_train/gp_svgp.npz: | $(STAMP)
+	$(GPMPC) collect experiment=planar2_train $(ARGS)
+	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
+
+bench: $(STAMP) data/planar2_train/gp_svgp.npz
+	$(GPMPC) bench solver experiment=planar2_train $(ARGS)
+	@echo "benchmark: results/bench/solver.json"
+
+clean-results:
+	rm -rf results/planar2_* results/figures results/bench results/.multirun

@@ -1,0 +1,42 @@
+# Root configuration shared by every stage (`gpmpc collect|train|evaluate|tabulate|bench ...`).
+# Override any knob on the command line, e.g. `gpmpc evaluate experiment=planar2_test controller=gp_mpc seed=3`.
+# Groups mirror the code: robot/ trajectory/ controller/ gp/ sim/ experiment/.
+defaults:
+  - robot: planar2          # robot model (true + prior parameters, limits)
+  - trajectory: trefoil     # task-space reference curve
+  - controller: linear_mpc  # controller used by `collect` and `evaluate`
+  - gp: svgp                # GP method used by `train` and by controller=gp_mpc
+  - sim: erk4               # simulator back end
+  - tabulate: default       # which experiments/controllers `tabulate` gathers
+  - bench: solver           # what `gpmpc bench` measures
+  - experiment: planar2_train  # global override file selecting the scenario
+  - _self_
+
+# Seed of every stochastic step (measurement noise, GP minibatches and inducing-point init).
+seed: 0
+
+paths:
+  data_dir: data        # collected datasets and trained GPs: <data_dir>/<experiment>/...
+  results_dir: results  # closed-loop logs, tables, figures, benchmarks
+  # Suffix appended to output file stems so that sweeps over other knobs do not overwrite each other,
+  # e.g. `gpmpc evaluate -m controller=gp_mpc seed=0,1 paths.variant=_s\${seed}`.
+  variant: ""
+
+# Print a progress line every this fraction of a closed-loop run (0 disables).
+progress_every: 0.25
+
+hydra:
+  run:
+    dir: .              # stages write to deterministic paths under paths.*, not to a Hydra run folder
+  sweep:
+    dir: ${paths.results_dir}/.multirun
+    subdir: ${hydra.job.num}
+  output_subdir: null   # do not dump .hydra/ folders
+  job:
+    chdir: false
+  job_logging:
+    root:
+      level: WARNING
+  hydra_logging:
+    root:
+      level: WARNING

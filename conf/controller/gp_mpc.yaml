@@ -1,0 +1,22 @@
+# GP-MPC, eq. (5.9): mean dynamics with the GP disturbance, covariance propagated along the shifted previous
+# solution (4.42-4.44), chance constraints tightened with (4.51); solved by SQP-RTI (Algorithm 2).
+name: gp_mpc
+needs_gp: true
+mpc:
+  _target_: gpmpc.control.gp_mpc.GPMPC
+  ts: ${sim.control_period}
+  horizon: 24
+  q_weight: [100.0, 100.0]
+  qd_weight: [10.0, 10.0]
+  r_weight: [1.0, 1.0]
+  terminal: riccati
+  epsilon: 0.0456             # constraint-violation probability of the two-sided bounds (2 sigma)
+  tighten: true               # apply the chance-constraint tightening (4.51) on q and qd
+  include_process_noise: true # add the GP noise variance Sigma_w to the propagated covariance
+  qp:
+    eps_abs: 1.0e-5
+    eps_rel: 1.0e-5
+    max_iter: 4000
+    polish: false
+    warm_starting: true
+    adaptive_rho: true

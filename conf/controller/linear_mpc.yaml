@@ -1,0 +1,18 @@
+# Feedback-linearisation linear MPC, eq. (5.5) (Table 6.4). Torque from the prior inverse dynamics (5.1).
+name: linear_mpc
+needs_gp: false
+mpc:
+  _target_: gpmpc.control.linear_mpc.LinearMPC
+  ts: ${sim.control_period}   # sampling time t_s [s]
+  horizon: 24                 # N
+  q_weight: [100.0, 100.0]    # Q block for joint angles  (Q = blkdiag(100 I, 10 I))
+  qd_weight: [10.0, 10.0]     # Q block for joint velocities
+  r_weight: [1.0, 1.0]        # R on the acceleration input
+  terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
+  qp:                         # OSQP settings (https://osqp.org/docs/interfaces/solver_settings.html)
+    eps_abs: 1.0e-5           # thesis: KKT tolerance 1e-5
+    eps_rel: 1.0e-5
+    max_iter: 4000
+    polish: false
+    warm_starting: true
+    adaptive_rho: true

@@ -1,0 +1,10 @@
+# Sparse variational GP (Hensman et al. 2013; ELBO 4.30, prediction 4.52), one GP per output, torch float64.
+method: svgp
+num_inducing: 20        # M~, number of inducing points
+iterations: 3000        # Adam steps
+learning_rate: 0.01     # Adam step size
+batch_size: 128         # minibatch size
+noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
+init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
+log_every: 50           # record the training curve every this many steps
+device: cpu             # torch device (cpu; cuda only where available)

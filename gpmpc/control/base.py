@@ -1,0 +1,70 @@
+"""Controller interface and the per-step result every controller returns."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class StepResult:
+    """Outcome of one control step.
+
+    u: (nu,) first input applied (joint-acceleration command for the feedback-linearised controllers);
+    x_plan: (N+1, nx) predicted states, x_plan[1] is the one-step prediction that gets logged;
+    u_plan: (N, nu) planned inputs; status: QP status string or ``"non_finite_linearisation"``;
+    failed: True when the step fell back to the shifted previous plan; qp_iter: QP solver iterations;
+    t_prep_ms / t_feedback_ms: wall time of the preparation / feedback phase of THIS step [ms];
+    margins: (N+1, nx) chance-constraint tightening used, None without tightening.
+    """
+
+    u: np.ndarray
+    x_plan: np.ndarray
+    u_plan: np.ndarray
+    status: str
+    failed: bool
+    qp_iter: int
+    t_prep_ms: float
+    t_feedback_ms: float
+    margins: np.ndarray | None = None
+
+
+class Controller(ABC):
+    """A receding-horizon controller split into preparation and feedback phases (Algorithm 2).
+
+    Per control step call ``prepare(ref)`` (may run before the state is sampled), then ``feedback(x0)``.
+    """
+
+    name: str
+    nx: int
+    nu: int
+    horizon: int
+
+    @abstractmethod
+    def reset(self, x0: np.ndarray) -> None:
+        """Initialise the internal plan at state x0 (nx,): states repeated, zero inputs."""
+
+    @abstractmethod
+    def prepare(self, ref: np.ndarray) -> float:
+        """Preparation phase for the reference ref (N+1, nx); returns its wall time [ms]."""
+
+    @abstractmethod
+    def feedback(self, x0: np.ndarray) -> StepResult:
+        """Feedback phase for the sampled state x0 (nx,); returns the step result."""
+
+
+class RTIController(Controller):
+    """Controller whose phases are those of a wrapped :class:`gpmpc.ocp.rti.RTISolver` (``self.solver``)."""
+
+    solver = None  # set by subclasses to an RTISolver
+
+    def reset(self, x0: np.ndarray) -> None:
+        self.solver.reset(x0)
+
+    def prepare(self, ref: np.ndarray) -> float:
+        return self.solver.prepare(ref)
+
+    def feedback(self, x0: np.ndarray) -> StepResult:
+        return self.solver.feedback(x0)

@@ -1,0 +1,245 @@
+"""Exact GP regression (thesis eqs. 4.19-4.21, 4.35) with type-II maximum likelihood.
+
+The log marginal likelihood (4.20) is evaluated by a custom autograd function whose backward uses the
+closed-form gradient dLML/dK = 0.5 (alpha alpha^T - K^{-1}); this is several times faster than
+differentiating through torch's Cholesky. Hyperparameters are optimised with L-BFGS (strong Wolfe)
+or Adam.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from gpmpc.errors import ConfigError
+from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
+from gpmpc.gp.dataset import GPDataset, Standardisation
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_softplus_np, se_ard
+from gpmpc.gp.linalg import robust_cholesky
+
+log = logging.getLogger(__name__)
+
+KXX_NAME = "K_zz + sigma_n^2 I of output {index}"
+
+# on_log(iteration, objective_per_output (P,), rmse (P,), lengthscales (P, D), signal_var (P,),
+#        noise_var (P,)) -- all numpy, original units
+LogFn = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+class _GaussianLogLik(torch.autograd.Function):
+    """log N(y | 0, K) per batch element (4.20); K (P, N, N), y (P, N) -> (lml (P,), alpha (P, N))."""
+
+    @staticmethod
+    def forward(ctx, K: torch.Tensor, y: torch.Tensor, what: str):  # type: ignore[override]
+        L = robust_cholesky(K, what)
+        alpha = torch.cholesky_solve(y[..., None], L)[..., 0]
+        n = K.shape[-1]
+        lml = (-0.5 * (y * alpha).sum(-1) - torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
+               - 0.5 * n * math.log(2.0 * math.pi))
+        ctx.save_for_backward(L, alpha)
+        ctx.mark_non_differentiable(alpha)
+        return lml, alpha
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor, _g_alpha: torch.Tensor):  # type: ignore[override]
+        L, alpha = ctx.saved_tensors
+        kinv = torch.cholesky_inverse(L)
+        dK = 0.5 * g[:, None, None] * (alpha[:, :, None] * alpha[:, None, :] - kinv)
+        dy = -g[:, None] * alpha
+        return dK, dy, None
+
+
+def exact_lml_std(xs: torch.Tensor, ys: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor,
+                  noise_var: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Standardised-space LML (4.20) per output and the posterior mean at the training inputs.
+
+    xs (N, D), ys (N, P) standardised; ls (P, D), sf2 (P,), noise_var (P,). Returns lml (P,) and
+    mean_s (P, N) (standardised units, detached).
+    """
+    kf = se_ard(xs, xs, ls, sf2)
+    eye = torch.eye(xs.shape[0], dtype=xs.dtype, device=xs.device)
+    K = kf + noise_var[:, None, None] * eye
+    lml, alpha = _GaussianLogLik.apply(K, ys.T.contiguous(), KXX_NAME)
+    mean_s = (kf.detach() @ alpha[:, :, None])[..., 0]
+    return lml, mean_s
+
+
+@register_method
+class ExactGP(GPModel):
+    """Exact GPR: stores the training data (original units); prediction by Cholesky solves (4.35)."""
+
+    method = "exact"
+
+    def __init__(self, train_Z: np.ndarray, train_Y: np.ndarray, **common) -> None:
+        super().__init__(**common)
+        self.train_Z = np.asarray(train_Z, dtype=np.float64)
+        self.train_Y = np.asarray(train_Y, dtype=np.float64)
+        if self.train_Z.shape[1:] != (self.input_dim,) or self.train_Y.shape != (self.train_Z.shape[0],
+                                                                                  self.output_dim):
+            raise ConfigError("gp.exact.train_data", f"train_Z {self.train_Z.shape} / train_Y "
+                              f"{self.train_Y.shape} do not match D={self.input_dim}, P={self.output_dim}",
+                              "pass (N, D) inputs and (N, P) targets")
+
+    # ---- construction -----------------------------------------------------------------------------
+    @staticmethod
+    def _standardisation(dataset: GPDataset, normalise: bool, std_floor: float) -> Standardisation:
+        if normalise:
+            return Standardisation.fit(dataset.Z, dataset.Y, std_floor)
+        return Standardisation.identity(dataset.input_dim, dataset.output_dim)
+
+    @classmethod
+    def from_hyperparameters(cls, dataset: GPDataset, lengthscales, signal_var, noise_var, *,
+                             noise_std_floor: float = 1e-4, normalise: bool = True, std_floor: float = 1e-8,
+                             metadata: dict | None = None) -> ExactGP:
+        """Exact GP with GIVEN hyperparameters in ORIGINAL units (lengthscales (P, D)/(D,)/scalar,
+        signal_var (P,)/scalar, noise_var (P,)/scalar). With normalise=True the prior mean is the
+        training-target mean; with normalise=False it is zero (textbook GPR)."""
+        std = cls._standardisation(dataset, normalise, std_floor)
+        raw_ls, raw_sf2, raw_nz = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
+        return cls(dataset.Z, dataset.Y, standardisation=std, raw_lengthscale=raw_ls, raw_signal_var=raw_sf2,
+                   raw_noise_std=raw_nz, noise_std_floor=noise_std_floor, input_names=dataset.input_names,
+                   output_names=dataset.output_names, metadata=metadata)
+
+    @classmethod
+    def initial(cls, dataset: GPDataset, *, init_lengthscale: float = 1.0, init_signal_var: float = 1.0,
+                init_noise_var: float = 0.01, noise_std_floor: float = 1e-4, normalise: bool = True,
+                std_floor: float = 1e-8) -> ExactGP:
+        """Untrained model; init values are in STANDARDISED units (fractions of the data scale)."""
+        std = cls._standardisation(dataset, normalise, std_floor)
+        P, D = dataset.output_dim, dataset.input_dim
+        noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
+        return cls(dataset.Z, dataset.Y, standardisation=std,
+                   raw_lengthscale=np.full((P, D), inv_softplus_np(init_lengthscale)),
+                   raw_signal_var=np.full(P, inv_softplus_np(init_signal_var)),
+                   raw_noise_std=inv_softplus_np(noise_std - noise_std_floor), noise_std_floor=noise_std_floor,
+                   input_names=dataset.input_names, output_names=dataset.output_names)
+
+    def with_raw(self, raw_lengthscale: np.ndarray, raw_signal_var: np.ndarray, raw_noise_std: np.ndarray,
+                 metadata: dict | None = None) -> ExactGP:
+        """Copy with new raw hyperparameters."""
+        return ExactGP(self.train_Z, self.train_Y, standardisation=self.standardisation,
+                       raw_lengthscale=raw_lengthscale, raw_signal_var=raw_signal_var,
+                       raw_noise_std=raw_noise_std, noise_std_floor=self.noise_std_floor,
+                       input_names=self.input_names, output_names=self.output_names,
+                       metadata=self.metadata if metadata is None else metadata)
+
+    # ---- inference ----------------------------------------------------------------------------------
+    def _standardised_data(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
+        s = self.standardisation
+        xs = torch.as_tensor((self.train_Z - s.z_mean) / s.z_std, dtype=DTYPE, device=device)
+        ys = torch.as_tensor((self.train_Y - s.y_mean) / s.y_std, dtype=DTYPE, device=device)
+        return xs, ys
+
+    def log_marginal_likelihood(self) -> np.ndarray:
+        """(P,) log p(Y_j | Z) (4.20) in ORIGINAL units, prior mean y_mean (zero if not normalised)."""
+        xs, ys = self._standardised_data()
+        ls, sf2, nv = self.torch_hyperparameters()
+        with torch.no_grad():
+            lml, _ = exact_lml_std(xs, ys, ls, sf2, nv)
+        return lml.numpy() - xs.shape[0] * np.log(self.standardisation.y_std)
+
+    def _compute_predictive_terms(self) -> PredictiveTerms:
+        xs, ys = self._standardised_data()
+        ls, sf2, nv = self.torch_hyperparameters()
+        K = se_ard(xs, xs, ls, sf2) + nv[:, None, None] * torch.eye(xs.shape[0], dtype=DTYPE)
+        L = robust_cholesky(K, KXX_NAME)
+        alpha = torch.cholesky_solve(ys.T[..., None], L)[..., 0]  # (K + sigma^2 I)^{-1} y  (4.35)
+        P = self.output_dim
+        return PredictiveTerms(centres=np.broadcast_to(xs.numpy(), (P, *xs.shape)).copy(),
+                               lengthscale=ls.numpy(), signal_var=sf2.numpy(), alpha=alpha.numpy(),
+                               chol=L.numpy(), r=None)
+
+    # ---- persistence --------------------------------------------------------------------------------
+    def method_arrays(self) -> dict[str, np.ndarray]:
+        return {"train_Z": self.train_Z, "train_Y": self.train_Y}
+
+    def method_settings(self) -> dict:
+        return {"N": int(self.train_Z.shape[0])}
+
+    @classmethod
+    def method_array_shapes(cls, D: int, P: int, settings: dict) -> dict[str, tuple[int, ...]]:
+        N = int(settings["N"])
+        return {"train_Z": (N, D), "train_Y": (N, P)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], settings: dict, common: dict) -> ExactGP:
+        return cls(arrays["train_Z"], arrays["train_Y"], **common)
+
+
+def train_exact(model: ExactGP, *, iterations: int = 200, optimizer: str = "lbfgs", learning_rate: float = 1.0,
+                tolerance: float = 1e-9, history_size: int = 20, log_every: int = 1,
+                device: str | torch.device = "cpu", on_log: LogFn | None = None) -> ExactGP:
+    """Type-II ML (4.21): maximise the summed LML over all hyperparameters.
+
+    optimizer "lbfgs" (torch.optim.LBFGS, strong-Wolfe line search, ``learning_rate`` = initial step)
+    or "adam". Stops after ``iterations`` optimiser iterations or when the relative objective change
+    of one iteration is below ``tolerance`` (|df| <= tolerance * max(1, |f|)). ``on_log`` is called at
+    iteration 0, every ``log_every`` iterations and at the last iteration. Returns the trained model.
+    """
+    if optimizer not in ("lbfgs", "adam"):
+        raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for exact GP",
+                          "use 'lbfgs' or 'adam'")
+    xs, ys = model._standardised_data(device)
+    N = xs.shape[0]
+    s = model.standardisation
+    y_std = torch.as_tensor(s.y_std, dtype=DTYPE, device=device)
+    log_y_std = np.log(s.y_std)
+    params = [torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
+              for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)]
+
+    def evaluate(grad: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.set_grad_enabled(grad):
+            ls, sf2, nv = constrained_hyperparameters(*params, model.noise_std_floor, y_std)
+            return exact_lml_std(xs, ys, ls, sf2, nv)
+
+    def report(it: int) -> float:
+        lml_s, mean_s = evaluate(False)
+        obj = lml_s.cpu().numpy() - N * log_y_std
+        if on_log is not None:
+            err = (mean_s - ys.T).cpu().numpy() * s.y_std[:, None]
+            cur = model.with_raw(*(p.detach().cpu().numpy() for p in params))
+            on_log(it, obj, np.sqrt(np.mean(err ** 2, axis=1)), cur.lengthscales, cur.signal_variance,
+                   cur.noise_variance)
+        return float(obj.sum())
+
+    if optimizer == "lbfgs":
+        opt: torch.optim.Optimizer = torch.optim.LBFGS(params, lr=learning_rate, max_iter=1,
+                                                        history_size=history_size, line_search_fn="strong_wolfe")
+    else:
+        opt = torch.optim.Adam(params, lr=learning_rate)
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad()
+        lml_s, _ = evaluate(True)
+        loss = -lml_s.sum() / N
+        loss.backward()
+        return loss
+
+    f_prev = report(0)
+    for it in range(1, iterations + 1):
+        if optimizer == "lbfgs":
+            opt.step(closure)
+        else:
+            closure()
+            opt.step()
+        last = it == iterations
+        if optimizer == "lbfgs" or it % log_every == 0 or last:
+            f = report(it) if (it % log_every == 0 or last) else _objective_only(evaluate, N, log_y_std)
+            if optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f)):
+                if it % log_every != 0 and not last:
+                    report(it)
+                log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
+                break
+            f_prev = f
+    raws = [p.detach().cpu().numpy() for p in params]
+    return model.with_raw(*raws)
+
+
+def _objective_only(evaluate: Callable[[bool], tuple[torch.Tensor, torch.Tensor]], N: int,
+                    log_y_std: np.ndarray) -> float:
+    lml_s, _ = evaluate(False)
+    return float((lml_s.cpu().numpy() - N * log_y_std).sum())

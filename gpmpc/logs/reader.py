@@ -1,0 +1,413 @@
+"""Strict MCAP reader: whole-file integrity checks, then topics as pandas DataFrames.
+
+A log is accepted only if it is complete: start and end magic, a footer that points at a
+summary section whose CRC matches, a record stream that parses to the footer with valid
+chunk and data-section CRCs, and message counts that agree with the summary statistics.
+Anything else (a file cut at any byte, flipped bytes, garbage) raises :class:`LogError`;
+partial data are never returned.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from operator import attrgetter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
+
+from gpmpc.errors import LogError, MissingInputError, NonFiniteDataError
+from gpmpc.logs.schema import (
+    ARRAY_KIND,
+    TIME_COLUMN,
+    FieldSpec,
+    LogSchemaError,
+    TopicSchema,
+    fields_from_jsonschema,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_LEN = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary_start, summary_offset_start, crc
+_FOOTER_CRC_SPAN = _FOOTER_LEN - 4  # the summary CRC also covers the footer up to its crc field
+_MIN_FILE_LEN = len(MAGIC) + _FOOTER_LEN + len(MAGIC)
+
+try:  # decompression errors of the optional codecs, raised on corrupt chunks
+    from zstandard import ZstdError
+except ImportError:  # pragma: no cover - zstandard is a dependency of mcap's zstd support
+    ZstdError = McapError  # type: ignore[misc,assignment]
+_PARSE_ERRORS = (
+    McapError,
+    ValueError,
+    struct.error,
+    EOFError,
+    OverflowError,
+    RuntimeError,
+    ZstdError,
+)
+
+
+@dataclass
+class LogData:
+    """A fully read log.
+
+    Attributes:
+        path: the file read.
+        metadata: name -> key -> str (non-str values were JSON-encoded; see :meth:`meta_json`).
+        topics: topic -> DataFrame with column "t" [s] first, then one column per scalar field and
+            columns f_0..f_{k-1} per vector field f; rows sorted by log time.
+        layouts: topic -> field layout (used by :meth:`vector`).
+    """
+
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    topics: dict[str, pd.DataFrame]
+    layouts: dict[str, tuple[FieldSpec, ...]] = field(default_factory=dict, repr=False)
+
+    def topic(self, name: str) -> pd.DataFrame:
+        """The DataFrame of topic ``name``; LogError listing the present topics when missing."""
+        try:
+            return self.topics[name]
+        except KeyError:
+            raise LogError(
+                self.path,
+                f"topic '{name}' not in log; present topics: {sorted(self.topics)}",
+                "check the topic name or re-run the stage that writes it",
+            ) from None
+
+    def vector(self, topic: str, field: str) -> np.ndarray:
+        """Field ``field`` of ``topic`` as floats: (n, k) for a vector, (n, 1) for a scalar."""
+        df = self.topic(topic)
+        cols = self._columns(topic, field, df)
+        try:
+            return df[cols].to_numpy(dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise LogError(self.path, f"field '{topic}.{field}' is not numeric: {exc}") from exc
+
+    def _columns(self, topic: str, field: str, df: pd.DataFrame) -> list[str]:
+        for spec in self.layouts.get(topic, ()):
+            if spec.name == field:
+                return spec.columns()
+        if field in df.columns:
+            return [field]
+        cols: list[str] = []
+        while f"{field}_{len(cols)}" in df.columns:
+            cols.append(f"{field}_{len(cols)}")
+        if cols:
+            return cols
+        names = [s.name for s in self.layouts[topic]] if topic in self.layouts else list(df.columns)
+        raise LogError(self.path, f"topic '{topic}' has no field '{field}'; fields: {names}")
+
+    def meta_json(self, name: str, key: str) -> Any:
+        """``json.loads(metadata[name][key])``; LogError when missing or not JSON."""
+        if name not in self.metadata:
+            raise LogError(self.path, f"no metadata '{name}'; present: {sorted(self.metadata)}")
+        entry = self.metadata[name]
+        if key not in entry:
+            raise LogError(
+                self.path, f"metadata '{name}' has no key '{key}'; keys: {sorted(entry)}"
+            )
+        try:
+            return json.loads(entry[key])
+        except ValueError as exc:
+            raise LogError(
+                self.path,
+                f"metadata '{name}.{key}' is not JSON ({exc})",
+                f"read plain strings as .metadata['{name}']['{key}']",
+            ) from exc
+
+
+def read_log(
+    path: str | Path, *, producer: str = "", require_topics: Sequence[str] = ()
+) -> LogData:
+    """Read and verify a whole MCAP log written by :class:`gpmpc.logs.writer.LogWriter`.
+
+    Args:
+        path: the .mcap file.
+        producer: the stage/command that writes it (named in error fix hints).
+        require_topics: topics that must be present.
+    Raises:
+        MissingInputError: the file does not exist.
+        LogError: truncated/corrupt file, undecodable JSON, inconsistent layout, missing topic.
+        NonFiniteDataError: NaN/inf/null in a numeric field (``what="file:topic.field"``,
+            ``index`` = row after sorting by log time).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise MissingInputError(path, producer)
+    fix = f"delete it and re-run `{producer}`" if producer else ""
+    if not path.is_file():
+        raise LogError(path, "not a regular file", fix)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise LogError(path, f"cannot read: {exc}", fix) from exc
+    _check_envelope(path, data, fix)
+    parsed = _parse_records(path, data, fix)
+
+    topics: dict[str, pd.DataFrame] = {}
+    layouts: dict[str, tuple[FieldSpec, ...]] = {}
+    for topic, (messages, schema) in parsed.topics.items():
+        frame, layout = _topic_frame(path, topic, messages, schema, fix)
+        topics[topic] = frame
+        layouts[topic] = layout
+    missing = [name for name in require_topics if name not in topics]
+    if missing:
+        raise LogError(
+            path,
+            f"required topic(s) {missing} not in log; present topics: {sorted(topics)}",
+            fix or "re-run the stage that writes it",
+        )
+    return LogData(path=path, metadata=parsed.metadata, topics=topics, layouts=layouts)
+
+
+# ---------------------------------------------------------------------- container checks
+def _check_envelope(path: Path, data: bytes, fix: str) -> None:
+    """Magic bytes, footer and summary CRC: catches truncation at any byte offset."""
+    n = len(data)
+    if n == 0:
+        raise LogError(path, "file is empty (truncated)", fix)
+    if data[: len(MAGIC)] != MAGIC[:n]:
+        raise LogError(path, "not an MCAP file (bad start magic)", fix)
+    if n < _MIN_FILE_LEN:
+        raise LogError(path, f"truncated: only {n} bytes, too short for an MCAP file", fix)
+    if data[-len(MAGIC) :] != MAGIC:
+        raise LogError(
+            path, "truncated or corrupt: end magic missing (file cut off before the footer)", fix
+        )
+    foot = n - len(MAGIC) - _FOOTER_LEN
+    opcode, length, summary_start, summary_offset_start, summary_crc = struct.unpack_from(
+        "<BQQQI", data, foot
+    )
+    if opcode != Opcode.FOOTER or length != _FOOTER_LEN - 9:
+        raise LogError(path, "truncated or corrupt: footer record missing", fix)
+    if summary_start == 0:
+        raise LogError(path, "summary section missing (incomplete log)", fix)
+    if not len(MAGIC) < summary_start <= foot or not (
+        summary_offset_start == 0 or summary_start <= summary_offset_start <= foot
+    ):
+        raise LogError(path, "corrupt footer: summary offsets point outside the file", fix)
+    if summary_crc != 0:
+        actual = zlib.crc32(data[summary_start : foot + _FOOTER_CRC_SPAN])
+        if actual != summary_crc:
+            raise LogError(path, "corrupt summary section: CRC mismatch", fix)
+
+
+@dataclass
+class _Parsed:
+    metadata: dict[str, dict[str, str]]
+    topics: dict[str, tuple[list[Message], Any]]  # topic -> (messages, decoded schema or None)
+
+
+def _parse_records(path: Path, data: bytes, fix: str) -> _Parsed:
+    """Stream every record to the footer, validating chunk and data-section CRCs."""
+    stream = io.BytesIO(data)
+    reader = StreamReader(stream, validate_crcs=True, record_size_limit=len(data))
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: dict[int, list[Message]] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    stats: Statistics | None = None
+    seen_header = in_summary = seen_footer = False
+    try:
+        for rec in reader.records:
+            if not seen_header:
+                if not isinstance(rec, Header):
+                    raise LogError(path, "corrupt: first record is not a header", fix)
+                seen_header = True
+            elif isinstance(rec, Message):
+                if in_summary:
+                    raise LogError(path, "corrupt: message record in the summary section", fix)
+                messages.setdefault(rec.channel_id, []).append(rec)
+            elif isinstance(rec, Schema | Channel):
+                table: dict[int, Any] = schemas if isinstance(rec, Schema) else channels
+                if table.setdefault(rec.id, rec) != rec:
+                    kind = type(rec).__name__.lower()
+                    raise LogError(
+                        path, f"corrupt: two different {kind} records with id {rec.id}", fix
+                    )
+            elif isinstance(rec, Metadata):
+                if rec.name in metadata:
+                    raise LogError(path, f"metadata '{rec.name}' appears twice", fix)
+                metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, DataEnd):
+                in_summary = True
+            elif isinstance(rec, Statistics):
+                stats = rec
+            elif isinstance(rec, Footer):
+                seen_footer = True
+    except _PARSE_ERRORS as exc:
+        raise LogError(
+            path, f"corrupt or truncated MCAP data ({type(exc).__name__}: {exc})", fix
+        ) from exc
+    if not (seen_footer and in_summary) or stream.tell() != len(data):
+        raise LogError(path, "corrupt: record stream does not end at the footer", fix)
+    _check_counts(path, messages, stats, fix)
+
+    topics: dict[str, tuple[list[Message], Any]] = {}
+    for channel_id in sorted(set(channels) | set(messages)):
+        channel = channels.get(channel_id)
+        if channel is None:
+            raise LogError(path, f"corrupt: messages on unknown channel id {channel_id}", fix)
+        if channel.message_encoding != "json":
+            raise LogError(
+                path,
+                f"topic '{channel.topic}' uses message encoding '{channel.message_encoding}';"
+                " only json is supported",
+                fix,
+            )
+        schema = _decode_schema(path, channel, schemas, fix)
+        msgs, prev_schema = topics.get(channel.topic, ([], None))
+        topics[channel.topic] = (msgs + messages.get(channel_id, []), prev_schema or schema)
+    return _Parsed(metadata=metadata, topics=topics)
+
+
+def _check_counts(
+    path: Path, messages: dict[int, list[Message]], stats: Statistics | None, fix: str
+) -> None:
+    if stats is None:
+        return
+    total = sum(map(len, messages.values()))
+    counts = {cid: n for cid, n in stats.channel_message_counts.items() if n}
+    if stats.message_count != total or counts != {c: len(m) for c, m in messages.items()}:
+        raise LogError(
+            path,
+            f"corrupt: summary statistics list {stats.message_count} messages, {total} were read",
+            fix,
+        )
+
+
+def _decode_schema(path: Path, channel: Channel, schemas: dict[int, Schema], fix: str) -> Any:
+    if channel.schema_id == 0:
+        return None
+    schema = schemas.get(channel.schema_id)
+    if schema is None:
+        raise LogError(path, f"corrupt: topic '{channel.topic}' refers to a missing schema", fix)
+    if schema.encoding != "jsonschema":
+        return None
+    try:
+        return json.loads(schema.data)
+    except ValueError as exc:
+        raise LogError(
+            path, f"schema of topic '{channel.topic}' is not valid JSON ({exc})", fix
+        ) from exc
+
+
+# ---------------------------------------------------------------------- topic decoding
+_NUMBER_TYPES = {int, float, type(None)}  # null counts as a non-finite number
+
+
+def _topic_frame(
+    path: Path, topic: str, messages: list[Message], schema: Any, fix: str
+) -> tuple[pd.DataFrame, tuple[FieldSpec, ...]]:
+    """Decode one topic's JSON messages into a DataFrame (rows sorted by log time)."""
+    messages.sort(key=attrgetter("log_time"))  # stable: equal times keep file order
+    rows: list[Any] = []
+    for i, msg in enumerate(messages):
+        try:
+            rows.append(json.loads(msg.data))
+        except ValueError as exc:
+            raise LogError(
+                path, f"topic '{topic}' row {i}: message JSON does not decode ({exc})", fix
+            ) from exc
+        if not isinstance(rows[-1], dict):
+            raise LogError(path, f"topic '{topic}' row {i}: message is not a JSON object", fix)
+    times = np.array([m.log_time for m in messages], dtype=np.float64) / 1e9
+    if rows:
+        layout = _layout_from_row(path, topic, rows[0], fix)
+    else:
+        layout = fields_from_jsonschema(schema) or ()
+    TopicSchema(topic, layout, path).check_columns()
+
+    names = {spec.name for spec in layout}
+    for i, row in enumerate(rows):
+        if row.keys() != names:
+            extra = sorted(set(row) - names)
+            lacking = sorted(names - set(row))
+            raise LogSchemaError(
+                path,
+                topic,
+                str((extra or lacking)[0]),
+                f"row {i} has different fields than row 0 (extra {extra}, missing {lacking})",
+            )
+    columns: dict[str, Any] = {TIME_COLUMN: times}
+    first_bad: tuple[int, str] | None = None
+    for spec in layout:
+        values = [row[spec.name] for row in rows]
+        arr = _column(path, topic, spec, values)
+        if arr.dtype == np.float64:
+            finite = np.isfinite(arr) if arr.ndim == 1 else np.isfinite(arr).all(axis=1)
+            if not finite.all():
+                row = int(np.argmin(finite))
+                if first_bad is None or row < first_bad[0]:
+                    first_bad = (row, spec.name)
+        if spec.length is None:
+            columns[spec.name] = arr
+        else:
+            columns.update(zip(spec.columns(), arr.reshape(len(rows), spec.length).T, strict=True))
+    if first_bad is not None:
+        raise NonFiniteDataError(f"{path.name}:{topic}.{first_bad[1]}", first_bad[0])
+    return pd.DataFrame(columns), layout
+
+
+def _layout_from_row(
+    path: Path, topic: str, row: dict[str, Any], fix: str
+) -> tuple[FieldSpec, ...]:
+    fields: list[FieldSpec] = []
+    for name, value in row.items():
+        if isinstance(value, bool):
+            fields.append(FieldSpec(name, "boolean"))
+        elif isinstance(value, int):
+            fields.append(FieldSpec(name, "integer"))
+        elif isinstance(value, float) or value is None:
+            fields.append(FieldSpec(name, "number"))
+        elif isinstance(value, str):
+            fields.append(FieldSpec(name, "string"))
+        elif isinstance(value, list) and value:
+            fields.append(FieldSpec(name, ARRAY_KIND, len(value)))
+        else:
+            raise LogSchemaError(
+                path, topic, name, f"unsupported JSON value {value!r} (nested or empty)", fix
+            )
+    return tuple(fields)
+
+
+def _column(path: Path, topic: str, spec: FieldSpec, values: list[Any]) -> np.ndarray:
+    """One field's values as an array: float64/int64/bool/object (n,) or float64 (n, k)."""
+    if not values:
+        empty = {"integer": np.int64, "boolean": bool, "string": object}.get(spec.kind, np.float64)
+        return np.zeros((0,) if spec.length is None else (0, spec.length), dtype=empty)
+    if spec.length is not None:
+        for i, v in enumerate(values):
+            if type(v) is not list or len(v) != spec.length:
+                raise LogSchemaError(
+                    path, topic, spec.name, f"row {i} is not a vector of length {spec.length}"
+                )
+        kinds = {type(x) for v in values for x in v}
+        if not kinds <= _NUMBER_TYPES:
+            raise LogSchemaError(path, topic, spec.name, "vector holds non-numbers")
+        return np.array(values, dtype=np.float64).reshape(len(values), spec.length)
+    kinds = set(map(type, values))
+    if kinds <= _NUMBER_TYPES and spec.kind in ("number", "integer"):
+        if kinds <= {int}:
+            try:
+                return np.array(values, dtype=np.int64)
+            except OverflowError:
+                pass
+        return np.array(values, dtype=np.float64)
+    if kinds == {bool} and spec.kind == "boolean":
+        return np.array(values, dtype=bool)
+    if kinds == {str} and spec.kind == "string":
+        return np.array(values, dtype=object)
+    raise LogSchemaError(
+        path, topic, spec.name, f"mixed value types {sorted(k.__name__ for k in kinds)}"
+    )

@@ -1,0 +1,122 @@
+"""OSQP adapter (osqp 1.x API: ``osqp.OSQP().setup/update/warm_start/solve``)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from gpmpc.errors import ConfigError, SolverError
+from gpmpc.ocp import qp as _qp
+
+#: Adapter defaults; every key can be overridden through ``settings``. ``adaptive_rho_interval`` is fixed
+#: (OSQP's 0 = "derive from setup time" makes iteration counts depend on machine load).
+DEFAULT_OSQP_SETTINGS: dict = {
+    "eps_abs": 1e-5,
+    "eps_rel": 1e-5,
+    "max_iter": 4000,
+    "polishing": False,
+    "warm_starting": True,
+    "adaptive_rho": True,
+    "adaptive_rho_interval": 25,
+    "check_termination": 5,
+    "verbose": False,
+}
+
+# Old (0.6.x) names accepted and translated to the 1.x names without a deprecation warning.
+_RENAMED = {"polish": "polishing", "warm_start": "warm_starting"}
+
+_STATUS = {
+    1: _qp.SOLVED,
+    2: _qp.SOLVED_INACCURATE,
+    3: _qp.PRIMAL_INFEASIBLE,
+    4: _qp.PRIMAL_INFEASIBLE_INACCURATE,
+    5: _qp.DUAL_INFEASIBLE,
+    6: _qp.DUAL_INFEASIBLE_INACCURATE,
+    7: _qp.MAX_ITER_REACHED,
+    8: _qp.TIME_LIMIT_REACHED,
+    9: _qp.NON_CONVEX,
+    10: _qp.INTERRUPTED,
+    11: _qp.UNSOLVED,
+}
+
+
+def osqp_settings(settings: Mapping | None, field: str = "qp") -> dict:
+    """Merge ``settings`` into :data:`DEFAULT_OSQP_SETTINGS`; unknown keys raise ConfigError naming them."""
+    known = {k for k in osqp.OSQP().ext.OSQPSettings.__dict__ if not k.startswith("_")}
+    out = dict(DEFAULT_OSQP_SETTINGS)
+    for key, value in dict(settings or {}).items():
+        key = _RENAMED.get(str(key), str(key))
+        if key not in known:
+            raise ConfigError(f"{field}.{key}", "not an OSQP setting",
+                              f"use one of {sorted(known | set(_RENAMED))}")
+        out[key] = value
+    return out
+
+
+class OSQPBackend(_qp.QPBackend):
+    """OSQP behind the :class:`~gpmpc.ocp.qp.QPBackend` interface.
+
+    ``settings``: OSQP solver settings (eps_abs, eps_rel, max_iter, polishing/polish, warm_starting,
+    adaptive_rho, check_termination, verbose, ...), merged into :data:`DEFAULT_OSQP_SETTINGS`.
+    """
+
+    name = "osqp"
+
+    def __init__(self, settings: Mapping | None = None) -> None:
+        self.settings = osqp_settings(settings)
+        self._solver: osqp.OSQP | None = None
+        self._n = 0
+        self._m = 0
+
+    def setup(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray) -> float:
+        t0 = time.perf_counter()
+        self._solver = osqp.OSQP()
+        try:
+            self._solver.setup(sp.csc_matrix(P), np.asarray(q, float), sp.csc_matrix(A),
+                               np.asarray(l, float), np.asarray(u, float), **self.settings)
+        except (ValueError, osqp.OSQPException) as exc:  # pragma: no cover - malformed data only
+            raise SolverError("osqp", f"setup failed: {exc}", "check the QP dimensions and that P is PSD") from exc
+        self._n, self._m = A.shape[1], A.shape[0]
+        return (time.perf_counter() - t0) * 1e3
+
+    def update(self, *, q=None, l=None, u=None, Px=None, Ax=None) -> float:
+        t0 = time.perf_counter()
+        kwargs = {}
+        if q is not None:
+            kwargs["q"] = q
+        if l is not None:
+            kwargs["l"] = l
+        if u is not None:
+            kwargs["u"] = u
+        if Px is not None:
+            kwargs["Px"] = Px
+        if Ax is not None:
+            kwargs["Ax"] = Ax
+        self._solver.update(**kwargs)
+        return (time.perf_counter() - t0) * 1e3
+
+    def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
+        self._solver.warm_start(x=x, y=y)
+
+    def solve(self) -> _qp.QPResult:
+        t0 = time.perf_counter()
+        res = self._solver.solve(raise_error=False)
+        wall = (time.perf_counter() - t0) * 1e3
+        info = res.info
+        status = _STATUS.get(int(info.status_val), _qp.UNSOLVED)
+        return _qp.QPResult(
+            x=np.array(res.x, dtype=float),
+            y=np.array(res.y, dtype=float),
+            status=status,
+            status_raw=int(info.status_val),
+            iterations=int(info.iter),
+            solve_ms=float(info.solve_time) * 1e3,
+            setup_ms=float(info.setup_time) * 1e3,
+            update_ms=float(info.update_time) * 1e3,
+            wall_ms=wall,
+            obj=float(info.obj_val) if status in (_qp.SOLVED, _qp.SOLVED_INACCURATE) else float("nan"),
+        )

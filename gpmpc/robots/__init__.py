@@ -1,0 +1,1 @@
+"""Robot models: kinematics, dynamics, parameters and limits."""

@@ -1,0 +1,1 @@
+"""Simulators of the true robot: one interface, several back ends (ERK4 here; PyBullet later)."""

@@ -1,0 +1,108 @@
+"""Figures of `gpmpc tabulate`: tracking error (Fig. 6.16), GP disturbance (Fig. 6.17), solver time (Fig. 6.18),
+GP training curve (Fig. 6.11). Every figure is drawn from logs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from gpmpc import closed_loop as ch  # noqa: E402
+from gpmpc.atomic import atomic_path  # noqa: E402
+from gpmpc.logs.reader import LogData, read_log  # noqa: E402
+from gpmpc.stages import common  # noqa: E402
+from gpmpc.stages.train import T_TRAINING, dataset_from_log  # noqa: E402
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def tracking_error(exp: str, runs: dict[str, LogData], out: Path) -> Path:
+    nq = next(iter(runs.values())).vector(ch.T_MEASURED, "q").shape[1]
+    fig, axes = plt.subplots(nq, 1, sharex=True, figsize=(7, 2.2 * nq))
+    for ctrl, log in runs.items():
+        t = log.topic(ch.T_MEASURED)["t"].to_numpy()
+        err = log.vector(ch.T_MEASURED, "q") - log.vector(ch.T_REFERENCE, "q")
+        for j, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(t, err[:, j], label=ctrl)
+            ax.set_ylabel(f"q{j + 1} - r{j + 1} [rad]")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    np.atleast_1d(axes)[0].legend()
+    fig.suptitle(f"Joint tracking error, {exp}")
+    return _save(fig, out / f"tracking_error_{exp}.png")
+
+
+def gp_disturbance(exp: str, log: LogData, ts: float, out: Path) -> Path:
+    data = dataset_from_log(log, ts)
+    mean, var = log.vector(ch.T_GP, "mean"), log.vector(ch.T_GP, "var")
+    t = log.topic(ch.T_GP)["t"].to_numpy()
+    n = min(len(t), data.Y.shape[0])
+    fig, axes = plt.subplots(mean.shape[1], 1, sharex=True, figsize=(7, 2.2 * mean.shape[1]))
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        sd = np.sqrt(np.maximum(var[:n, j], 0.0))
+        ax.plot(t[:n], data.Y[:n, j], color="0.5", lw=0.8, label="true (from log)")
+        ax.plot(t[:n], mean[:n, j], color="C1", label="GP mean")
+        ax.fill_between(t[:n], mean[:n, j] - 2 * sd, mean[:n, j] + 2 * sd, color="C1", alpha=0.3, label="±2σ")
+        ax.set_ylabel(f"d{j + 1} [rad/s²]")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    np.atleast_1d(axes)[0].legend(loc="upper right")
+    fig.suptitle(f"GP predicted vs true disturbance, {exp} (GP-MPC)")
+    return _save(fig, out / f"gp_disturbance_{exp}.png")
+
+
+def solver_time(exp: str, runs: dict[str, LogData], out: Path) -> Path:
+    fig, axes = plt.subplots(len(runs), 1, sharex=True, figsize=(7, 2.4 * len(runs)))
+    for ax, (ctrl, log) in zip(np.atleast_1d(axes), runs.items(), strict=True):
+        s = log.topic(ch.T_SOLVER)
+        t = s["t"].to_numpy()
+        ax.plot(t, s["t_prep_ms"], lw=0.7, label="preparation $t_p$")
+        ax.plot(t, s["t_feedback_ms"], lw=0.7, label="feedback $t_{fb}$")
+        ax.axhline(float(np.mean(s["t_total_ms"])), ls=":", color="k", label="mean total")
+        ax.set_ylabel("[ms]")
+        ax.set_title(ctrl, fontsize=9)
+        ax.legend(loc="upper right", fontsize=7)
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    fig.suptitle(f"RTI computation time, {exp}")
+    return _save(fig, out / f"solver_time_{exp}.png")
+
+
+def training_curve(exp: str, log: LogData, out: Path) -> Path:
+    df = log.topic(T_TRAINING)
+    rmse = log.vector(T_TRAINING, "rmse")
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3))
+    a1.plot(df["iteration"], df["objective"])
+    a1.set_xlabel("iteration")
+    a1.set_ylabel("objective (ELBO / log ML)")
+    for j in range(rmse.shape[1]):
+        a2.plot(df["iteration"], rmse[:, j], label=f"output {j + 1}")
+    a2.set_xlabel("iteration")
+    a2.set_ylabel("training RMSE")
+    a2.set_yscale("log")
+    a2.legend()
+    fig.suptitle(f"GP training, {exp}")
+    return _save(fig, out / f"gp_training_{exp}.png")
+
+
+def make_all(cfg: DictConfig, logs: dict[tuple[str, str], LogData], out: Path) -> list[Path]:
+    paths: list[Path] = []
+    ts = float(cfg.sim.control_period)
+    for exp in dict.fromkeys(e for e, _ in logs):
+        runs = {c: log for (e, c), log in logs.items() if e == exp}
+        paths.append(tracking_error(exp, runs, out))
+        paths.append(solver_time(exp, runs, out))
+        for log in runs.values():
+            if ch.T_GP in log.topics:
+                paths.append(gp_disturbance(exp, log, ts, out))
+        train_log = common.gp_training_log_path(cfg, exp)
+        if train_log.exists():  # optional input; a corrupt one is an error like any other log
+            paths.append(training_curve(exp, read_log(train_log, require_topics=(T_TRAINING,)), out))
+    return paths

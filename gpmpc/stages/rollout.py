@@ -1,0 +1,64 @@
+"""`gpmpc collect` and `gpmpc evaluate`: one closed-loop run of the configured controller, logged to MCAP."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from gpmpc.closed_loop import run_closed_loop
+from gpmpc.errors import ConfigError
+from gpmpc.gp import load_gp
+from gpmpc.logs.writer import LogWriter
+from gpmpc.stages import common
+
+
+def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
+    """Instantiate ``cfg.controller.mpc`` (``_target_``); GP-based controllers get the trained GP. Returns (ctrl, gp)."""
+    if "mpc" not in cfg.controller or "_target_" not in cfg.controller.mpc:
+        raise ConfigError("controller.mpc._target_", "missing", "see conf/controller/*.yaml")
+    if not cfg.controller.get("needs_gp", False):
+        return instantiate(cfg.controller.mpc, limits=robot.limits), None
+    source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
+    path = common.gp_artifact_path(cfg, source)
+    nq = robot.limits.nq
+    gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq,
+                 producer=f"gpmpc train experiment={source} gp={cfg.gp.method}")
+    ctrl = instantiate(cfg.controller.mpc, limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
+    return ctrl, gp
+
+
+def rollout(cfg: DictConfig, out_path: Path, stage: str) -> dict[str, Any]:
+    robot = common.build_robot(cfg)
+    sim = common.build_simulator(cfg, robot)
+    steps = common.n_steps(cfg)
+    N = common.horizon(cfg)
+    _, ref = common.state_reference(cfg, robot, steps + N)
+    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    ctrl, gp = build_controller(cfg, robot)
+    gp_eval = getattr(ctrl, "gp_eval", None) if gp is not None else None
+    label = f"[{stage} {cfg.experiment.name} {cfg.controller.name}]"
+    every = max(1, int(round(float(cfg.get("progress_every", 0.25)) * steps))) if cfg.get("progress_every") else 0
+
+    def report(k: int, total: int) -> None:
+        if every and (k % every == 0 or k == total):
+            common.progress(f"{label} {100 * k // total:3d}% ({k}/{total} steps)")
+
+    with LogWriter(out_path, metadata=common.run_metadata(cfg, stage)) as writer:
+        summary = run_closed_loop(sim=sim, controller=ctrl, prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
+                                  reference=ref, q0=q0, qd0=qd0, steps=steps, writer=writer, gp_eval=gp_eval,
+                                  progress=report)
+    med = float(np.median(summary.t_total_ms))
+    common.progress(f"{label} wrote {out_path} (median step {med:.3f} ms, {summary.failures} QP failures)")
+    return {"path": str(out_path), "steps": steps, "failures": summary.failures, "t_total_median_ms": med}
+
+
+def run_collect(cfg: DictConfig) -> dict[str, Any]:
+    return rollout(cfg, common.collect_log_path(cfg), "collect")
+
+
+def run_evaluate(cfg: DictConfig) -> dict[str, Any]:
+    return rollout(cfg, common.evaluation_log_path(cfg), "evaluate")

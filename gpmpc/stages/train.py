@@ -1,0 +1,65 @@
+"""`gpmpc train`: fit the residual GP (eq. 4.33) on a collected closed-loop log."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+
+from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
+from gpmpc.gp import GPDataset, fit_gp, residual_dataset
+from gpmpc.logs.reader import LogData, read_log
+from gpmpc.logs.writer import LogWriter
+from gpmpc.stages import common
+
+T_TRAINING = "/gp/training"
+
+
+def dataset_from_log(log: LogData, ts: float) -> GPDataset:
+    """Inputs z_k = [q_k, qd_k, u_k], targets y_k = B_d^+ (x_{k+1} - A x_k - B u_k) (eqs. 4.33, 5.3, 5.8)."""
+    q, qd = log.vector("/state/measured", "q"), log.vector("/state/measured", "qd")
+    x = np.hstack([q, qd])
+    u = log.vector("/control/u", "u")
+    nq = q.shape[1]
+    A, B = exact_discretisation(nq, ts)
+    Bd = disturbance_matrix(nq, ts)
+    x = x[: u.shape[0] + 1]
+    names = [f"q{i + 1}" for i in range(nq)] + [f"qd{i + 1}" for i in range(nq)] + [f"u{i + 1}" for i in range(nq)]
+    return residual_dataset(x, u, lambda xk, uk: xk @ A.T + uk @ B.T, Bd,
+                            input_names=names, output_names=[f"d{i + 1}" for i in range(nq)])
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    exp = str(cfg.experiment.name)
+    src = common.collect_log_path(cfg)
+    log = read_log(src, producer=f"gpmpc collect experiment={exp}",
+                   require_topics=("/state/measured", "/control/u"))
+    data = dataset_from_log(log, float(cfg.sim.control_period))
+    g = cfg.gp
+    label = f"[train {exp} {g.method}]"
+    common.progress(f"{label} N={data.Z.shape[0]} samples, D={data.Z.shape[1]} inputs, P={data.Y.shape[1]} outputs")
+    every = max(1, int(g.iterations) // 10)
+
+    def report(it: int, total: int, objective: float) -> None:
+        if it % every == 0 or it == total:
+            common.progress(f"{label} {it}/{total} objective {objective:.4g}")
+
+    t0 = time.perf_counter()
+    model, history = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
+                            learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
+                            noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing),
+                            seed=int(cfg.seed), log_every=int(g.log_every), device=str(g.device), progress=report)
+    train_s = time.perf_counter() - t0
+    mean, _ = model.predict(data.Z)
+    rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
+    model.metadata.update({"experiment": exp, "source_log": str(src), "train_s": train_s, "seed": int(cfg.seed),
+                           "train_rmse": rmse.tolist()})
+    out = common.gp_artifact_path(cfg)
+    model.save(out)
+    with LogWriter(common.gp_training_log_path(cfg), metadata=common.run_metadata(cfg, "train")) as w:
+        for rec in history.records():
+            w.write(T_TRAINING, float(rec["iteration"]) * 1e-3, rec)
+    common.progress(f"{label} wrote {out} in {train_s:.1f} s; training RMSE per output {np.round(rmse, 5).tolist()}")
+    return {"path": str(out), "train_s": train_s, "train_rmse": rmse.tolist()}

@@ -1,0 +1,1 @@
+"""Reference trajectories in task space and their joint-space images."""

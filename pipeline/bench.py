@@ -1,0 +1,16 @@
+"""`gpmpc bench`: Hydra entry point around `gpmpc.stages.bench.run`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from gpmpc.stages.bench import run
+from pipeline._entry import run_stage
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_stage("bench", run, cfg)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,16 @@
+"""`gpmpc collect`: Hydra entry point around `gpmpc.stages.rollout.run_collect`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from gpmpc.stages.rollout import run_collect
+from pipeline._entry import run_stage
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_stage("collect", run_collect, cfg)
+
+
+if __name__ == "__main__":
+    main()

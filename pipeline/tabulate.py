@@ -1,0 +1,16 @@
+"""`gpmpc tabulate`: Hydra entry point around `gpmpc.stages.tabulate.run`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from gpmpc.stages.tabulate import run
+from pipeline._entry import run_stage
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_stage("tabulate", run, cfg)
+
+
+if __name__ == "__main__":
+    main()
