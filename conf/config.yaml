@@ -22,6 +22,12 @@ paths:
   # e.g. `gpmpc evaluate -m controller=gp_mpc seed=0,1 paths.variant=_s\${seed}`.
   variant: ""
 
+collect:
+  # Std of seeded white noise added to the MPC's acceleration command while collecting [rad/s^2] (0 = thesis).
+  # Closed-loop data without it make u a function of the disturbance it compensates (u ~ qdd_ref - d), so a GP
+  # learns the spurious d ~ -u and GP-MPC believes its input has no effect; a small dither identifies dd/du.
+  excitation_std: 1.0
+
 # Print a progress line every this fraction of a closed-loop run (0 disables).
 progress_every: 0.25
 

@@ -6,25 +6,24 @@ import importlib
 import sys
 from pathlib import Path
 
-STAGES = {
-    "collect": "run the linear MPC in simulation and log the training/test data  -> data/<experiment>/collect.mcap",
-    "train": "fit the residual GP on a collected log                            -> data/<experiment>/gp_<method>.npz",
-    "evaluate": "closed-loop run of a controller                                 -> results/<experiment>/<controller>.mcap",
-    "tabulate": "tables and figures from the evaluation logs                      -> results/tables.{md,csv}, figures/",
-    "bench": "solver timing benchmark (`gpmpc bench solver`)                  -> results/bench/solver.{json,csv}",
+STAGES = {  # stage -> (what it does, what it writes)
+    "collect": ("run the linear MPC in simulation and log the data", "data/<experiment>/collect.mcap"),
+    "train": ("fit the residual GP on a collected log", "data/<experiment>/gp_<method>.npz"),
+    "evaluate": ("closed-loop run of a controller", "results/<experiment>/<controller>.mcap"),
+    "tabulate": ("tables and figures from the evaluation logs", "results/tables.{md,csv}, results/figures/"),
+    "bench": ("solver timing benchmark (`gpmpc bench solver`)", "results/bench/solver.{json,csv}"),
 }
 BENCH_TARGETS = ("solver",)
 
 
 def conf_dir() -> Path:
-    import pipeline
-
-    return Path(pipeline.__file__).resolve().parent.parent / "conf"
+    """The repository's conf/ (beside gpmpc/ and pipeline/; the package is installed editable)."""
+    return Path(__file__).resolve().parent.parent / "conf"
 
 
 def usage() -> str:
     lines = ["usage: gpmpc <stage> [key=value ...] [-m for a Hydra multirun sweep]", "", "stages:"]
-    lines += [f"  {name:<9} {text}" for name, text in STAGES.items()]
+    lines += [f"  {name:<9} {text:<48} -> {out}" for name, (text, out) in STAGES.items()]
     lines += ["", "examples:", "  gpmpc collect experiment=planar2_train",
               "  gpmpc train experiment=planar2_train gp=svgp gp.iterations=2000",
               "  gpmpc evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc",

@@ -20,6 +20,7 @@ T_MEASURED = "/state/measured"
 T_TRUE = "/state/true"
 T_REFERENCE = "/reference"
 T_U = "/control/u"
+T_U_MPC = "/control/u_mpc"
 T_TAU = "/control/tau"
 T_PRED = "/prediction/one_step"
 T_GP = "/gp/prediction"
@@ -47,10 +48,13 @@ def run_closed_loop(
     writer: LogWriter | None,
     gp_eval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    excitation: Callable[[int], np.ndarray] | None = None,
 ) -> ClosedLoopSummary:
     """Run ``steps`` control periods. ``reference`` is (steps + N + 1, nx); rows past its end repeat the last.
 
     ``gp_eval(x, u) -> (mean, var)`` (optional) is evaluated outside the timed phases and logged.
+    ``excitation(k) -> (nu,)`` (optional) is added to the controller's input before it is applied (and logged as
+    /control/u), to excite the system while collecting identification data; /control/u_mpc keeps the MPC's own input.
     """
     nq = q0.shape[0]
     N = controller.horizon
@@ -68,7 +72,8 @@ def run_closed_loop(
         meas = sim.measure()
         x = meas.x
         res = controller.feedback(x)
-        tau = prior_inverse_dynamics(meas.q, meas.qd, res.u)
+        u = res.u if excitation is None else res.u + excitation(k)
+        tau = prior_inverse_dynamics(meas.q, meas.qd, u)
         times[k] = res.t_prep_ms + res.t_feedback_ms
         failures += int(res.failed)
         if writer is not None:
@@ -76,7 +81,9 @@ def run_closed_loop(
             writer.write(T_MEASURED, t, {"k": k, "q": meas.q, "qd": meas.qd})
             writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
             writer.write(T_REFERENCE, t, {"q": reference[k, :nq], "qd": reference[k, nq:]})
-            writer.write(T_U, t, {"u": res.u})
+            writer.write(T_U, t, {"u": u})
+            if excitation is not None:
+                writer.write(T_U_MPC, t, {"u": res.u})
             writer.write(T_TAU, t, {"tau": tau})
             writer.write(T_PRED, t, {"x": res.x_plan[1]})
             writer.write(T_SOLVER, t, {
@@ -87,7 +94,7 @@ def run_closed_loop(
             if res.margins is not None:
                 writer.write(T_MARGIN, t, {"q": res.margins[1, :nq], "qd": res.margins[1, nq:]})
             if gp_eval is not None:
-                mean, var = gp_eval(x, res.u)
+                mean, var = gp_eval(x, u)
                 writer.write(T_GP, t, {"mean": mean, "var": var})
         sim.step(tau)
         if progress is not None:

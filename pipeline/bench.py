@@ -3,11 +3,12 @@
 import hydra
 from omegaconf import DictConfig
 
+from gpmpc.cli import conf_dir
 from gpmpc.stages.bench import run
 from pipeline._entry import run_stage
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     run_stage("bench", run, cfg)
 

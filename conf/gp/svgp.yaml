@@ -1,8 +1,8 @@
 # Sparse variational GP (Hensman et al. 2013; ELBO 4.30, prediction 4.52), one GP per output, torch float64.
 method: svgp
 num_inducing: 20        # M~, number of inducing points
-iterations: 3000        # Adam steps
-learning_rate: 0.01     # Adam step size
+iterations: 2000        # optimisation steps (Adam on hyperparameters + inducing inputs, natural gradients on q(u))
+learning_rate: 0.05     # initial Adam step size (decays geometrically during training)
 batch_size: 128         # minibatch size
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)

@@ -12,12 +12,13 @@ import numpy as np
 class StepResult:
     """Outcome of one control step.
 
-    u: (nu,) first input applied (joint-acceleration command for the feedback-linearised controllers);
-    x_plan: (N+1, nx) predicted states, x_plan[1] is the one-step prediction that gets logged;
-    u_plan: (N, nu) planned inputs; status: QP status string or ``"non_finite_linearisation"``;
-    failed: True when the step fell back to the shifted previous plan; qp_iter: QP solver iterations;
-    t_prep_ms / t_feedback_ms: wall time of the preparation / feedback phase of THIS step [ms];
-    margins: (N+1, nx) chance-constraint tightening used, None without tightening.
+    u: (nu,) first input applied (joint-acceleration command for the feedback-linearised
+    controllers); x_plan: (N+1, nx) predicted states, x_plan[1] is the one-step prediction that gets
+    logged; u_plan: (N, nu) planned inputs; status: QP status string or
+    ``"non_finite_linearisation"``; failed: True when the step fell back to the shifted previous
+    plan; qp_iter: QP solver iterations; t_prep_ms / t_feedback_ms: wall time of the preparation /
+    feedback phase of THIS step [ms]; margins: (N+1, nx) chance-constraint tightening used, None
+    without tightening.
     """
 
     u: np.ndarray
@@ -34,7 +35,8 @@ class StepResult:
 class Controller(ABC):
     """A receding-horizon controller split into preparation and feedback phases (Algorithm 2).
 
-    Per control step call ``prepare(ref)`` (may run before the state is sampled), then ``feedback(x0)``.
+    Per control step call ``prepare(ref)`` (may run before the state is sampled), then
+    ``feedback(x0)``.
     """
 
     name: str
@@ -56,7 +58,8 @@ class Controller(ABC):
 
 
 class RTIController(Controller):
-    """Controller whose phases are those of a wrapped :class:`gpmpc.ocp.rti.RTISolver` (``self.solver``)."""
+    """Controller whose phases are those of a wrapped :class:`gpmpc.ocp.rti.RTISolver`
+    (``self.solver``)."""
 
     solver = None  # set by subclasses to an RTISolver
 

@@ -25,7 +25,13 @@ import torch
 
 from gpmpc.errors import ConfigError, NonFiniteDataError
 from gpmpc.gp.dataset import Standardisation, first_nonfinite_row
-from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_softplus_np, se_ard, softplus_np
+from gpmpc.gp.kernels import (
+    DTYPE,
+    constrained_hyperparameters,
+    inv_positive_np,
+    positive_np,
+    se_ard,
+)
 
 if TYPE_CHECKING:
     import casadi
@@ -66,8 +72,9 @@ class PredictiveTerms:
     r: np.ndarray | None
 
 
-def raw_from_original(std: Standardisation, lengthscales, signal_var, noise_var,
-                      noise_std_floor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def raw_from_original(
+    std: Standardisation, lengthscales, signal_var, noise_var, noise_std_floor: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw parameters from hyperparameters in ORIGINAL units.
 
     lengthscales: scalar, (D,) or (P, D); signal_var, noise_var: scalar or (P,). noise_var must exceed
@@ -79,17 +86,29 @@ def raw_from_original(std: Standardisation, lengthscales, signal_var, noise_var,
         sf2 = np.broadcast_to(np.asarray(signal_var, dtype=np.float64), (P,)).copy()
         nv = np.broadcast_to(np.asarray(noise_var, dtype=np.float64), (P,)).copy()
     except ValueError as exc:
-        raise ConfigError("gp.hyperparameters", f"cannot broadcast to lengthscales (P={P}, D={D}), "
-                          f"signal_var/noise_var (P,): {exc}", "give one value per output (and input)") from exc
+        raise ConfigError(
+            "gp.hyperparameters",
+            f"cannot broadcast to lengthscales (P={P}, D={D}), signal_var/noise_var (P,): {exc}",
+            "give one value per output (and input)",
+        ) from exc
     for name, v in (("lengthscales", ls), ("signal_var", sf2), ("noise_var", nv)):
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
-            raise ConfigError(f"gp.hyperparameters.{name}", f"must be finite and > 0, got {v.tolist()}",
-                              "give positive values")
+            raise ConfigError(
+                f"gp.hyperparameters.{name}",
+                f"must be finite and > 0, got {v.tolist()}",
+                "give positive values",
+            )
     if np.any(np.sqrt(nv) <= noise_std_floor):
-        raise ConfigError("gp.hyperparameters.noise_var", f"noise std {np.sqrt(nv).tolist()} not above "
-                          f"the floor {noise_std_floor}", "lower gp.noise_std_floor or raise noise_var")
-    return (inv_softplus_np(ls / std.z_std), inv_softplus_np(sf2 / std.y_std**2),
-            inv_softplus_np(np.sqrt(nv) - noise_std_floor))
+        raise ConfigError(
+            "gp.hyperparameters.noise_var",
+            f"noise std {np.sqrt(nv).tolist()} not above the floor {noise_std_floor}",
+            "lower gp.noise_std_floor or raise noise_var",
+        )
+    return (
+        inv_positive_np(ls / std.z_std),
+        inv_positive_np(sf2 / std.y_std**2),
+        inv_positive_np(np.sqrt(nv) - noise_std_floor),
+    )
 
 
 class GPModel(ABC):
@@ -102,24 +121,38 @@ class GPModel(ABC):
 
     method: ClassVar[str] = ""
 
-    def __init__(self, *, standardisation: Standardisation, raw_lengthscale: np.ndarray,
-                 raw_signal_var: np.ndarray, raw_noise_std: np.ndarray, noise_std_floor: float = 1e-4,
-                 input_names: list[str] | None = None, output_names: list[str] | None = None,
-                 metadata: dict | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        standardisation: Standardisation,
+        raw_lengthscale: np.ndarray,
+        raw_signal_var: np.ndarray,
+        raw_noise_std: np.ndarray,
+        noise_std_floor: float = 1e-4,
+        input_names: list[str] | None = None,
+        output_names: list[str] | None = None,
+        metadata: dict | None = None,
+    ) -> None:
         self.standardisation = standardisation
         D, P = standardisation.z_std.shape[0], standardisation.y_std.shape[0]
         self.raw_lengthscale = np.asarray(raw_lengthscale, dtype=np.float64).reshape(P, D)
         self.raw_signal_var = np.asarray(raw_signal_var, dtype=np.float64).reshape(P)
         self.raw_noise_std = np.asarray(raw_noise_std, dtype=np.float64).reshape(P)
         if not noise_std_floor > 0:
-            raise ConfigError("gp.noise_std_floor", f"must be > 0, got {noise_std_floor}",
-                              "use e.g. 1e-4 (original output units)")
+            raise ConfigError(
+                "gp.noise_std_floor",
+                f"must be > 0, got {noise_std_floor}",
+                "use e.g. 1e-4 (original output units)",
+            )
         self.noise_std_floor = float(noise_std_floor)
         self.input_names = list(input_names) if input_names is not None else [f"z{i}" for i in range(D)]
         self.output_names = list(output_names) if output_names is not None else [f"y{i}" for i in range(P)]
         if len(self.input_names) != D or len(self.output_names) != P:
-            raise ConfigError("gp.names", f"{len(self.input_names)} input / {len(self.output_names)} output "
-                              f"names for D={D}, P={P}", "give one name per dimension")
+            raise ConfigError(
+                "gp.names",
+                f"{len(self.input_names)} input / {len(self.output_names)} output names for D={D}, P={P}",
+                "give one name per dimension",
+            )
         self.metadata: dict = dict(metadata or {})
         self._terms: PredictiveTerms | None = None
 
@@ -138,30 +171,39 @@ class GPModel(ABC):
     @property
     def lengthscales(self) -> np.ndarray:
         """(P, D) SE-ARD lengthscales in original input units."""
-        return softplus_np(self.raw_lengthscale) * self.standardisation.z_std
+        return positive_np(self.raw_lengthscale) * self.standardisation.z_std
 
     @property
     def signal_variance(self) -> np.ndarray:
         """(P,) kernel signal variance sigma_f^2 in original output units^2."""
-        return softplus_np(self.raw_signal_var) * self.standardisation.y_std ** 2
+        return positive_np(self.raw_signal_var) * self.standardisation.y_std**2
 
     @property
     def noise_variance(self) -> np.ndarray:
         """(P,) observation noise variance sigma_n^2 in original output units^2 (>= floor^2)."""
-        return (self.noise_std_floor + softplus_np(self.raw_noise_std)) ** 2
+        return (self.noise_std_floor + positive_np(self.raw_noise_std)) ** 2
 
     def hyperparameter_summary(self) -> dict:
         """JSON-friendly hyperparameters in original units."""
-        return {"lengthscales": self.lengthscales.tolist(), "signal_var": self.signal_variance.tolist(),
-                "noise_var": self.noise_variance.tolist(), "noise_std_floor": self.noise_std_floor}
+        return {
+            "lengthscales": self.lengthscales.tolist(),
+            "signal_var": self.signal_variance.tolist(),
+            "noise_var": self.noise_variance.tolist(),
+            "noise_std_floor": self.noise_std_floor,
+        }
 
-    def torch_hyperparameters(self, device: str | torch.device = "cpu"
-                              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def torch_hyperparameters(
+        self, device: str | torch.device = "cpu"
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Standardised-space (lengthscale (P, D), signal_var (P,), noise_var (P,)) as float64 tensors."""
         t = lambda a: torch.as_tensor(a, dtype=DTYPE, device=device)  # noqa: E731
-        return constrained_hyperparameters(t(self.raw_lengthscale), t(self.raw_signal_var),
-                                           t(self.raw_noise_std), self.noise_std_floor,
-                                           t(self.standardisation.y_std))
+        return constrained_hyperparameters(
+            t(self.raw_lengthscale),
+            t(self.raw_signal_var),
+            t(self.raw_noise_std),
+            self.noise_std_floor,
+            t(self.standardisation.y_std),
+        )
 
     # ---- prediction -------------------------------------------------------------------------------
     @abstractmethod
@@ -179,8 +221,11 @@ class GPModel(ABC):
         if Z.ndim == 1 and Z.shape[0] == self.input_dim:
             Z = Z[None, :]
         if Z.ndim != 2 or Z.shape[1] != self.input_dim:
-            raise ConfigError("gp.predict.Z", f"expected shape (n, {self.input_dim}), got {Z.shape}",
-                              f"stack the {self.input_dim} inputs {self.input_names} as columns")
+            raise ConfigError(
+                "gp.predict.Z",
+                f"expected shape (n, {self.input_dim}), got {Z.shape}",
+                f"stack the {self.input_dim} inputs {self.input_names} as columns",
+            )
         row = first_nonfinite_row(Z) if Z.shape[0] else None
         if row is not None:
             raise NonFiniteDataError("GP prediction inputs Z", row, "check the states/inputs passed to the GP")
@@ -197,11 +242,12 @@ class GPModel(ABC):
         s = self.standardisation
         mean = np.empty((Z.shape[0], self.output_dim))
         var = np.empty_like(mean)
-        centres, ls, sf2, alpha, L = (torch.as_tensor(a) for a in
-                                      (t.centres, t.lengthscale, t.signal_var, t.alpha, t.chol))
+        centres, ls, sf2, alpha, L = (
+            torch.as_tensor(a) for a in (t.centres, t.lengthscale, t.signal_var, t.alpha, t.chol)
+        )
         r = None if t.r is None else torch.as_tensor(t.r)
         for i0 in range(0, Z.shape[0], chunk_size):
-            zs = torch.as_tensor((Z[i0:i0 + chunk_size] - s.z_mean) / s.z_std)
+            zs = torch.as_tensor((Z[i0 : i0 + chunk_size] - s.z_mean) / s.z_std)
             k = se_ard(zs, centres, ls, sf2)  # (P, n, M)
             mu = (k @ alpha[:, :, None])[..., 0]  # (P, n)  (4.35)/(4.52) mean
             a = torch.linalg.solve_triangular(L, k.transpose(-1, -2), upper=False)  # (P, M, n)
@@ -210,8 +256,8 @@ class GPModel(ABC):
                 ra = r @ a
                 v = v + (ra * ra).sum(-2)
             v = v.clamp_min(0.0)
-            mean[i0:i0 + chunk_size] = s.y_mean + s.y_std * mu.T.numpy()
-            var[i0:i0 + chunk_size] = s.y_std ** 2 * v.T.numpy()
+            mean[i0 : i0 + chunk_size] = s.y_mean + s.y_std * mu.T.numpy()
+            var[i0 : i0 + chunk_size] = s.y_std**2 * v.T.numpy()
         return mean, var
 
     def to_casadi(self, name: str = "gp") -> casadi.Function:
@@ -229,10 +275,18 @@ class GPModel(ABC):
 
     def common_arrays(self) -> dict[str, np.ndarray]:
         s = self.standardisation
-        return {"z_mean": s.z_mean, "z_std": s.z_std, "y_mean": s.y_mean, "y_std": s.y_std,
-                "raw_lengthscale": self.raw_lengthscale, "raw_signal_var": self.raw_signal_var,
-                "raw_noise_std": self.raw_noise_std, "lengthscale": self.lengthscales,
-                "signal_var": self.signal_variance, "noise_var": self.noise_variance}
+        return {
+            "z_mean": s.z_mean,
+            "z_std": s.z_std,
+            "y_mean": s.y_mean,
+            "y_std": s.y_std,
+            "raw_lengthscale": self.raw_lengthscale,
+            "raw_signal_var": self.raw_signal_var,
+            "raw_noise_std": self.raw_noise_std,
+            "lengthscale": self.lengthscales,
+            "signal_var": self.signal_variance,
+            "noise_var": self.noise_variance,
+        }
 
     @abstractmethod
     def method_arrays(self) -> dict[str, np.ndarray]:
@@ -254,9 +308,15 @@ class GPModel(ABC):
 
     def raw_parameters(self) -> dict[str, np.ndarray]:
         """All trainable raw parameters (for determinism checks and logging)."""
-        return {"raw_lengthscale": self.raw_lengthscale, "raw_signal_var": self.raw_signal_var,
-                "raw_noise_std": self.raw_noise_std, **self.method_arrays()}
+        return {
+            "raw_lengthscale": self.raw_lengthscale,
+            "raw_signal_var": self.raw_signal_var,
+            "raw_noise_std": self.raw_noise_std,
+            **self.method_arrays(),
+        }
 
     def __repr__(self) -> str:
-        return (f"{type(self).__name__}(method={self.method!r}, D={self.input_dim}, P={self.output_dim}, "
-                f"outputs={self.output_names})")
+        return (
+            f"{type(self).__name__}(method={self.method!r}, D={self.input_dim}, P={self.output_dim}, "
+            f"outputs={self.output_names})"
+        )

@@ -25,8 +25,11 @@ def _as_2d(a, field: str) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise ConfigError(field, f"cannot convert to a float64 array ({exc})", "pass a numeric array") from exc
     if arr.ndim != 2:
-        raise ConfigError(field, f"expected a 2-D array (samples, dims), got shape {arr.shape}",
-                          "reshape to (N, dims); use x.reshape(-1, 1) for a single dimension")
+        raise ConfigError(
+            field,
+            f"expected a 2-D array (samples, dims), got shape {arr.shape}",
+            "reshape to (N, dims); use x.reshape(-1, 1) for a single dimension",
+        )
     return arr
 
 
@@ -47,8 +50,11 @@ class GPDataset:
         self.Z = _as_2d(self.Z, "dataset.Z")
         self.Y = _as_2d(self.Y, "dataset.Y")
         if self.Z.shape[0] != self.Y.shape[0]:
-            raise ConfigError("dataset", f"Z has {self.Z.shape[0]} samples but Y has {self.Y.shape[0]}",
-                              "Z and Y must have one row per sample")
+            raise ConfigError(
+                "dataset",
+                f"Z has {self.Z.shape[0]} samples but Y has {self.Y.shape[0]}",
+                "Z and Y must have one row per sample",
+            )
         if self.Z.shape[0] == 0:
             raise ConfigError("dataset", "the dataset is empty", "collect training data first")
         if self.input_names is None:
@@ -58,11 +64,17 @@ class GPDataset:
         self.input_names = [str(n) for n in self.input_names]
         self.output_names = [str(n) for n in self.output_names]
         if len(self.input_names) != self.Z.shape[1]:
-            raise ConfigError("dataset.input_names", f"{len(self.input_names)} names for {self.Z.shape[1]} "
-                              "input columns", "give one name per column of Z")
+            raise ConfigError(
+                "dataset.input_names",
+                f"{len(self.input_names)} names for {self.Z.shape[1]} input columns",
+                "give one name per column of Z",
+            )
         if len(self.output_names) != self.Y.shape[1]:
-            raise ConfigError("dataset.output_names", f"{len(self.output_names)} names for {self.Y.shape[1]} "
-                              "output columns", "give one name per column of Y")
+            raise ConfigError(
+                "dataset.output_names",
+                f"{len(self.output_names)} names for {self.Y.shape[1]} output columns",
+                "give one name per column of Y",
+            )
         for arr, what in ((self.Z, "GP inputs Z"), (self.Y, "GP targets Y")):
             row = first_nonfinite_row(arr)
             if row is not None:
@@ -84,9 +96,14 @@ class GPDataset:
         return self.num_samples
 
 
-def residual_dataset(x: np.ndarray, u: np.ndarray, f_prior: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                     Bd: np.ndarray, input_names: list[str] | None = None,
-                     output_names: list[str] | None = None) -> GPDataset:
+def residual_dataset(
+    x: np.ndarray,
+    u: np.ndarray,
+    f_prior: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    Bd: np.ndarray,
+    input_names: list[str] | None = None,
+    output_names: list[str] | None = None,
+) -> GPDataset:
     """Residual-dynamics dataset (eq. 4.33): z_k = [x_k, u_k], y_k = pinv(Bd) (x_{k+1} - f(x_k, u_k)).
 
     x: (T+1, nx) measured states; u: (T, nu) applied inputs; f_prior(x_k (T, nx), u_k (T, nu)) -> (T, nx)
@@ -98,11 +115,17 @@ def residual_dataset(x: np.ndarray, u: np.ndarray, f_prior: Callable[[np.ndarray
     Bd = _as_2d(Bd, "residual_dataset.Bd")
     T, nx = x.shape[0] - 1, x.shape[1]
     if u.shape[0] != T:
-        raise ConfigError("residual_dataset.u", f"x has {x.shape[0]} rows so u needs {T}, got {u.shape[0]}",
-                          "pass T+1 states and the T inputs applied between them")
+        raise ConfigError(
+            "residual_dataset.u",
+            f"x has {x.shape[0]} rows so u needs {T}, got {u.shape[0]}",
+            "pass T+1 states and the T inputs applied between them",
+        )
     if Bd.shape[0] != nx:
-        raise ConfigError("residual_dataset.Bd", f"Bd has {Bd.shape[0]} rows but the state has {nx} entries",
-                          "Bd must be (nx, P)")
+        raise ConfigError(
+            "residual_dataset.Bd",
+            f"Bd has {Bd.shape[0]} rows but the state has {nx} entries",
+            "Bd must be (nx, P)",
+        )
     for arr, what in ((x, "measured states x"), (u, "applied inputs u")):
         row = first_nonfinite_row(arr)
         if row is not None:
@@ -110,8 +133,11 @@ def residual_dataset(x: np.ndarray, u: np.ndarray, f_prior: Callable[[np.ndarray
     xk, xk1 = x[:-1], x[1:]
     pred = np.asarray(f_prior(xk, u), dtype=np.float64)
     if pred.shape != (T, nx):
-        raise ConfigError("residual_dataset.f_prior", f"returned shape {pred.shape}, expected {(T, nx)}",
-                          "f_prior must map (T, nx), (T, nu) to (T, nx) (vectorised over samples)")
+        raise ConfigError(
+            "residual_dataset.f_prior",
+            f"returned shape {pred.shape}, expected {(T, nx)}",
+            "f_prior must map (T, nx), (T, nu) to (T, nx) (vectorised over samples)",
+        )
     row = first_nonfinite_row(pred)
     if row is not None:
         raise NonFiniteDataError("nominal-model prediction f(x_k, u_k)", row, "check the nominal model")
@@ -145,7 +171,12 @@ class Standardisation:
             small = np.nonzero(s < std_floor)[0]
             if small.size:
                 log.warning("%s columns %s have std < %g; flooring the std", what, small.tolist(), std_floor)
-        return cls(Z.mean(axis=0), np.maximum(z_std, std_floor), Y.mean(axis=0), np.maximum(y_std, std_floor))
+        return cls(
+            Z.mean(axis=0),
+            np.maximum(z_std, std_floor),
+            Y.mean(axis=0),
+            np.maximum(y_std, std_floor),
+        )
 
     @classmethod
     def identity(cls, D: int, P: int) -> Standardisation:

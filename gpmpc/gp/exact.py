@@ -18,7 +18,7 @@ import torch
 from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
 from gpmpc.gp.dataset import GPDataset, Standardisation
-from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_softplus_np, se_ard
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
 from gpmpc.gp.linalg import robust_cholesky
 
 log = logging.getLogger(__name__)
@@ -38,8 +38,11 @@ class _GaussianLogLik(torch.autograd.Function):
         L = robust_cholesky(K, what)
         alpha = torch.cholesky_solve(y[..., None], L)[..., 0]
         n = K.shape[-1]
-        lml = (-0.5 * (y * alpha).sum(-1) - torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
-               - 0.5 * n * math.log(2.0 * math.pi))
+        lml = (
+            -0.5 * (y * alpha).sum(-1)
+            - torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
+            - 0.5 * n * math.log(2.0 * math.pi)
+        )
         ctx.save_for_backward(L, alpha)
         ctx.mark_non_differentiable(alpha)
         return lml, alpha
@@ -53,8 +56,9 @@ class _GaussianLogLik(torch.autograd.Function):
         return dK, dy, None
 
 
-def exact_lml_std(xs: torch.Tensor, ys: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor,
-                  noise_var: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def exact_lml_std(
+    xs: torch.Tensor, ys: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, noise_var: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Standardised-space LML (4.20) per output and the posterior mean at the training inputs.
 
     xs (N, D), ys (N, P) standardised; ls (P, D), sf2 (P,), noise_var (P,). Returns lml (P,) and
@@ -78,11 +82,16 @@ class ExactGP(GPModel):
         super().__init__(**common)
         self.train_Z = np.asarray(train_Z, dtype=np.float64)
         self.train_Y = np.asarray(train_Y, dtype=np.float64)
-        if self.train_Z.shape[1:] != (self.input_dim,) or self.train_Y.shape != (self.train_Z.shape[0],
-                                                                                  self.output_dim):
-            raise ConfigError("gp.exact.train_data", f"train_Z {self.train_Z.shape} / train_Y "
-                              f"{self.train_Y.shape} do not match D={self.input_dim}, P={self.output_dim}",
-                              "pass (N, D) inputs and (N, P) targets")
+        if self.train_Z.shape[1:] != (self.input_dim,) or self.train_Y.shape != (
+            self.train_Z.shape[0],
+            self.output_dim,
+        ):
+            raise ConfigError(
+                "gp.exact.train_data",
+                f"train_Z {self.train_Z.shape} / train_Y "
+                f"{self.train_Y.shape} do not match D={self.input_dim}, P={self.output_dim}",
+                "pass (N, D) inputs and (N, P) targets",
+            )
 
     # ---- construction -----------------------------------------------------------------------------
     @staticmethod
@@ -92,40 +101,84 @@ class ExactGP(GPModel):
         return Standardisation.identity(dataset.input_dim, dataset.output_dim)
 
     @classmethod
-    def from_hyperparameters(cls, dataset: GPDataset, lengthscales, signal_var, noise_var, *,
-                             noise_std_floor: float = 1e-4, normalise: bool = True, std_floor: float = 1e-8,
-                             metadata: dict | None = None) -> ExactGP:
+    def from_hyperparameters(
+        cls,
+        dataset: GPDataset,
+        lengthscales,
+        signal_var,
+        noise_var,
+        *,
+        noise_std_floor: float = 1e-4,
+        normalise: bool = True,
+        std_floor: float = 1e-8,
+        metadata: dict | None = None,
+    ) -> ExactGP:
         """Exact GP with GIVEN hyperparameters in ORIGINAL units (lengthscales (P, D)/(D,)/scalar,
         signal_var (P,)/scalar, noise_var (P,)/scalar). With normalise=True the prior mean is the
         training-target mean; with normalise=False it is zero (textbook GPR)."""
         std = cls._standardisation(dataset, normalise, std_floor)
         raw_ls, raw_sf2, raw_nz = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
-        return cls(dataset.Z, dataset.Y, standardisation=std, raw_lengthscale=raw_ls, raw_signal_var=raw_sf2,
-                   raw_noise_std=raw_nz, noise_std_floor=noise_std_floor, input_names=dataset.input_names,
-                   output_names=dataset.output_names, metadata=metadata)
+        return cls(
+            dataset.Z,
+            dataset.Y,
+            standardisation=std,
+            raw_lengthscale=raw_ls,
+            raw_signal_var=raw_sf2,
+            raw_noise_std=raw_nz,
+            noise_std_floor=noise_std_floor,
+            input_names=dataset.input_names,
+            output_names=dataset.output_names,
+            metadata=metadata,
+        )
 
     @classmethod
-    def initial(cls, dataset: GPDataset, *, init_lengthscale: float = 1.0, init_signal_var: float = 1.0,
-                init_noise_var: float = 0.01, noise_std_floor: float = 1e-4, normalise: bool = True,
-                std_floor: float = 1e-8) -> ExactGP:
+    def initial(
+        cls,
+        dataset: GPDataset,
+        *,
+        init_lengthscale: float = 3.0,
+        init_signal_var: float = 1.0,
+        init_noise_var: float = 0.01,
+        noise_std_floor: float = 1e-4,
+        normalise: bool = True,
+        std_floor: float = 1e-8,
+    ) -> ExactGP:
         """Untrained model; init values are in STANDARDISED units (fractions of the data scale)."""
         std = cls._standardisation(dataset, normalise, std_floor)
         P, D = dataset.output_dim, dataset.input_dim
         noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
-        return cls(dataset.Z, dataset.Y, standardisation=std,
-                   raw_lengthscale=np.full((P, D), inv_softplus_np(init_lengthscale)),
-                   raw_signal_var=np.full(P, inv_softplus_np(init_signal_var)),
-                   raw_noise_std=inv_softplus_np(noise_std - noise_std_floor), noise_std_floor=noise_std_floor,
-                   input_names=dataset.input_names, output_names=dataset.output_names)
+        return cls(
+            dataset.Z,
+            dataset.Y,
+            standardisation=std,
+            raw_lengthscale=np.full((P, D), inv_positive_np(init_lengthscale)),
+            raw_signal_var=np.full(P, inv_positive_np(init_signal_var)),
+            raw_noise_std=inv_positive_np(noise_std - noise_std_floor),
+            noise_std_floor=noise_std_floor,
+            input_names=dataset.input_names,
+            output_names=dataset.output_names,
+        )
 
-    def with_raw(self, raw_lengthscale: np.ndarray, raw_signal_var: np.ndarray, raw_noise_std: np.ndarray,
-                 metadata: dict | None = None) -> ExactGP:
+    def with_raw(
+        self,
+        raw_lengthscale: np.ndarray,
+        raw_signal_var: np.ndarray,
+        raw_noise_std: np.ndarray,
+        metadata: dict | None = None,
+    ) -> ExactGP:
         """Copy with new raw hyperparameters."""
-        return ExactGP(self.train_Z, self.train_Y, standardisation=self.standardisation,
-                       raw_lengthscale=raw_lengthscale, raw_signal_var=raw_signal_var,
-                       raw_noise_std=raw_noise_std, noise_std_floor=self.noise_std_floor,
-                       input_names=self.input_names, output_names=self.output_names,
-                       metadata=self.metadata if metadata is None else metadata)
+        return ExactGP(
+            self.train_Z,
+            self.train_Y,
+            standardisation=self.standardisation,
+            raw_lengthscale=raw_lengthscale,
+            raw_signal_var=raw_signal_var,
+            raw_noise_std=raw_noise_std,
+            noise_std_floor=self.noise_std_floor,
+            input_names=self.input_names,
+            output_names=self.output_names,
+            metadata=self.metadata if metadata is None else metadata,
+        )
 
     # ---- inference ----------------------------------------------------------------------------------
     def _standardised_data(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
@@ -149,9 +202,14 @@ class ExactGP(GPModel):
         L = robust_cholesky(K, KXX_NAME)
         alpha = torch.cholesky_solve(ys.T[..., None], L)[..., 0]  # (K + sigma^2 I)^{-1} y  (4.35)
         P = self.output_dim
-        return PredictiveTerms(centres=np.broadcast_to(xs.numpy(), (P, *xs.shape)).copy(),
-                               lengthscale=ls.numpy(), signal_var=sf2.numpy(), alpha=alpha.numpy(),
-                               chol=L.numpy(), r=None)
+        return PredictiveTerms(
+            centres=np.broadcast_to(xs.numpy(), (P, *xs.shape)).copy(),
+            lengthscale=ls.numpy(),
+            signal_var=sf2.numpy(),
+            alpha=alpha.numpy(),
+            chol=L.numpy(),
+            r=None,
+        )
 
     # ---- persistence --------------------------------------------------------------------------------
     def method_arrays(self) -> dict[str, np.ndarray]:
@@ -170,76 +228,148 @@ class ExactGP(GPModel):
         return cls(arrays["train_Z"], arrays["train_Y"], **common)
 
 
-def train_exact(model: ExactGP, *, iterations: int = 200, optimizer: str = "lbfgs", learning_rate: float = 1.0,
-                tolerance: float = 1e-9, history_size: int = 20, log_every: int = 1,
-                device: str | torch.device = "cpu", on_log: LogFn | None = None) -> ExactGP:
+def train_exact(
+    model: ExactGP,
+    *,
+    iterations: int = 200,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 1.0,
+    tolerance: float = 1e-9,
+    history_size: int = 20,
+    max_line_search: int = 25,
+    cache_size: int = 8,
+    log_every: int = 1,
+    device: str | torch.device = "cpu",
+    num_threads: int | None = 1,
+    on_log: LogFn | None = None,
+) -> ExactGP:
     """Type-II ML (4.21): maximise the summed LML over all hyperparameters.
 
     optimizer "lbfgs" (torch.optim.LBFGS, strong-Wolfe line search, ``learning_rate`` = initial step)
     or "adam". Stops after ``iterations`` optimiser iterations or when the relative objective change
     of one iteration is below ``tolerance`` (|df| <= tolerance * max(1, |f|)). ``on_log`` is called at
-    iteration 0, every ``log_every`` iterations and at the last iteration. Returns the trained model.
+    iteration 0, every ``log_every`` iterations and at the last iteration. ``num_threads``: torch
+    intra-op threads while training (restored afterwards; None = leave). Returns the trained model.
     """
     if optimizer not in ("lbfgs", "adam"):
-        raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for exact GP",
-                          "use 'lbfgs' or 'adam'")
+        raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for exact GP", "use 'lbfgs' or 'adam'")
+    with torch_threads(num_threads):
+        return _train_exact(
+            model,
+            iterations,
+            optimizer,
+            learning_rate,
+            tolerance,
+            history_size,
+            max_line_search,
+            cache_size,
+            log_every,
+            device,
+            on_log,
+        )
+
+
+def _train_exact(
+    model,
+    iterations,
+    optimizer,
+    learning_rate,
+    tolerance,
+    history_size,
+    max_line_search,
+    cache_size,
+    log_every,
+    device,
+    on_log,
+) -> ExactGP:
     xs, ys = model._standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation
     y_std = torch.as_tensor(s.y_std, dtype=DTYPE, device=device)
     log_y_std = np.log(s.y_std)
-    params = [torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
-              for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)]
+    params = [
+        torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
+        for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)
+    ]
 
     def evaluate(grad: bool) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.set_grad_enabled(grad):
             ls, sf2, nv = constrained_hyperparameters(*params, model.noise_std_floor, y_std)
             return exact_lml_std(xs, ys, ls, sf2, nv)
 
-    def report(it: int) -> float:
-        lml_s, mean_s = evaluate(False)
+    def emit(it: int, lml_s: torch.Tensor, mean_s: torch.Tensor) -> float:
         obj = lml_s.cpu().numpy() - N * log_y_std
         if on_log is not None:
             err = (mean_s - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = model.with_raw(*(p.detach().cpu().numpy() for p in params))
-            on_log(it, obj, np.sqrt(np.mean(err ** 2, axis=1)), cur.lengthscales, cur.signal_variance,
-                   cur.noise_variance)
+            on_log(
+                it,
+                obj,
+                np.sqrt(np.mean(err**2, axis=1)),
+                cur.lengthscales,
+                cur.signal_variance,
+                cur.noise_variance,
+            )
         return float(obj.sum())
 
     if optimizer == "lbfgs":
-        opt: torch.optim.Optimizer = torch.optim.LBFGS(params, lr=learning_rate, max_iter=1,
-                                                        history_size=history_size, line_search_fn="strong_wolfe")
+        opt: torch.optim.Optimizer = torch.optim.LBFGS(
+            params,
+            lr=learning_rate,
+            max_iter=1,  # one L-BFGS iteration per step() so that every iteration can be logged
+            max_eval=1 + max_line_search,  # torch caps line-search evaluations at max_eval - 1
+            history_size=history_size,
+            line_search_fn="strong_wolfe",
+        )
     else:
         opt = torch.optim.Adam(params, lr=learning_rate)
 
-    def closure() -> torch.Tensor:
-        opt.zero_grad()
-        lml_s, _ = evaluate(True)
-        loss = -lml_s.sum() / N
-        loss.backward()
-        return loss
+    # Memo of recent evaluations keyed by the parameter bytes: torch's LBFGS re-evaluates the point
+    # accepted by the previous line search at the start of every step(); logging needs it too.
+    cache: dict[bytes, tuple] = {}
 
-    f_prev = report(0)
+    def key() -> bytes:
+        return b"".join(p.detach().cpu().numpy().tobytes() for p in params)
+
+    def closure() -> torch.Tensor:
+        k = key()
+        hit = cache.get(k)
+        if hit is None:
+            opt.zero_grad()
+            lml_s, mean_s = evaluate(True)
+            loss = -lml_s.sum() / N
+            loss.backward()
+            hit = (loss.detach(), [p.grad.clone() for p in params], lml_s.detach(), mean_s)
+            cache[k] = hit
+            while len(cache) > cache_size:
+                cache.pop(next(iter(cache)))
+        else:
+            for p, g in zip(params, hit[1], strict=True):
+                p.grad = g.clone()
+        return hit[0]
+
+    def at_current() -> tuple[torch.Tensor, torch.Tensor]:
+        hit = cache.get(key())
+        return (hit[2], hit[3]) if hit is not None else evaluate(False)
+
+    f_prev = emit(0, *at_current())
     for it in range(1, iterations + 1):
         if optimizer == "lbfgs":
             opt.step(closure)
         else:
             closure()
             opt.step()
-        last = it == iterations
-        if optimizer == "lbfgs" or it % log_every == 0 or last:
-            f = report(it) if (it % log_every == 0 or last) else _objective_only(evaluate, N, log_y_std)
-            if optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f)):
-                if it % log_every != 0 and not last:
-                    report(it)
-                log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
-                break
-            f_prev = f
+        should_log = it % log_every == 0 or it == iterations
+        if not (should_log or optimizer == "lbfgs"):
+            continue
+        lml_s, mean_s = at_current()
+        f = float((lml_s.cpu().numpy() - N * log_y_std).sum())
+        converged = optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f))
+        if should_log or converged:
+            emit(it, lml_s, mean_s)
+        if converged:
+            log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
+            break
+        f_prev = f
     raws = [p.detach().cpu().numpy() for p in params]
     return model.with_raw(*raws)
-
-
-def _objective_only(evaluate: Callable[[bool], tuple[torch.Tensor, torch.Tensor]], N: int,
-                    log_y_std: np.ndarray) -> float:
-    lml_s, _ = evaluate(False)
-    return float((lml_s.cpu().numpy() - N * log_y_std).sum())

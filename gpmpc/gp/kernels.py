@@ -7,32 +7,48 @@ batch dimension of every hyperparameter tensor is the output index ``p in 0..P-1
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 DTYPE = torch.float64
 
 
-def softplus_np(x: np.ndarray) -> np.ndarray:
-    """Numerically stable ``log(1 + exp(x))`` (numpy, elementwise)."""
-    x = np.asarray(x, dtype=np.float64)
-    return np.logaddexp(0.0, x)
+@contextlib.contextmanager
+def torch_threads(num_threads: int | None) -> Iterator[None]:
+    """Temporarily set torch's intra-op thread count (None: leave it unchanged)."""
+    old = torch.get_num_threads()
+    if num_threads is not None:
+        torch.set_num_threads(num_threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
-def inv_softplus_np(y: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`softplus_np` for ``y > 0``: ``log(expm1(y))``, stable for small and large y."""
-    y = np.asarray(y, dtype=np.float64)
-    return np.where(y > 20.0, y + np.log(-np.expm1(-np.minimum(y, 700.0))), np.log(np.expm1(np.minimum(y, 20.0))))
+def positive_np(x: np.ndarray) -> np.ndarray:
+    """Positivity transform used for every hyperparameter: ``exp(x)`` (numpy, elementwise).
+
+    exp (log-space parameters) rather than softplus: lengthscales and variances are scale
+    parameters that may need to move by orders of magnitude, which Adam's bounded step sizes only
+    achieve quickly in log space.
+    """
+    return np.exp(np.asarray(x, dtype=np.float64))
 
 
-def softplus(x: torch.Tensor) -> torch.Tensor:
-    """Torch softplus used for every positive hyperparameter (same function as :func:`softplus_np`)."""
-    return F.softplus(x)
+def inv_positive_np(y: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`positive_np` for ``y > 0``."""
+    return np.log(np.asarray(y, dtype=np.float64))
 
 
-def se_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
-           signal_var: torch.Tensor) -> torch.Tensor:
+def positive(x: torch.Tensor) -> torch.Tensor:
+    """Torch version of :func:`positive_np`."""
+    return torch.exp(x)
+
+
+def se_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var: torch.Tensor) -> torch.Tensor:
     """SE-ARD covariance ``sf2_p * exp(-0.5 * sum_d (x1_d - x2_d)^2 / l_pd^2)`` (eq. 4.16).
 
     x1: (n, D) or (P, n, D); x2: (m, D) or (P, m, D); lengthscale: (P, D); signal_var: (P,).
@@ -47,17 +63,21 @@ def se_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
     return signal_var[:, None, None] * torch.exp(-0.5 * sq)
 
 
-def constrained_hyperparameters(raw_lengthscale: torch.Tensor, raw_signal_var: torch.Tensor,
-                                raw_noise_std: torch.Tensor, noise_std_floor: float,
-                                y_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def constrained_hyperparameters(
+    raw_lengthscale: torch.Tensor,
+    raw_signal_var: torch.Tensor,
+    raw_noise_std: torch.Tensor,
+    noise_std_floor: float,
+    y_std: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Map raw (unconstrained) parameters to standardised-space hyperparameters.
 
-    lengthscale_s = softplus(raw_lengthscale)          (P, D), standardised input units
-    signal_var_s  = softplus(raw_signal_var)           (P,),   standardised output units^2
-    noise_std     = floor + softplus(raw_noise_std)    (P,),   ORIGINAL output units (floor there)
+    lengthscale_s = exp(raw_lengthscale)          (P, D), standardised input units
+    signal_var_s  = exp(raw_signal_var)           (P,),   standardised output units^2
+    noise_std     = floor + exp(raw_noise_std)    (P,),   ORIGINAL output units (floor there)
     noise_var_s   = (noise_std / y_std)^2              (P,),   standardised output units^2
     """
-    ls = softplus(raw_lengthscale)
-    sf2 = softplus(raw_signal_var)
-    noise_std = noise_std_floor + softplus(raw_noise_std)
+    ls = positive(raw_lengthscale)
+    sf2 = positive(raw_signal_var)
+    noise_std = noise_std_floor + positive(raw_noise_std)
     return ls, sf2, (noise_std / y_std) ** 2

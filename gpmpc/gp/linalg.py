@@ -11,8 +11,10 @@ from gpmpc.errors import NumericalError
 
 log = logging.getLogger(__name__)
 
-CHOLESKY_FIX = ("raise the noise floor (gp.noise_std_floor), remove duplicate or near-duplicate inputs, "
-                "use fewer inducing points, or allow more jitter (max_jitter)")
+CHOLESKY_FIX = (
+    "raise the noise floor (gp.noise_std_floor), remove duplicate or near-duplicate inputs, "
+    "use fewer inducing points, or allow more jitter (max_jitter)"
+)
 
 
 def _name(what: str, index: tuple[int, ...]) -> str:
@@ -33,9 +35,15 @@ def condition_estimate(a: np.ndarray) -> tuple[float, float, float]:
     return cond, lo, hi
 
 
-def robust_cholesky(a: torch.Tensor, what: str = "kernel matrix", *, initial_jitter: float = 1e-10,
-                    max_jitter: float = 1e-4, factor: float = 10.0,
-                    return_jitter: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+def robust_cholesky(
+    a: torch.Tensor,
+    what: str = "kernel matrix",
+    *,
+    initial_jitter: float = 1e-10,
+    max_jitter: float = 1e-4,
+    factor: float = 10.0,
+    return_jitter: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """Lower Cholesky factor of a (batch of) symmetric positive-definite matrices.
 
     a: (..., n, n). First tries plain Cholesky; for each batch element that fails, adds
@@ -48,40 +56,52 @@ def robust_cholesky(a: torch.Tensor, what: str = "kernel matrix", *, initial_jit
     Raises NumericalError for non-finite input or if even max_jitter fails (with a condition estimate).
     """
     if a.shape[-1] != a.shape[-2] or a.ndim < 2:
-        raise NumericalError(what, f"expected a square matrix, got shape {tuple(a.shape)}",
-                             "this is a programming error in the caller")
+        raise NumericalError(
+            what,
+            f"expected a square matrix, got shape {tuple(a.shape)}",
+            "this is a programming error in the caller",
+        )
     batch_shape = a.shape[:-2]
     n = a.shape[-1]
+    L, info = torch.linalg.cholesky_ex(a)
+    if bool(((info == 0).all() & torch.isfinite(L.detach()).all()).item()):  # fast path, one sync
+        if return_jitter:
+            return L, torch.zeros(batch_shape, dtype=a.dtype, device=a.device)
+        return L
     finite = torch.isfinite(a.detach()).reshape(*batch_shape, -1).all(-1)
     if not bool(finite.all()):
         idx = tuple(int(i) for i in torch.nonzero(~finite)[0]) if batch_shape else ()
-        raise NumericalError(_name(what, idx), "matrix contains non-finite entries (NaN or inf)",
-                             "check the training data and hyperparameters for NaN/inf "
-                             "(e.g. lower the learning rate)")
+        raise NumericalError(
+            _name(what, idx),
+            "matrix contains non-finite entries (NaN or inf)",
+            "check the training data and hyperparameters for NaN/inf (e.g. lower the learning rate)",
+        )
     eye = torch.eye(n, dtype=a.dtype, device=a.device)
+    a_d = a.detach()
     jitter = torch.zeros(batch_shape, dtype=a.dtype, device=a.device)
-    L, info = torch.linalg.cholesky_ex(a)
     bad = (info != 0) | ~torch.isfinite(L.detach()).reshape(*batch_shape, -1).all(-1)
-    scale = torch.diagonal(a.detach(), dim1=-2, dim2=-1).abs().mean(-1).clamp_min(torch.finfo(a.dtype).tiny)
+    scale = torch.diagonal(a_d, dim1=-2, dim2=-1).abs().mean(-1).clamp_min(torch.finfo(a.dtype).tiny)
     rel = initial_jitter
+    # find the smallest sufficient jitter per batch element on the detached matrix ...
     while bool(bad.any()):
         if rel > max_jitter * (1.0 + 1e-12):
             idx = tuple(int(i) for i in torch.nonzero(bad)[0]) if batch_shape else ()
-            mat = a.detach()[idx].cpu().numpy() if idx else a.detach().cpu().numpy()
+            mat = a_d[idx].cpu().numpy() if idx else a_d.cpu().numpy()
             cond, lo, hi = condition_estimate(mat)
             raise NumericalError(
                 _name(what, idx),
                 f"Cholesky failed even with relative jitter {max_jitter:.1e}; condition number estimate "
-                f"{cond:.3e} (eigenvalues in [{lo:.3e}, {hi:.3e}])", CHOLESKY_FIX)
+                f"{cond:.3e} (eigenvalues in [{lo:.3e}, {hi:.3e}])",
+                CHOLESKY_FIX,
+            )
         jitter = torch.where(bad, rel * scale, jitter)
-        L_try, info = torch.linalg.cholesky_ex(a + jitter[..., None, None] * eye)
-        ok_now = (info == 0) & torch.isfinite(L_try.detach()).reshape(*batch_shape, -1).all(-1)
-        newly = bad & ok_now
-        L = torch.where(newly[..., None, None], L_try, L)
-        if bool(newly.any()):
-            log.debug("%s: Cholesky needed relative jitter %.1e", what, rel)
+        L_try, info = torch.linalg.cholesky_ex(a_d + jitter[..., None, None] * eye)
+        ok_now = (info == 0) & torch.isfinite(L_try).reshape(*batch_shape, -1).all(-1)
         bad = bad & ~ok_now
         rel *= factor
+    log.debug("%s: Cholesky needed relative jitter up to %.1e", what, rel / factor)
+    # ... then factorise once more on the graph (the failed first attempt must not take part in autograd)
+    L = torch.linalg.cholesky(a + jitter[..., None, None] * eye)
     return (L, jitter) if return_jitter else L
 
 

@@ -303,6 +303,7 @@ def _decode_schema(path: Path, channel: Channel, schemas: dict[int, Schema], fix
 
 
 # ---------------------------------------------------------------------- topic decoding
+_DECODER = json.JSONDecoder()
 _NUMBER_TYPES = {int, float, type(None)}  # null counts as a non-finite number
 
 
@@ -314,7 +315,7 @@ def _topic_frame(
     rows: list[Any] = []
     for i, msg in enumerate(messages):
         try:
-            rows.append(json.loads(msg.data))
+            rows.append(_DECODER.decode(msg.data.decode("utf-8")))
         except ValueError as exc:
             raise LogError(
                 path, f"topic '{topic}' row {i}: message JSON does not decode ({exc})", fix

@@ -26,9 +26,7 @@ TIME_COLUMN = "t"
 SCALAR_KINDS = ("number", "integer", "boolean", "string")
 ARRAY_KIND = "array"
 
-_ENCODER = json.JSONEncoder(
-    allow_nan=False, separators=(",", ":"), ensure_ascii=False, check_circular=False
-)
+_ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"), check_circular=False)
 
 
 class LogSchemaError(LogError):

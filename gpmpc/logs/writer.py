@@ -52,21 +52,30 @@ def _plain(obj: Any) -> Any:
     raise TypeError(f"object of type {type(obj).__name__} is not JSON serialisable")
 
 
+def _is_utf8(text: str) -> bool:
+    """False for strings MCAP cannot store (lone surrogates)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def encode_metadata(path: Path, name: str, data: Mapping[str, Any]) -> dict[str, str]:
     """MCAP metadata is str -> str: keep str values, JSON-encode everything else."""
-    if not isinstance(name, str) or not name:
-        raise LogError(path, f"metadata name {name!r} is not a non-empty string")
+    if not isinstance(name, str) or not name or not _is_utf8(name):
+        raise LogError(path, f"metadata name {name!r} is not a non-empty UTF-8 string")
     if not isinstance(data, Mapping):
         raise LogError(path, f"metadata '{name}' must be a mapping, got {type(data).__name__}")
     out: dict[str, str] = {}
     for key, value in data.items():
-        if not isinstance(key, str):
-            raise LogError(path, f"metadata '{name}': key {key!r} is not a string")
-        if isinstance(value, str):
+        if not isinstance(key, str) or not _is_utf8(key):
+            raise LogError(path, f"metadata '{name}': key {key!r} is not a UTF-8 string")
+        if isinstance(value, str) and _is_utf8(value):
             out[key] = value
             continue
         try:
-            out[key] = json.dumps(value, allow_nan=False, default=_plain, ensure_ascii=False)
+            out[key] = json.dumps(value, allow_nan=False, default=_plain)
         except ValueError as exc:
             if "Out of range float" in str(exc):
                 raise NonFiniteDataError(f"metadata {name}.{key}", 0) from exc
@@ -226,8 +235,8 @@ class LogWriter:
             NonFiniteDataError: a NaN/inf value (``what="topic.field"``, ``index`` = message index).
         """
         mcap = self._require_open()
-        if not isinstance(topic, str) or not topic:
-            raise LogError(self.path, f"topic {topic!r} is not a non-empty string")
+        if not isinstance(topic, str) or not topic or not _is_utf8(topic):
+            raise LogError(self.path, f"topic {topic!r} is not a non-empty UTF-8 string")
         index = self._counts.get(topic, 0)
         log_time = self._log_time(topic, t, index)
         schema = self._schemas.get(topic)

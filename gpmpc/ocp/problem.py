@@ -1,4 +1,4 @@
-"""Multiple-shooting OCP description with least-squares tracking cost and box bounds (eqs. 3.8, 5.5, 5.9).
+"""Multiple-shooting OCP: least-squares tracking cost and box bounds (eqs. 3.8, 5.5, 5.9).
 
     min  sum_{i<N} ||x_i - r_i||_Q^2 + ||u_i||_R^2 + ||x_N - r_N||_P^2
     s.t. x_{i+1} = F(x_i, u_i),  x_0 = x0,
@@ -18,8 +18,8 @@ import numpy as np
 
 from gpmpc.errors import ConfigError
 
-#: Margin hook: a casadi.Function (X (nx, N+1), U (nu, N)) -> margins (nx, N+1) [columns = stages], or a
-#: Python callable (x (N+1, nx), u (N, nu)) -> margins (N+1, nx). Margins must be >= 0.
+#: Margin hook: a casadi.Function (X (nx, N+1), U (nu, N)) -> margins (nx, N+1) [columns = stages],
+#: or a Python callable (x (N+1, nx), u (N, nu)) -> margins (N+1, nx). Margins must be >= 0.
 MarginHook = ca.Function | Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -27,11 +27,11 @@ MarginHook = ca.Function | Callable[[np.ndarray, np.ndarray], np.ndarray]
 class OCP:
     """Problem data (numpy at the edges, CasADi for the dynamics).
 
-    N: horizon (>= 1); nx, nu: state/input sizes; F: discrete dynamics casadi.Function
-    (x (nx,1), u (nu,1)) -> x_next (nx,1) (first output used); affine: True when F is affine in (x, u)
-    (constant Jacobians, no re-linearisation); Q (nx,nx), R (nu,nu), P (nx,nx): symmetric weights
-    (Q, P PSD, R PD); x_min/x_max (nx,), u_min/u_max (nu,): bounds (+-inf allowed);
-    margin_fn: optional :data:`MarginHook`; name: prefix for error messages.
+    N: horizon (>= 1); nx, nu: state/input sizes; F: discrete dynamics casadi.Function (x (nx,1), u
+    (nu,1)) -> x_next (nx,1) (first output used); affine: True when F is affine in (x, u) (constant
+    Jacobians, no re-linearisation); Q (nx,nx), R (nu,nu), P (nx,nx): symmetric weights (Q, P PSD, R
+    PD); x_min/x_max (nx,), u_min/u_max (nu,): bounds (+-inf allowed); margin_fn: optional
+    :data:`MarginHook`; name: prefix for error messages.
     """
 
     N: int
@@ -54,14 +54,20 @@ class OCP:
         for attr in ("N", "nx", "nu"):
             v = getattr(self, attr)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ConfigError(f"{p}.{attr}", f"must be an integer >= 1, got {v!r}", "give a positive integer")
+                raise ConfigError(
+                    f"{p}.{attr}", f"must be an integer >= 1, got {v!r}", "give a positive integer"
+                )
             setattr(self, attr, int(v))
         self._check_dynamics()
         self.Q = _weight(self.Q, self.nx, f"{p}.Q", definite=False)
         self.R = _weight(self.R, self.nu, f"{p}.R", definite=True)
         self.P = _weight(self.P, self.nx, f"{p}.P", definite=False)
-        self.x_min, self.x_max = _bounds(self.x_min, self.x_max, self.nx, f"{p}.x_min", f"{p}.x_max")
-        self.u_min, self.u_max = _bounds(self.u_min, self.u_max, self.nu, f"{p}.u_min", f"{p}.u_max")
+        self.x_min, self.x_max = _bounds(
+            self.x_min, self.x_max, self.nx, f"{p}.x_min", f"{p}.x_max"
+        )
+        self.u_min, self.u_max = _bounds(
+            self.u_min, self.u_max, self.nu, f"{p}.u_min", f"{p}.u_max"
+        )
         self.affine = bool(self.affine)
         self._check_margin_fn()
 
@@ -69,16 +75,25 @@ class OCP:
         f = self.F
         fld = f"{self.name}.F"
         if not isinstance(f, ca.Function):
-            raise ConfigError(fld, f"must be a casadi.Function, got {type(f).__name__}",
-                              "wrap the dynamics as casadi.Function('F', [x, u], [x_next])")
+            raise ConfigError(
+                fld,
+                f"must be a casadi.Function, got {type(f).__name__}",
+                "wrap the dynamics as casadi.Function('F', [x, u], [x_next])",
+            )
         if f.n_in() != 2 or f.n_out() < 1:
-            raise ConfigError(fld, f"needs inputs (x, u) and output x_next, has {f.n_in()} in/{f.n_out()} out",
-                              "define F(x, u) -> x_next")
+            raise ConfigError(
+                fld,
+                f"needs inputs (x, u) and output x_next, has {f.n_in()} in/{f.n_out()} out",
+                "define F(x, u) -> x_next",
+            )
         got = (f.size_in(0), f.size_in(1), f.size_out(0))
         want = ((self.nx, 1), (self.nu, 1), (self.nx, 1))
         if got != want:
-            raise ConfigError(fld, f"shapes (x, u, x_next) are {got}, expected {want}",
-                              "use column vectors of sizes nx, nu, nx")
+            raise ConfigError(
+                fld,
+                f"shapes (x, u, x_next) are {got}, expected {want}",
+                "use column vectors of sizes nx, nu, nx",
+            )
 
     def _check_margin_fn(self) -> None:
         h = self.margin_fn
@@ -87,12 +102,22 @@ class OCP:
             return
         if isinstance(h, ca.Function):
             want_in = ((self.nx, self.N + 1), (self.nu, self.N))
-            if h.n_in() != 2 or (h.size_in(0), h.size_in(1)) != want_in or h.size_out(0) != (self.nx, self.N + 1):
-                raise ConfigError(fld, "casadi margin function must map X (nx, N+1), U (nu, N) -> (nx, N+1)",
-                                  "build it over the whole horizon with stages as columns")
+            if (
+                h.n_in() != 2
+                or (h.size_in(0), h.size_in(1)) != want_in
+                or h.size_out(0) != (self.nx, self.N + 1)
+            ):
+                raise ConfigError(
+                    fld,
+                    "casadi margin function must map X (nx, N+1), U (nu, N) -> (nx, N+1)",
+                    "build it over the whole horizon with stages as columns",
+                )
         elif not callable(h):
-            raise ConfigError(fld, f"must be a casadi.Function or callable, got {type(h).__name__}",
-                              "pass None to disable bound tightening")
+            raise ConfigError(
+                fld,
+                f"must be a casadi.Function or callable, got {type(h).__name__}",
+                "pass None to disable bound tightening",
+            )
 
 
 def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:
@@ -100,7 +125,11 @@ def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:
     if W.ndim == 1:
         W = np.diag(W)
     if W.shape != (n, n):
-        raise ConfigError(fld, f"shape {W.shape}, expected ({n}, {n})", "give a square weight matrix or its diagonal")
+        raise ConfigError(
+            fld,
+            f"shape {W.shape}, expected ({n}, {n})",
+            "give a square weight matrix or its diagonal",
+        )
     if not np.all(np.isfinite(W)):
         raise ConfigError(fld, "contains non-finite values", "use finite weights")
     if not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(W).max())):
@@ -110,8 +139,11 @@ def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:
     scale = max(1.0, float(np.abs(W).max()))
     if (definite and eig_min <= 0.0) or eig_min < -1e-12 * scale:
         kind = "positive definite" if definite else "positive semidefinite"
-        raise ConfigError(fld, f"must be {kind} (smallest eigenvalue {eig_min:g})",
-                          "use non-negative (input weights: positive) weights")
+        raise ConfigError(
+            fld,
+            f"must be {kind} (smallest eigenvalue {eig_min:g})",
+            "use non-negative (input weights: positive) weights",
+        )
     return W
 
 
@@ -120,10 +152,15 @@ def _bounds(lo, hi, n: int, flo: str, fhi: str) -> tuple[np.ndarray, np.ndarray]
     hi = np.asarray(hi, dtype=float).reshape(-1)
     for a, f in ((lo, flo), (hi, fhi)):
         if a.shape != (n,):
-            raise ConfigError(f, f"has {a.shape[0]} entries, expected {n}", "give one bound per variable")
+            raise ConfigError(
+                f, f"has {a.shape[0]} entries, expected {n}", "give one bound per variable"
+            )
         if np.any(np.isnan(a)):
             raise ConfigError(f, "contains NaN", "use +-inf for an absent bound")
     if np.any(lo > hi):
-        raise ConfigError(flo, f"lower bound exceeds upper bound at indices {np.flatnonzero(lo > hi).tolist()}",
-                          "make sure min <= max")
+        raise ConfigError(
+            flo,
+            f"lower bound exceeds upper bound at indices {np.flatnonzero(lo > hi).tolist()}",
+            "make sure min <= max",
+        )
     return lo, hi

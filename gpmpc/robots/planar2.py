@@ -56,7 +56,8 @@ class Planar2Params:
                 raise ConfigError(f"{field}.{key}", f"expected 2 values, got {len(v)}", "give one value per link")
             strictly_positive = key in ("link_length", "mass")
             if min(v) < 0 or (strictly_positive and min(v) == 0):
-                raise ConfigError(f"{field}.{key}", f"values must be {'positive' if strictly_positive else 'non-negative'}, got {list(v)}")
+                kind = "positive" if strictly_positive else "non-negative"
+                raise ConfigError(f"{field}.{key}", f"values must be {kind}, got {list(v)}")
             vals[key] = v
         return cls(**vals, gravity=float(cfg.get("gravity", 9.81)))
 
@@ -154,7 +155,8 @@ class Planar2Model:
         (l1, l2), (m1, m2) = self.p.link_length, self.p.mass
         g = self.p.gravity
         kinetic = 0.5 * qd @ self.mass_matrix(q) @ qd
-        potential = m1 * g * (l1 / 2) * math.sin(q[0]) + m2 * g * (l1 * math.sin(q[0]) + (l2 / 2) * math.sin(q[0] + q[1]))
+        s1, s12 = math.sin(q[0]), math.sin(q[0] + q[1])
+        potential = m1 * g * (l1 / 2) * s1 + m2 * g * (l1 * s1 + (l2 / 2) * s12)
         return float(kinetic + potential)
 
     def casadi_forward_dynamics(self, name: str = "fd") -> ca.Function:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -10,28 +11,44 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from gpmpc.closed_loop import run_closed_loop
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, MissingInputError
 from gpmpc.gp import load_gp
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
 
 
 def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
-    """Instantiate ``cfg.controller.mpc`` (``_target_``); GP-based controllers get the trained GP. Returns (ctrl, gp)."""
+    """Instantiate ``cfg.controller.mpc`` (``_target_``); GP-based controllers also get the trained GP.
+
+    Returns (controller, gp model or None)."""
     if "mpc" not in cfg.controller or "_target_" not in cfg.controller.mpc:
         raise ConfigError("controller.mpc._target_", "missing", "see conf/controller/*.yaml")
+    # _partial_: objects (limits, CasADi functions) are passed to the constructor as they are, not via OmegaConf
+    make = instantiate(cfg.controller.mpc, _partial_=True)
     if not cfg.controller.get("needs_gp", False):
-        return instantiate(cfg.controller.mpc, limits=robot.limits), None
+        return make(limits=robot.limits), None
     source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
     path = common.gp_artifact_path(cfg, source)
     nq = robot.limits.nq
-    gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq,
-                 producer=f"gpmpc train experiment={source} gp={cfg.gp.method}")
-    ctrl = instantiate(cfg.controller.mpc, limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
+    if not path.exists():
+        raise MissingInputError(path, producer=f"gpmpc train experiment={source} gp={cfg.gp.method}")
+    gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq)
+    ctrl = make(limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
     return ctrl, gp
 
 
-def rollout(cfg: DictConfig, out_path: Path, stage: str) -> dict[str, Any]:
+def white_excitation(std: float, nu: int, seed: int, field: str) -> Callable[[int], np.ndarray] | None:
+    """Seeded zero-mean white noise of std ``std`` on each input, or None when std == 0."""
+    if std < 0:
+        raise ConfigError(field, f"must be >= 0, got {std}")
+    if std == 0:
+        return None
+    rng = np.random.default_rng([seed, 1])  # stream independent of the measurement noise
+    return lambda _k: rng.normal(0.0, std, nu)
+
+
+def rollout(cfg: DictConfig, out_path: Path, stage: str,
+            excitation: Callable[[int], np.ndarray] | None = None) -> dict[str, Any]:
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
     steps = common.n_steps(cfg)
@@ -50,14 +67,17 @@ def rollout(cfg: DictConfig, out_path: Path, stage: str) -> dict[str, Any]:
     with LogWriter(out_path, metadata=common.run_metadata(cfg, stage)) as writer:
         summary = run_closed_loop(sim=sim, controller=ctrl, prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
                                   reference=ref, q0=q0, qd0=qd0, steps=steps, writer=writer, gp_eval=gp_eval,
-                                  progress=report)
+                                  progress=report, excitation=excitation)
     med = float(np.median(summary.t_total_ms))
     common.progress(f"{label} wrote {out_path} (median step {med:.3f} ms, {summary.failures} QP failures)")
     return {"path": str(out_path), "steps": steps, "failures": summary.failures, "t_total_median_ms": med}
 
 
 def run_collect(cfg: DictConfig) -> dict[str, Any]:
-    return rollout(cfg, common.collect_log_path(cfg), "collect")
+    nu = common.build_robot(cfg).limits.nq
+    std = float(cfg.collect.excitation_std)
+    return rollout(cfg, common.collect_log_path(cfg), "collect",
+                   white_excitation(std, nu, int(cfg.seed), "collect.excitation_std"))
 
 
 def run_evaluate(cfg: DictConfig) -> dict[str, Any]:

@@ -31,6 +31,18 @@ def dataset_from_log(log: LogData, ts: float) -> GPDataset:
                             input_names=names, output_names=[f"d{i + 1}" for i in range(nq)])
 
 
+def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
+    """Split per-output matrices (e.g. lengthscales (P, D)) into one vector field per output: name_out<j>."""
+    out: dict[str, Any] = {}
+    for key, value in rec.items():
+        arr = np.asarray(value)
+        if arr.ndim == 2:
+            out.update({f"{key}_out{j + 1}": row for j, row in enumerate(arr)})
+        else:
+            out[key] = value
+    return out
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     exp = str(cfg.experiment.name)
     src = common.collect_log_path(cfg)
@@ -59,7 +71,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     out = common.gp_artifact_path(cfg)
     model.save(out)
     with LogWriter(common.gp_training_log_path(cfg), metadata=common.run_metadata(cfg, "train")) as w:
-        for rec in history.records():
-            w.write(T_TRAINING, float(rec["iteration"]) * 1e-3, rec)
+        for rec in history.records():  # log time = iteration x 1 ms (a training "clock" for Foxglove)
+            w.write(T_TRAINING, float(rec["iteration"]) * 1e-3, flat_record(rec))
     common.progress(f"{label} wrote {out} in {train_s:.1f} s; training RMSE per output {np.round(rmse, 5).tolist()}")
     return {"path": str(out), "train_s": train_s, "train_rmse": rmse.tolist()}

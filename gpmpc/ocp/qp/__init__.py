@@ -1,8 +1,8 @@
-"""Back-end-neutral sparse QP interface (qpsolvers style: problem data in, one adapter per back end).
+"""Back-end-neutral sparse QP interface (qpsolvers style: one adapter per back end).
 
-The QP is   min 0.5 z^T P z + q^T z   s.t.   l <= A z <= u
-with P (n, n) and A (m, n) scipy CSC matrices of FIXED sparsity. Only the data arrays (``Px``, ``Ax``) and the
-vectors q, l, u change between solves. Adapters return a :class:`QPResult` with canonical status strings.
+The QP is   min 0.5 z^T P z + q^T z   s.t.   l <= A z <= u with P (n, n) and A (m, n) scipy CSC
+matrices of FIXED sparsity. Only the data arrays (``Px``, ``Ax``) and the vectors q, l, u change
+between solves. Adapters return a :class:`QPResult` with canonical status strings.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ class QPResult:
 
     x: (n,) primal solution, y: (m,) constraint multipliers (both copies owned by the caller),
     status: canonical status string (see module constants), status_raw: the back end's own code,
-    iterations: solver iterations, solve_ms / setup_ms / update_ms: back-end timings [ms] of the last
-    solve / setup / data update, wall_ms: wall-clock time of the solve call measured in Python [ms],
-    obj: objective value 0.5 z^T P z + q^T z (nan when not solved).
+    iterations: solver iterations, solve_ms / setup_ms / update_ms: back-end timings [ms] of the
+    last solve / setup / data update, wall_ms: wall-clock time of the solve call measured in Python
+    [ms], obj: objective value 0.5 z^T P z + q^T z (nan when not solved).
     """
 
     x: np.ndarray
@@ -64,8 +64,11 @@ class QPBackend(ABC):
     name: str = "abstract"
 
     @abstractmethod
-    def setup(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray) -> float:
-        """Set the problem up. P must be the UPPER triangle of the Hessian (CSC). Returns elapsed ms."""
+    def setup(
+        self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray
+    ) -> float:
+        """Set the problem up. P must be the UPPER triangle of the Hessian (CSC). Returns elapsed
+        ms."""
 
     @abstractmethod
     def update(
@@ -77,7 +80,7 @@ class QPBackend(ABC):
         Px: np.ndarray | None = None,
         Ax: np.ndarray | None = None,
     ) -> float:
-        """Replace vectors and/or CSC data arrays (same sparsity as at setup). Returns elapsed ms."""
+        """Replace vectors and/or CSC data arrays (sparsity of setup()). Returns elapsed ms."""
 
     @abstractmethod
     def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
@@ -85,7 +88,8 @@ class QPBackend(ABC):
 
     @abstractmethod
     def solve(self) -> QPResult:
-        """Solve the current problem; never raises for infeasible/unsolved problems (see ``status``)."""
+        """Solve the current problem; never raises for infeasible/unsolved problems (see
+        ``status``)."""
 
 
 def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBackend:

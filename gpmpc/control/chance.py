@@ -1,0 +1,139 @@
+"""Covariance propagation (4.42)-(4.44) along a fixed trajectory and chance constraints (4.51).
+
+All horizon functions take X (nx, N+1) and U (nu, N) with stages as columns (the shifted previous
+solution) and are built once as fully inlined CasADi SX functions.
+"""
+
+from __future__ import annotations
+
+from statistics import NormalDist
+
+import casadi as ca
+import numpy as np
+
+from gpmpc.errors import ConfigError
+
+
+def tightening_factor(epsilon: float) -> float:
+    """Phi^{-1}(1 - epsilon/2) of the two-sided bound (4.51); epsilon in (0, 1) is the violation
+    probability."""
+    eps = float(epsilon)
+    if not (0.0 < eps < 1.0):
+        raise ConfigError(
+            "epsilon",
+            f"violation probability must lie in (0, 1), got {epsilon!r}",
+            "e.g. epsilon: 0.0456 (2 sigma)",
+        )
+    return NormalDist().inv_cdf(1.0 - 0.5 * eps)  # (4.51)
+
+
+def tighten(var: np.ndarray, epsilon: float) -> np.ndarray:
+    """Margins Phi^{-1}(1 - eps/2) sqrt(var) (4.51) for state variances var (any shape, clipped at
+    0)."""
+    return tightening_factor(epsilon) * np.sqrt(np.maximum(np.asarray(var, dtype=float), 0.0))
+
+
+def _check_gp(gp: ca.Function, nx: int, nu: int, nq: int) -> None:
+    if not isinstance(gp, ca.Function):
+        raise ConfigError(
+            "gp",
+            f"must be a casadi.Function, got {type(gp).__name__}",
+            "export the GP as casadi.Function('gp', [z], [mean, var])",
+        )
+    if gp.n_in() != 1 or gp.n_out() < 2 or gp.numel_in(0) != nx + nu:
+        sizes = [gp.numel_in(i) for i in range(gp.n_in())]
+        raise ConfigError(
+            "gp",
+            f"needs one input z ({nx + nu},1) and outputs (mean, var); has "
+            f"{gp.n_in()} inputs of sizes {sizes} / {gp.n_out()} outputs",
+            "z = [q, qd, u]",
+        )
+    if gp.numel_out(0) != nq or gp.numel_out(1) != nq:
+        raise ConfigError(
+            "gp",
+            f"mean/var must have {nq} entries, got {gp.numel_out(0)}/{gp.numel_out(1)}",
+            "one output per disturbed joint",
+        )
+
+
+def covariance_sequence(
+    gp: ca.Function,
+    prior: ca.Function,
+    Bd: np.ndarray,
+    N: int,
+    X: ca.SX,
+    U: ca.SX,
+    noise_var: np.ndarray | None = None,
+) -> list[ca.SX]:
+    """Symbolic Sigma_0..Sigma_N (each (nx, nx)) along (X, U) with Sigma_0 = 0.
+
+    Sigma_{i+1} = Atilde_i Sigma_i Atilde_i^T (4.42), Atilde_i = [df_prior/dx, B_d] and the joint
+    covariance
+    [[Sx, Sx dmu^T], [dmu Sx, Sigma_d + dmu Sx dmu^T + Sigma_w]] (4.43)-(4.44), dmu = d mu_d / dx
+    at stage i.
+    noise_var: (nq,) process-noise variances Sigma_w = diag(noise_var), None to omit it.
+    """
+    nx, nu = X.shape[0], U.shape[0]
+    nq = Bd.shape[1]
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    out = gp.call([ca.vertcat(x, u)])
+    mu, var = ca.reshape(out[0], nq, 1), ca.reshape(out[1], nq, 1)
+    fx = ca.jacobian(prior.call([x, u])[0], x)
+    stage = ca.Function(
+        "cov_stage", [x, u], [ca.densify(fx), ca.densify(ca.jacobian(mu, x)), ca.densify(var)]
+    )
+    Bd_sx = ca.DM(Bd)
+    Sw = (
+        ca.DM.zeros(nq, nq)
+        if noise_var is None
+        else ca.DM(np.diag(np.asarray(noise_var, dtype=float)))
+    )
+    S = ca.SX.zeros(nx, nx)
+    seq = [S]
+    for i in range(N):
+        Ai, dmu, vi = stage(X[:, i], U[:, i])
+        Sxd = ca.mtimes(S, dmu.T)  # (4.43)
+        Sd = ca.diag(vi) + ca.mtimes([dmu, S, dmu.T]) + Sw  # (4.44) + process noise
+        joint = ca.vertcat(ca.horzcat(S, Sxd), ca.horzcat(Sxd.T, Sd))
+        At = ca.horzcat(Ai, Bd_sx)
+        S = ca.mtimes([At, joint, At.T])  # (4.42)
+        S = 0.5 * (S + S.T)
+        seq.append(S)
+    return seq
+
+
+def covariance_function(
+    gp: ca.Function, prior: ca.Function, Bd: np.ndarray, N: int, noise_var: np.ndarray | None = None
+) -> ca.Function:
+    """casadi.Function (X (nx, N+1), U (nu, N)) -> Sigma (nx, nx (N+1)) = [Sigma_0, ..., Sigma_N]
+    (4.42)."""
+    nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
+    _check_gp(gp, nx, nu, Bd.shape[1])
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", nu, N)
+    seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
+    return ca.Function("covariance", [X, U], [ca.densify(ca.horzcat(*seq))])
+
+
+def margin_function(
+    gp: ca.Function,
+    prior: ca.Function,
+    Bd: np.ndarray,
+    N: int,
+    epsilon: float,
+    noise_var: np.ndarray | None = None,
+) -> ca.Function:
+    """casadi.Function (X (nx, N+1), U (nu, N)) -> margins (nx, N+1): Phi^{-1}(1-eps/2) sqrt(diag
+    Sigma_i) (4.51).
+
+    Column 0 is zero (Sigma_0 = 0, x0 known exactly, (4.53)); inputs are deterministic (no margin).
+    """
+    nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
+    _check_gp(gp, nx, nu, Bd.shape[1])
+    kappa = tightening_factor(epsilon)
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", nu, N)
+    seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
+    cols = [kappa * ca.sqrt(ca.fmax(ca.diag(S), 0.0)) for S in seq]
+    return ca.Function("chance_margins", [X, U], [ca.densify(ca.horzcat(*cols))])

@@ -1,0 +1,142 @@
+"""GP-MPC on the feedback-linearised arm (eq. 5.9): mean dynamics with a GP disturbance (4.41),
+covariance propagated along the shifted previous solution (4.42)-(4.44), two-sided chance
+constraints (4.51), solved by SQP-RTI (Algorithm 2). Certainty-equivalent cost (4.46): the trace
+terms of (4.53a) are constant under the shifted-solution approximation (section 4.4.7) and are
+dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import casadi as ca
+import numpy as np
+
+from gpmpc.control.base import RTIController
+from gpmpc.control.chance import _check_gp, margin_function, tightening_factor
+from gpmpc.control.double_integrator import disturbance_matrix, double_integrator
+from gpmpc.control.linear_mpc import (
+    _fld,
+    _qp_settings,
+    check_horizon_ts,
+    check_limits,
+    terminal_weight,
+    tracking_weights,
+)
+from gpmpc.errors import ConfigError
+from gpmpc.ocp.problem import OCP
+from gpmpc.ocp.rti import RTISolver
+
+
+class GPMPC(RTIController):
+    """GP-MPC (5.9) with x = [q, qd], u = joint acceleration, z = [q, qd, u] as GP input.
+
+    limits, ts, horizon, q_weight, qd_weight, r_weight, terminal, qp, field_prefix: as in LinearMPC
+    (the Riccati terminal weight uses the nominal double integrator). gp: casadi.Function z (nx+nu,
+    1) -> (mean (nq,1), latent variance (nq,1)) of the disturbance d (5.7). gp_noise_var: (nq,) GP
+    noise variances Sigma_w. epsilon: violation probability of each two-sided bound (default 0.0456
+    = 2 sigma). tighten: apply (4.51) on q and qd of stages 1..N. include_process_noise: add Sigma_w
+    to the propagation.
+    """
+
+    name = "gp_mpc"
+
+    def __init__(
+        self,
+        *,
+        limits,
+        ts: float,
+        horizon: int,
+        q_weight,
+        qd_weight,
+        r_weight,
+        gp: ca.Function,
+        gp_noise_var,
+        epsilon: float = 0.0456,
+        tighten: bool = True,
+        include_process_noise: bool = True,
+        terminal="riccati",
+        qp: Mapping | None = None,
+        field_prefix: str = "",
+    ) -> None:
+        limits = check_limits(limits, field_prefix)
+        self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
+        nq = limits.nq
+        self.nq, self.nx, self.nu = nq, 2 * nq, nq
+        self.limits = limits
+        self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
+        self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
+        self.Bd = disturbance_matrix(nq, self.ts)  # (5.8)
+        self.P, self.K = terminal_weight(terminal, self.A, self.B, self.Q, self.R, field_prefix)
+        try:
+            _check_gp(gp, self.nx, self.nu, nq)
+        except ConfigError as exc:
+            raise ConfigError(_fld(field_prefix, "gp"), exc.problem, exc.fix) from None
+        self.gp = gp
+        nv = np.asarray(list(np.atleast_1d(gp_noise_var)), dtype=float).reshape(-1)
+        if nv.shape != (nq,) or not np.all(np.isfinite(nv)) or np.any(nv < 0):
+            raise ConfigError(
+                _fld(field_prefix, "gp_noise_var"),
+                f"needs {nq} finite non-negative variances, got {nv.tolist()}",
+                "take the likelihood noise variances of the trained GP",
+            )
+        self.gp_noise_var = nv
+        try:
+            self.kappa = tightening_factor(epsilon)
+        except ConfigError as exc:
+            raise ConfigError(_fld(field_prefix, "epsilon"), exc.problem, exc.fix) from None
+        self.epsilon = float(epsilon)
+        self.tighten = bool(tighten)
+        self.include_process_noise = bool(include_process_noise)
+
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        mu = ca.reshape(gp.call([ca.vertcat(x, u)])[0], nq, 1)
+        nominal = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
+        prior = ca.Function("prior", [x, u], [nominal])
+        F = ca.Function(
+            "gp_dynamics", [x, u], [nominal + ca.mtimes(ca.DM(self.Bd), mu)]
+        )  # (4.41)/(5.9b)
+        self.dynamics = F
+        margins = None
+        if self.tighten:
+            margins = margin_function(
+                gp,
+                prior,
+                self.Bd,
+                self.horizon,
+                self.epsilon,
+                self.gp_noise_var if self.include_process_noise else None,
+            )
+        ocp = OCP(
+            N=self.horizon,
+            nx=self.nx,
+            nu=self.nu,
+            F=F,
+            Q=self.Q,
+            R=self.R,
+            P=self.P,
+            x_min=limits.x_min,
+            x_max=limits.x_max,
+            u_min=limits.qdd_min,
+            u_max=limits.qdd_max,
+            affine=False,
+            margin_fn=margins,
+            name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+        )
+        self.solver = RTISolver(ocp, _qp_settings(qp, field_prefix))
+
+        self._gp_in = np.zeros(self.nx + self.nu)
+        self._gp_mean = np.zeros(nq)
+        self._gp_var = np.zeros(nq)
+        self._gp_buf, self._gp_trig = gp.buffer()
+        self._gp_buf.set_arg(0, memoryview(self._gp_in))
+        self._gp_buf.set_res(0, memoryview(self._gp_mean))
+        self._gp_buf.set_res(1, memoryview(self._gp_var))
+
+    def gp_eval(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GP disturbance mean (nq,) and latent variance (nq,) at x (nx,), u (nu,), for logging."""
+        self._gp_in[: self.nx] = np.asarray(x, dtype=float).reshape(-1)
+        self._gp_in[self.nx :] = np.asarray(u, dtype=float).reshape(-1)
+        self._gp_trig()
+        return self._gp_mean.copy(), self._gp_var.copy()

@@ -1,0 +1,219 @@
+"""Linear MPC on the feedback-linearised arm (eq. 5.5) with a Riccati terminal cost (3.7)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import casadi as ca
+import numpy as np
+
+from gpmpc.control.base import RTIController
+from gpmpc.control.double_integrator import double_integrator
+from gpmpc.control.riccati import lqr_gain
+from gpmpc.errors import ConfigError
+from gpmpc.ocp.problem import OCP
+from gpmpc.ocp.rti import RTISolver
+from gpmpc.robots.limits import JointLimits
+
+
+def _fld(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def per_joint(values, nq: int, field: str, *, positive: bool = False) -> np.ndarray:
+    """Per-joint weight list (list/tuple/ndarray/OmegaConf ListConfig) -> (nq,) float array,
+    validated."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        raise ConfigError(
+            field, f"expected a list of {nq} numbers, got {values!r}", f"e.g. {field}: {[1.0] * nq}"
+        )
+    try:
+        a = np.asarray(list(values), dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            field, f"not a list of numbers: {values!r}", f"e.g. {field}: {[1.0] * nq}"
+        ) from exc
+    if a.shape != (nq,):
+        raise ConfigError(
+            field,
+            f"has {a.shape[0]} entries, expected one per joint ({nq})",
+            f"e.g. {field}: {[1.0] * nq}",
+        )
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(field, "contains non-finite values", "use finite weights")
+    if positive and np.any(a <= 0):
+        raise ConfigError(
+            field, f"weights must be > 0, got {a.tolist()}", "use strictly positive input weights"
+        )
+    if np.any(a < 0):
+        raise ConfigError(
+            field, f"weights must be >= 0, got {a.tolist()}", "use non-negative weights"
+        )
+    return a
+
+
+def check_horizon_ts(horizon, ts, prefix: str = "") -> tuple[int, float]:
+    """Validate N >= 1 (integer) and ts > 0."""
+    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+        raise ConfigError(
+            _fld(prefix, "horizon"), f"must be an integer >= 1, got {horizon!r}", "e.g. horizon: 24"
+        )
+    try:
+        ts_f = float(ts)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(_fld(prefix, "ts"), f"not a number: {ts!r}", "e.g. ts: 0.01") from exc
+    if not (np.isfinite(ts_f) and ts_f > 0):
+        raise ConfigError(
+            _fld(prefix, "ts"), f"sampling time must be > 0, got {ts!r}", "e.g. ts: 0.01"
+        )
+    return int(horizon), ts_f
+
+
+def tracking_weights(
+    q_weight, qd_weight, r_weight, nq: int, prefix: str = ""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Q = diag(q_weight ++ qd_weight) (2nq, 2nq), R = diag(r_weight) (nq, nq) of (5.5a)."""
+    q = per_joint(q_weight, nq, _fld(prefix, "q_weight"))
+    qd = per_joint(qd_weight, nq, _fld(prefix, "qd_weight"))
+    r = per_joint(r_weight, nq, _fld(prefix, "r_weight"), positive=True)
+    return np.diag(np.concatenate([q, qd])), np.diag(r)
+
+
+def terminal_weight(
+    terminal, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, prefix: str = ""
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Terminal weight P and the LQR gain K (None unless terminal == "riccati").
+
+    terminal: "riccati" (P from the DARE (3.7), the unconstrained infinite-horizon cost), or the
+    terminal weight itself: a list of nx diagonal entries or an (nx, nx) symmetric PSD matrix.
+    """
+    fld = _fld(prefix, "terminal")
+    nx = Q.shape[0]
+    if isinstance(terminal, str):
+        if terminal != "riccati":
+            raise ConfigError(
+                fld, f"unknown terminal cost '{terminal}'", "use 'riccati' or a list of nx weights"
+            )
+        K, P = lqr_gain(A, B, Q, R)
+        return P, K
+    try:
+        P = np.asarray([list(r) if hasattr(r, "__iter__") else r for r in terminal], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            fld, f"not a weight: {terminal!r}", "use 'riccati' or a list of nx weights"
+        ) from exc
+    if P.ndim == 1:
+        if P.shape != (nx,) or np.any(P < 0) or not np.all(np.isfinite(P)):
+            raise ConfigError(
+                fld,
+                f"needs {nx} non-negative finite diagonal weights, got {P.tolist()}",
+                "use 'riccati' or a list of nx weights",
+            )
+        return np.diag(P), None
+    if (
+        P.shape != (nx, nx)
+        or not np.all(np.isfinite(P))
+        or not np.allclose(P, P.T)
+        or np.linalg.eigvalsh(0.5 * (P + P.T)).min() < -1e-12 * max(1.0, np.abs(P).max())
+    ):
+        raise ConfigError(
+            fld, f"must be a symmetric PSD ({nx}, {nx}) matrix", "use 'riccati' or a list"
+        )
+    return 0.5 * (P + P.T), None
+
+
+_LIMIT_FIELDS = ("q_min", "q_max", "qd_min", "qd_max", "qdd_min", "qdd_max")
+
+
+def check_limits(limits, prefix: str = "") -> JointLimits:
+    """JointLimits as given, or rebuilt from a mapping with its six fields (hydra's ``instantiate``
+    turns a JointLimits keyword argument into a DictConfig)."""
+    fld = _fld(prefix, "limits")
+    if isinstance(limits, JointLimits):
+        return limits
+    get = limits.get if hasattr(limits, "get") else None
+    if get is None or any(get(k) is None for k in _LIMIT_FIELDS):
+        raise ConfigError(
+            fld,
+            f"expected JointLimits, got {type(limits).__name__}",
+            "build it with JointLimits.symmetric(q_max, qd_max, qdd_max)",
+        )
+    arrs = {k: np.asarray(list(get(k)), dtype=float).reshape(-1) for k in _LIMIT_FIELDS}
+    nq = arrs["q_min"].shape[0]
+    if nq < 1 or any(a.shape != (nq,) for a in arrs.values()):
+        raise ConfigError(fld, "limit vectors have different lengths", "give one value per joint")
+    for lo, hi in (("q_min", "q_max"), ("qd_min", "qd_max"), ("qdd_min", "qdd_max")):
+        if np.any(np.isnan(arrs[lo])) or np.any(np.isnan(arrs[hi])) or np.any(arrs[lo] > arrs[hi]):
+            raise ConfigError(f"{fld}.{lo}", f"must be <= {hi} and not NaN", "check the limits")
+    return JointLimits(**arrs)
+
+
+class LinearMPC(RTIController):
+    """Linear MPC (5.5) on x = [q, qd], u = joint acceleration qdd (feedback linearisation
+    (5.1)-(5.2)).
+
+    limits: joint limits (x box on stages 1..N, u box = qdd limits); ts: sampling time [s]; horizon:
+    N; q_weight, qd_weight, r_weight: per-joint weights (Q = diag(q ++ qd), R = diag(r)); terminal:
+    "riccati" (default, DARE (3.7)) or the terminal weight; qp: QP settings (see RTISolver);
+    field_prefix: prefix of the config field names in errors (e.g. "controller.mpc").
+
+    The dynamics are constant, so one warm-started QP solve per step changes only q (reference) and
+    l/u (x0).
+    """
+
+    name = "linear_mpc"
+
+    def __init__(
+        self,
+        *,
+        limits: JointLimits,
+        ts: float,
+        horizon: int,
+        q_weight,
+        qd_weight,
+        r_weight,
+        terminal="riccati",
+        qp: Mapping | None = None,
+        field_prefix: str = "",
+    ) -> None:
+        limits = check_limits(limits, field_prefix)
+        self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
+        nq = limits.nq
+        self.nq, self.nx, self.nu = nq, 2 * nq, nq
+        self.limits = limits
+        self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
+        self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
+        self.P, self.K = terminal_weight(terminal, self.A, self.B, self.Q, self.R, field_prefix)
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        F = ca.Function(
+            "double_integrator", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)]
+        )
+        ocp = OCP(
+            N=self.horizon,
+            nx=self.nx,
+            nu=self.nu,
+            F=F,
+            Q=self.Q,
+            R=self.R,
+            P=self.P,
+            x_min=limits.x_min,
+            x_max=limits.x_max,
+            u_min=limits.qdd_min,
+            u_max=limits.qdd_max,
+            affine=True,
+            name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+        )
+        self.solver = RTISolver(ocp, _qp_settings(qp, field_prefix))
+
+
+def _qp_settings(qp: Mapping | None, prefix: str) -> dict:
+    if qp is None:
+        return {}
+    if not isinstance(qp, Mapping) and not hasattr(qp, "items"):
+        raise ConfigError(
+            _fld(prefix, "qp"),
+            f"expected a mapping of solver settings, got {type(qp).__name__}",
+            "e.g. qp: {eps_abs: 1e-5}",
+        )
+    return {str(k): v for k, v in qp.items()}

@@ -1,0 +1,302 @@
+"""One entry point for GP training: :func:`fit_gp` -> (GPModel, TrainingHistory)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from gpmpc.errors import ConfigError
+from gpmpc.gp.base import GPModel
+from gpmpc.gp.dataset import GPDataset
+from gpmpc.gp.exact import ExactGP, train_exact
+from gpmpc.gp.kernels import torch_threads
+from gpmpc.gp.svgp import SVGP, train_svgp
+
+log = logging.getLogger(__name__)
+
+METHODS = ("exact", "svgp")
+# method -> (iterations, learning_rate, log_every) used when the argument is None
+DEFAULTS = {"exact": (200, 1.0, 1), "svgp": (2000, 0.05, 50)}
+
+
+@dataclass
+class TrainingHistory:
+    """Logged training trajectory (K logged steps; original units throughout).
+
+    iteration (K,), objective (K,) = ELBO (svgp) / log marginal likelihood (exact) summed over outputs,
+    objective_per_output (K, P), rmse (K, P) of the mean on the full training set, noise_var (K, P),
+    signal_var (K, P), lengthscales (K, P, D), wall_s (K,) seconds since training start.
+    """
+
+    iteration: np.ndarray
+    objective: np.ndarray
+    objective_per_output: np.ndarray
+    rmse: np.ndarray
+    noise_var: np.ndarray
+    signal_var: np.ndarray
+    lengthscales: np.ndarray
+    wall_s: np.ndarray
+
+    def records(self) -> list[dict]:
+        """One flat dict per logged step (floats; lists for per-output values, lengthscales as P lists
+        of D floats) -- ready to log as JSON messages."""
+        return [
+            {
+                "iteration": float(self.iteration[k]),
+                "objective": float(self.objective[k]),
+                "objective_per_output": self.objective_per_output[k].tolist(),
+                "rmse": self.rmse[k].tolist(),
+                "noise_var": self.noise_var[k].tolist(),
+                "signal_var": self.signal_var[k].tolist(),
+                "lengthscales": self.lengthscales[k].tolist(),
+                "wall_s": float(self.wall_s[k]),
+            }
+            for k in range(self.iteration.shape[0])
+        ]
+
+    def __len__(self) -> int:
+        return int(self.iteration.shape[0])
+
+
+class _Recorder:
+    def __init__(self, total: int, progress: Callable[[int, int, float], None] | None) -> None:
+        self.rows: list[tuple] = []
+        self.total = total
+        self.progress = progress
+        self.t0 = time.perf_counter()
+
+    def __call__(
+        self,
+        it: int,
+        obj: np.ndarray,
+        rmse: np.ndarray,
+        ls: np.ndarray,
+        sf2: np.ndarray,
+        nv: np.ndarray,
+    ) -> None:
+        self.rows.append(
+            (
+                it,
+                obj.copy(),
+                rmse.copy(),
+                nv.copy(),
+                sf2.copy(),
+                ls.copy(),
+                time.perf_counter() - self.t0,
+            )
+        )
+        if self.progress is not None:
+            self.progress(it, self.total, float(obj.sum()))
+
+    def history(self) -> TrainingHistory:
+        cols = list(zip(*self.rows, strict=True))
+        obj = np.array(cols[1])
+        return TrainingHistory(
+            iteration=np.array(cols[0], dtype=np.int64),
+            objective=obj.sum(1),
+            objective_per_output=obj,
+            rmse=np.array(cols[2]),
+            noise_var=np.array(cols[3]),
+            signal_var=np.array(cols[4]),
+            lengthscales=np.array(cols[5]),
+            wall_s=np.array(cols[6]),
+        )
+
+
+def resolve_device(device: str) -> torch.device:
+    """torch device for ``device`` ("cpu" or "cuda[:i]"); ConfigError if unknown/unavailable."""
+    if not isinstance(device, str) or not (device == "cpu" or device.startswith("cuda")):
+        raise ConfigError("gp.device", f"unknown device {device!r}", "use 'cpu' or 'cuda'")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(
+            "gp.device",
+            "CUDA requested but torch.cuda.is_available() is False",
+            "use gp.device=cpu (training M=20 SVGPs on the CPU is fast) or install a CUDA torch",
+        )
+    try:
+        return torch.device(device)
+    except RuntimeError as exc:
+        raise ConfigError("gp.device", f"invalid device {device!r}: {exc}", "use 'cpu' or 'cuda'") from exc
+
+
+def _positive(field: str, value, integer: bool = False, allow_zero: bool = False) -> None:
+    ok = isinstance(value, int | np.integer) if integer else isinstance(value, int | float | np.number)
+    if not ok or isinstance(value, bool) or not (value >= 0 if allow_zero else value > 0):
+        kind = "integer" if integer else "number"
+        raise ConfigError(
+            field,
+            f"must be a {'non-negative' if allow_zero else 'positive'} {kind}, got {value!r}",
+            "fix the value in the gp config",
+        )
+
+
+def fit_gp(
+    dataset: GPDataset,
+    method: str,
+    *,
+    num_inducing: int = 20,
+    iterations: int | None = None,
+    learning_rate: float | None = None,
+    batch_size: int = 128,
+    noise_std_floor: float = 1e-4,
+    init_inducing: str | np.ndarray = "kmeans",
+    seed: int = 0,
+    log_every: int | None = None,
+    device: str = "cpu",
+    progress: Callable[[int, int, float], None] | None = None,
+    init_lengthscale: float = 3.0,
+    init_signal_var: float = 1.0,
+    init_noise_var: float = 0.01,
+    normalise: bool = True,
+    std_floor: float = 1e-8,
+    optimizer: str = "lbfgs",
+    tolerance: float = 1e-9,
+    init_q: str = "collapsed",
+    q_update: str = "natgrad",
+    natgrad_step: float = 0.3,
+    final_lr_fraction: float = 0.06,
+    final_q: str = "collapsed",
+    jitter: float = 1e-6,
+    num_threads: int | None = 1,
+) -> tuple[GPModel, TrainingHistory]:
+    """Train a GP of ``method`` ("exact" or "svgp") on ``dataset``; returns (model, history).
+
+    Common: ``iterations`` (None -> exact 200 L-BFGS iterations, stopping early when the relative
+    objective change per iteration is below ``tolerance``; svgp 2000 Adam steps), ``learning_rate``
+    (None -> exact 1.0 = L-BFGS initial step, use ~0.05 with optimizer="adam"; svgp 0.05),
+    ``log_every`` (None -> exact 1, svgp 50), noise_std_floor (original output units), ``seed``,
+    ``device`` ("cpu" | "cuda"), ``progress(iteration, total, objective)`` called at each logged step.
+    init_lengthscale / init_signal_var / init_noise_var are in standardised units (inputs and targets
+    scaled to zero mean, unit std when ``normalise``; stds floored at ``std_floor``).
+    Exact only: ``optimizer`` ("lbfgs" | "adam"), ``tolerance``.
+    SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
+    ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
+    q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
+    geometrically to learning_rate * final_lr_fraction), final_q ("collapsed" | "none"), jitter
+    (relative to sf2 on K_uu).
+    ``num_threads``: torch intra-op threads while training, restored afterwards (1: fastest for the
+    small SVGP ops, robust on a shared machine and bit-reproducible; None: leave torch's setting,
+    which can be faster for exact GPs with N >~ 1000 on idle cores).
+    Deterministic for a given seed on a given device and thread count.
+    """
+    if method not in METHODS:
+        raise ConfigError("gp.method", f"unknown GP method {method!r}", f"use one of {list(METHODS)}")
+    if not isinstance(dataset, GPDataset):
+        raise ConfigError(
+            "gp.dataset",
+            f"expected a GPDataset, got {type(dataset).__name__}",
+            "build it with GPDataset(Z, Y) or residual_dataset(...)",
+        )
+    d_iter, d_lr, d_log = DEFAULTS[method]
+    iterations = d_iter if iterations is None else iterations
+    learning_rate = d_lr if learning_rate is None else learning_rate
+    log_every = d_log if log_every is None else log_every
+    _positive("gp.iterations", iterations, integer=True, allow_zero=True)
+    _positive("gp.learning_rate", learning_rate)
+    _positive("gp.log_every", log_every, integer=True)
+    _positive("gp.batch_size", batch_size, integer=True)
+    _positive("gp.noise_std_floor", noise_std_floor)
+    for name, val in (
+        ("init_lengthscale", init_lengthscale),
+        ("init_signal_var", init_signal_var),
+        ("init_noise_var", init_noise_var),
+    ):
+        _positive(f"gp.{name}", val)
+    dev = resolve_device(device)
+    if num_threads is not None:
+        _positive("gp.num_threads", num_threads, integer=True)
+    torch.manual_seed(seed)
+    rec = _Recorder(int(iterations), progress)
+    t0 = time.perf_counter()
+    inits = {
+        "init_lengthscale": init_lengthscale,
+        "init_signal_var": init_signal_var,
+        "init_noise_var": init_noise_var,
+        "noise_std_floor": noise_std_floor,
+        "normalise": normalise,
+        "std_floor": std_floor,
+    }
+    settings: dict = {
+        "method": method,
+        "iterations": int(iterations),
+        "learning_rate": float(learning_rate),
+        "seed": int(seed),
+        "device": str(dev),
+        "num_threads": num_threads,
+        **inits,
+    }
+    with torch_threads(num_threads):
+        if method == "exact":
+            model: GPModel = train_exact(
+                ExactGP.initial(dataset, **inits),
+                iterations=int(iterations),
+                optimizer=optimizer,
+                learning_rate=float(learning_rate),
+                tolerance=tolerance,
+                log_every=int(log_every),
+                device=dev,
+                num_threads=num_threads,
+                on_log=rec,
+            )
+            settings.update(optimizer=optimizer, tolerance=tolerance)
+        else:
+            _positive("gp.num_inducing", num_inducing, integer=True)
+            svgp = SVGP.initial(
+                dataset,
+                int(num_inducing),
+                init_inducing=init_inducing,
+                seed=seed,
+                init_q=init_q,
+                jitter=jitter,
+                **inits,
+            )
+            model = train_svgp(
+                svgp,
+                dataset,
+                iterations=int(iterations),
+                learning_rate=float(learning_rate),
+                final_lr_fraction=final_lr_fraction,
+                batch_size=int(batch_size),
+                q_update=q_update,
+                natgrad_step=natgrad_step,
+                final_q=final_q,
+                seed=seed,
+                log_every=int(log_every),
+                device=dev,
+                num_threads=num_threads,
+                on_log=rec,
+            )
+            settings.update(
+                num_inducing=int(model.num_inducing),
+                batch_size=int(batch_size),
+                init_q=init_q,
+                q_update=q_update,
+                natgrad_step=natgrad_step,
+                final_lr_fraction=final_lr_fraction,
+                final_q=final_q,
+                jitter=jitter,
+                init_inducing=init_inducing if isinstance(init_inducing, str) else "array",
+            )
+    hist = rec.history()
+    model.metadata = {
+        **settings,
+        "num_samples": dataset.num_samples,
+        "wall_s": time.perf_counter() - t0,
+        "iterations_run": int(hist.iteration[-1]),
+        "final_objective": float(hist.objective[-1]),
+        "final_rmse": hist.rmse[-1].tolist(),
+        "torch_version": torch.__version__,
+    }
+    log.info(
+        "trained %s GP in %.2f s: objective %.6g, train RMSE %s",
+        method,
+        model.metadata["wall_s"],
+        hist.objective[-1],
+        np.array2string(hist.rmse[-1], precision=4),
+    )
+    return model, hist

@@ -1,0 +1,536 @@
+"""SQP real-time iteration (Algorithm 2) on a fixed-sparsity QP in ABSOLUTE variables.
+
+QP variables z = [x_0, ..., x_N, u_0, ..., u_{N-1}] (stage-stacked). Around the (shifted) previous
+solution (xb, ub) the dynamics are linearised (eq. 3.13) as
+
+    x_{i+1} = A_i x_i + B_i u_i + c_i,   c_i = F(xb_i, ub_i) - A_i xb_i - B_i ub_i,
+
+and the least-squares cost gives the Gauss-Newton Hessian (eq. 3.15), which is exact here because
+the cost is quadratic in (x, u). Solving for absolute (x, u) equals taking the full Newton step of
+Algorithm 2.
+
+Constraint rows (m = (2N+1) nx + N nu):
+  [0, (N+1) nx)            state-definition rows: block 0 is x_0 = x0 (filled in feedback()),
+                           block i+1 is x_{i+1} - A_i x_i - B_i u_i = c_i
+  [(N+1) nx, (2N+1) nx)    x_i box for stages i = 1..N (shrunk by the margins)
+  [(2N+1) nx, m)           u_i box for stages i = 0..N-1
+
+QP failures (status other than ``solved``; ``solved_inaccurate`` is accepted when
+``accept_inaccurate``) and non-finite linearisations never raise: the shifted previous plan is kept
+and the step is reported as failed.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from gpmpc.control.base import StepResult
+from gpmpc.errors import NonFiniteDataError, SolverError
+from gpmpc.ocp.problem import OCP
+from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
+
+log = logging.getLogger(__name__)
+
+NON_FINITE_LINEARISATION = "non_finite_linearisation"
+
+#: IPOPT options of :meth:`RTISolver.solve_ipopt` (overridable with ``ipopt_options``).
+DEFAULT_IPOPT_OPTIONS: dict = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-12,
+    "ipopt.constr_viol_tol": 1e-12,
+    "ipopt.max_iter": 500,
+    "print_time": False,
+}
+
+
+@dataclass
+class SQPResult:
+    """Outcome of :meth:`RTISolver.solve_sqp`: last step, iterations used, convergence flag and last
+    step size (max-norm of the change of z between the last two iterates)."""
+
+    step: StepResult
+    iterations: int
+    converged: bool
+    step_norm: float
+
+
+def _linearisation_function(F: ca.Function, nx: int, nu: int, N: int) -> ca.Function:
+    """One function over the horizon: (X (nx,N), U (nu,N)) -> (c (nx,N), -A (nx, nx N), -B (nx, nu
+    N)), dense.
+
+    SX-based (fully inlined) when F can be evaluated on SX symbols, MX with map(N) otherwise.
+    """
+    for sym in (ca.SX, ca.MX):
+        try:
+            x = sym.sym("x", nx)
+            u = sym.sym("u", nu)
+            f = F.call([x, u])[0]
+        except (RuntimeError, NotImplementedError, TypeError):
+            continue
+        jx = ca.jacobian(f, x)
+        ju = ca.jacobian(f, u)
+        c = f - ca.mtimes(jx, x) - ca.mtimes(ju, u)
+        stage = ca.Function("lin_stage", [x, u], [ca.densify(c), ca.densify(-jx), ca.densify(-ju)])
+        X = sym.sym("X", nx, N)
+        U = sym.sym("U", nu, N)
+        C, MA, MB = stage.map(N)(X, U)
+        return ca.Function("lin_horizon", [X, U], [ca.densify(C), ca.densify(MA), ca.densify(MB)])
+    raise SolverError(
+        "rti", "dynamics F cannot be evaluated symbolically", "build F from CasADi SX/MX operations"
+    )
+
+
+def _merged_function(
+    lin: ca.Function, margin_fn: ca.Function, nx: int, nu: int, N: int
+) -> ca.Function | None:
+    """(X (nx,N+1), U (nu,N)) -> (c, -A, -B, margins) as one SX function after common-subexpression
+    elimination (the GP kernel values shared by dynamics and covariance are evaluated once); None if
+    the functions cannot be evaluated on SX."""
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", nu, N)
+    try:
+        outs = [*lin.call([X[:, :N], U]), margin_fn.call([X, U])[0]]
+    except (RuntimeError, NotImplementedError, TypeError):
+        return None
+    return ca.Function("lin_margins", [X, U], [ca.densify(o) for o in ca.cse(outs)])
+
+
+class _Buffered:
+    """A casadi.Function called through its zero-copy buffer interface on fixed numpy arrays."""
+
+    def __init__(self, fn: ca.Function, args: list[np.ndarray], results: list[np.ndarray]) -> None:
+        self._keep = (args, results)  # the memory must outlive the buffer
+        self._buf, self._trigger = fn.buffer()
+        for k, a in enumerate(args):
+            self._buf.set_arg(k, memoryview(a))
+        for k, r in enumerate(results):
+            self._buf.set_res(k, memoryview(r))
+
+    def __call__(self) -> None:
+        self._trigger()
+
+
+class RTISolver:
+    """SQP-RTI engine for an :class:`~gpmpc.ocp.problem.OCP`.
+
+    qp_settings: QP back-end settings (optional key ``backend``, default ``"osqp"``; the rest goes
+    to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`). accept_inaccurate: treat
+    ``solved_inaccurate`` as a usable solution (default True: the iterate satisfies the relaxed
+    tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.
+    """
+
+    def __init__(
+        self,
+        ocp: OCP,
+        qp_settings: Mapping | None = None,
+        *,
+        accept_inaccurate: bool = True,
+        ipopt_options: Mapping | None = None,
+    ) -> None:
+        self.ocp = ocp
+        N, nx, nu = ocp.N, ocp.nx, ocp.nu
+        self.N, self.nx, self.nu = N, nx, nu
+        self.accept_inaccurate = bool(accept_inaccurate)
+        self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
+        settings = dict(qp_settings or {})
+        backend = str(settings.pop("backend", "osqp"))
+        self.qp = make_qp_backend(backend, settings)
+
+        nX, nU = (N + 1) * nx, N * nu
+        self._nX, self._n = nX, nX + nU
+        m = (2 * N + 1) * nx + N * nu
+        self._m = m
+        r_xb, r_ub = (N + 1) * nx, (2 * N + 1) * nx  # first row of the x / u bound blocks
+
+        # ---- iterates (z, y), shifted copies (zb, yb) and numpy views on them ----
+        self._z = np.zeros(self._n)
+        self._y = np.zeros(m)
+        self._zb = np.zeros(self._n)
+        self._yb = np.zeros(m)
+        self._xb = self._zb[:nX].reshape(N + 1, nx)
+        self._ub = self._zb[nX:].reshape(N, nu)
+        self._perm_z, self._perm_y = self._shift_permutations()
+
+        # ---- QP vectors ----
+        self._q = np.zeros(self._n)
+        self._qx = self._q[: N * nx].reshape(N, nx)
+        self._qN = self._q[N * nx : nX]
+        self._negQ = -ocp.Q
+        self._negP = -ocp.P
+        self._l = np.empty(m)
+        self._u = np.empty(m)
+        self._l_dyn, self._u_dyn = self._l[nx:r_xb], self._u[nx:r_xb]
+        self._l_xb = self._l[r_xb:r_ub].reshape(N, nx)
+        self._u_xb = self._u[r_xb:r_ub].reshape(N, nx)
+        self._xmin = np.tile(ocp.x_min, (N, 1))
+        self._xmax = np.tile(ocp.x_max, (N, 1))
+        self._l[r_ub:] = np.tile(ocp.u_min, N)
+        self._u[r_ub:] = np.tile(ocp.u_max, N)
+        self._l_xb[:] = self._xmin
+        self._u_xb[:] = self._xmax
+        self._l[:nx] = 0.0
+        self._u[:nx] = 0.0
+
+        # ---- linearisation: one buffered CasADi call for all stages ----
+        n_c, n_a, n_b = N * nx, N * nx * nx, N * nx * nu
+        self._linbuf = np.zeros(n_c + n_a + n_b)
+        self._lin_c = self._linbuf[:n_c]
+        self._lin_jac = self._linbuf[n_c:]
+        self._lin_fn = _linearisation_function(ocp.F, nx, nu, N)
+        lin_res = [self._lin_c, self._linbuf[n_c : n_c + n_a], self._linbuf[n_c + n_a :]]
+        self._lin = _Buffered(self._lin_fn, [self._xb[:N], self._ub], lin_res)
+
+        # ---- margins (chance-constraint tightening) ----
+        self._margins = np.zeros((N + 1, nx))
+        self._margin_call = None
+        # linearisation + margins in one call (shared subexpressions computed once)
+        self._merged = None
+        if isinstance(ocp.margin_fn, ca.Function):
+            self._margin_call = _Buffered(ocp.margin_fn, [self._xb, self._ub], [self._margins])
+            merged = _merged_function(self._lin_fn, ocp.margin_fn, nx, nu, N)
+            if merged is not None and not ocp.affine:
+                self._merged = _Buffered(merged, [self._xb, self._ub], [*lin_res, self._margins])
+
+        # ---- fixed sparsity: Hessian and constraint matrix ----
+        P_qp = sp.block_diag([ocp.Q] * N + [ocp.P] + [ocp.R] * N, format="csc")
+        P_qp = sp.csc_matrix(sp.triu(P_qp, format="csc"))
+        P_qp.sort_indices()
+        A_qp, self._pos_jac = self._constraint_matrix()
+        self._Ax = A_qp.data  # CSC data array, written in place
+        self._nonfinite = False
+        self._prepared = False
+        self._t_prep = 0.0
+        self.last_qp: QPResult | None = None
+        self._ipopt: ca.Function | None = None
+
+        # initial linearisation at the origin (sets constant data of affine problems once)
+        self._lin()
+        if not np.all(np.isfinite(self._linbuf)):
+            if ocp.affine:
+                raise SolverError("rti", "affine dynamics are not finite at the origin", "check F")
+            self._linbuf[:] = 0.0  # placeholder values; every prepare() re-linearises
+        self._Ax[self._pos_jac] = self._lin_jac
+        self._l_dyn[:] = self._lin_c
+        self._u_dyn[:] = self._lin_c
+        self.setup_ms = self.qp.setup(P_qp, self._q, A_qp, self._l, self._u)
+        self.reset(np.zeros(nx))
+
+    # ------------------------------------------------------------------ structure
+    def _shift_permutations(self) -> tuple[np.ndarray, np.ndarray]:
+        """Index arrays implementing 'shift by one stage, duplicate the last' on z and on y."""
+        N, nx, nu = self.N, self.nx, self.nu
+        nX = self._nX
+        sx = np.minimum(np.arange(N + 1) + 1, N)  # state stage k <- k+1
+        su = np.minimum(np.arange(N) + 1, N - 1)  # input stage k <- k+1
+        px = (sx[:, None] * nx + np.arange(nx)).ravel()
+        pu = nX + (su[:, None] * nu + np.arange(nu)).ravel()
+        perm_z = np.concatenate([px, pu])
+        r_xb, r_ub = (N + 1) * nx, (2 * N + 1) * nx
+        sb = np.minimum(np.arange(N) + 1, N - 1)  # x-bound block k (stage k+1) <- block k+1
+        py_xb = r_xb + (sb[:, None] * nx + np.arange(nx)).ravel()
+        py_ub = r_ub + (su[:, None] * nu + np.arange(nu)).ravel()
+        perm_y = np.concatenate([px, py_xb, py_ub])  # state-definition blocks shift like the states
+        return perm_z, perm_y
+
+    def _constraint_matrix(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """CSC constraint matrix and the CSC-data positions of the Jacobian entries."""
+        N, nx, nu, nX = self.N, self.nx, self.nu, self._nX
+        i, c, r = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nx), indexing="ij")
+        # -A_i[r, c] in buffer order (i, c, r)
+        rows_a, cols_a = ((i + 1) * nx + r).ravel(), (i * nx + c).ravel()
+        i, c, r = np.meshgrid(np.arange(N), np.arange(nu), np.arange(nx), indexing="ij")
+        rows_b, cols_b = ((i + 1) * nx + r).ravel(), (nX + i * nu + c).ravel()  # -B_i[r, c]
+        rows_e = np.arange(nX)  # +1 on x_k in state-definition block k
+        cols_e = np.arange(nX)
+        rows_x = (N + 1) * nx + np.arange(N * nx)  # x bounds, stages 1..N
+        cols_x = nx + np.arange(N * nx)
+        rows_u = (2 * N + 1) * nx + np.arange(N * nu)
+        cols_u = nX + np.arange(N * nu)
+        rows = np.concatenate([rows_a, rows_b, rows_e, rows_x, rows_u])
+        cols = np.concatenate([cols_a, cols_b, cols_e, cols_x, cols_u])
+        n_jac = rows_a.size + rows_b.size
+        ids = np.arange(rows.size, dtype=float) + 1.0  # unique non-zero markers
+        A = sp.csc_matrix((ids, (rows, cols)), shape=(self._m, self._n))
+        A.sort_indices()
+        if A.nnz != rows.size:  # pragma: no cover - structural bug guard
+            raise SolverError(
+                "rti", "duplicate entries in the constraint pattern", "report this bug"
+            )
+        pos = np.empty(rows.size, dtype=np.int64)
+        pos[A.data.astype(np.int64) - 1] = np.arange(A.nnz)
+        A.data[:] = 0.0
+        A.data[pos[n_jac:]] = 1.0
+        return A, pos[:n_jac]
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def margins(self) -> np.ndarray:
+        """(N+1, nx) bound margins of the current linearisation (zeros without a margin hook)."""
+        return self._margins.copy()
+
+    @property
+    def linearisation_point(self) -> tuple[np.ndarray, np.ndarray]:
+        """(xb (N+1, nx), ub (N, nu)) of the last prepare(): the (shifted) previous solution."""
+        return self._xb.copy(), self._ub.copy()
+
+    @property
+    def solution(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current plan (x (N+1, nx), u (N, nu)), copies."""
+        x = self._z[: self._nX].reshape(self.N + 1, self.nx)
+        u = self._z[self._nX :].reshape(self.N, self.nu)
+        return x.copy(), u.copy()
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Initial guess: x0 (nx,) repeated over the horizon, zero inputs, zero multipliers."""
+        x0 = self._check_x0(x0)
+        self._z[: self._nX] = np.tile(x0, self.N + 1)
+        self._z[self._nX :] = 0.0
+        self._y[:] = 0.0
+        self._zb[:] = self._z
+        self._yb[:] = 0.0
+        self._prepared = False
+        self._compute_margins()
+
+    def prepare(self, ref: np.ndarray, shift: bool = True) -> float:
+        """Preparation phase (Algorithm 2): shift, linearise, margins, form the QP except x0.
+
+        ref: (N+1, nx) reference states r_0..r_N. shift=False re-linearises at the current plan (SQP
+        mode). q and the Jacobians (incl. the KKT refactorisation) are sent to the solver here; the
+        bound vectors (c_i, margins) go with x0 in feedback()'s single vector update. Returns ms.
+        """
+        t0 = time.perf_counter()
+        ref = np.asarray(ref, dtype=float)
+        if ref.shape != (self.N + 1, self.nx):
+            raise SolverError(
+                "rti",
+                f"reference has shape {ref.shape}, expected {(self.N + 1, self.nx)}",
+                "pass one reference state per stage 0..N",
+            )
+        if not np.isfinite(ref).all():
+            raise NonFiniteDataError("reference", tuple(np.argwhere(~np.isfinite(ref))[0].tolist()))
+        if shift:
+            np.take(self._z, self._perm_z, out=self._zb)
+            np.take(self._y, self._perm_y, out=self._yb)
+        else:
+            np.copyto(self._zb, self._z)
+            np.copyto(self._yb, self._y)
+        self._nonfinite = False
+        if self._merged is not None:
+            self._merged()
+        elif not self.ocp.affine:
+            self._lin()
+        if not self.ocp.affine:
+            if np.isfinite(self._linbuf).all():
+                self._Ax[self._pos_jac] = self._lin_jac
+                np.copyto(self._l_dyn, self._lin_c)
+                np.copyto(self._u_dyn, self._lin_c)
+            else:
+                self._nonfinite = True
+        if self.ocp.margin_fn is not None and not self._compute_margins(
+            evaluate=self._merged is None
+        ):
+            self._nonfinite = True
+        # cost (3.14): gradient -Q r_i, -P r_N  (the Hessian is constant)
+        np.matmul(ref[: self.N], self._negQ, out=self._qx)
+        np.matmul(self._negP, ref[self.N], out=self._qN)
+        if not self._nonfinite:
+            if self.ocp.affine:
+                self.qp.update(q=self._q)
+            else:
+                self.qp.update(q=self._q, Ax=self._Ax)
+        self._prepared = True
+        self._t_prep = (time.perf_counter() - t0) * 1e3
+        return self._t_prep
+
+    def feedback(self, x0: np.ndarray) -> StepResult:
+        """Feedback phase: insert x0 (nx,), warm-started QP solve, full step.
+
+        Never raises on QP failure or a non-finite linearisation (see the module docstring)."""
+        t0 = time.perf_counter()
+        if not self._prepared:
+            raise SolverError(
+                "rti",
+                "feedback() called without prepare()",
+                "call prepare(ref) before every feedback",
+            )
+        x0 = self._check_x0(x0)
+        self._prepared = False
+        nx = self.nx
+        if self._nonfinite:
+            return self._fallback(NON_FINITE_LINEARISATION, 0, t0)
+        self._l[:nx] = x0
+        self._u[:nx] = x0
+        self.qp.update(l=self._l, u=self._u)
+        self.qp.warm_start(x=self._zb, y=self._yb)
+        res = self.qp.solve()
+        self.last_qp = res
+        ok = res.status == SOLVED or (self.accept_inaccurate and res.status == SOLVED_INACCURATE)
+        if not ok or not np.isfinite(res.x).all():
+            log.debug("RTI QP failed with status %s; keeping the shifted plan", res.status)
+            return self._fallback(res.status, res.iterations, t0)
+        np.copyto(self._z, res.x)
+        np.copyto(self._y, res.y)
+        return self._result(res.status, False, res.iterations, t0)
+
+    def solve_sqp(
+        self, x0: np.ndarray, ref: np.ndarray, max_iter: int = 50, tol: float = 1e-9
+    ) -> SQPResult:
+        """Full SQP: RTI steps without shift until max|z_k+1 - z_k| < tol or max_iter (the "sqp"
+        mode)."""
+        step_norm = np.inf
+        res = None
+        for k in range(int(max_iter)):
+            z_old = self._z.copy()
+            self.prepare(ref, shift=False)
+            res = self.feedback(x0)
+            if res.failed:
+                return SQPResult(res, k + 1, False, step_norm)
+            step_norm = float(np.max(np.abs(self._z - z_old)))
+            if step_norm < tol:
+                return SQPResult(res, k + 1, True, step_norm)
+        return SQPResult(res, int(max_iter), False, step_norm)
+
+    def solve_ipopt(self, x0: np.ndarray, ref: np.ndarray) -> StepResult:
+        """Reference solve of the same OCP with IPOPT, margins fixed at the current linearisation's
+        values.
+
+        Starts from the current plan and does not change the RTI state. ``t_feedback_ms`` is the
+        IPOPT wall time.
+        """
+        t0 = time.perf_counter()
+        x0 = self._check_x0(x0)
+        ref = np.asarray(ref, dtype=float)
+        if ref.shape != (self.N + 1, self.nx):
+            raise SolverError("ipopt", f"reference has shape {ref.shape}", "pass (N+1, nx)")
+        solver = self._ipopt_solver()
+        N, nx, nX = self.N, self.nx, self._nX
+        lbx = np.empty(self._n)
+        ubx = np.empty(self._n)
+        lo, hi = self._shrunk_bounds(self._margins[1:])
+        lbx[:nx] = ubx[:nx] = x0
+        lbx[nx:nX], ubx[nx:nX] = lo.ravel(), hi.ravel()
+        lbx[nX:] = np.tile(self.ocp.u_min, N)
+        ubx[nX:] = np.tile(self.ocp.u_max, N)
+        sol = solver(x0=self._z, p=ref.ravel(), lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+        z = np.asarray(sol["x"]).ravel()
+        x_plan = z[:nX].reshape(N + 1, nx)
+        u_plan = z[nX:].reshape(N, self.nu)
+        return StepResult(
+            u=u_plan[0].copy(),
+            x_plan=x_plan,
+            u_plan=u_plan,
+            status=str(stats["return_status"]),
+            failed=not bool(stats["success"]),
+            qp_iter=int(stats.get("iter_count", -1)),
+            t_prep_ms=0.0,
+            t_feedback_ms=(time.perf_counter() - t0) * 1e3,
+            margins=self._margins.copy() if self.ocp.margin_fn is not None else None,
+        )
+
+    # ------------------------------------------------------------------ internals
+    def _check_x0(self, x0: np.ndarray) -> np.ndarray:
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.shape != (self.nx,):
+            raise SolverError(
+                "rti", f"state has {x0.shape[0]} entries, expected {self.nx}", "pass x = [q, qd]"
+            )
+        if not np.isfinite(x0).all():
+            raise NonFiniteDataError(
+                "initial state x0",
+                int(np.flatnonzero(~np.isfinite(x0))[0]),
+                "the measured state must be finite",
+            )
+        return x0
+
+    def _shrunk_bounds(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x box of stages 1..N shrunk by margins m (N, nx); midpoint where lo > hi."""
+        lo = self._xmin + m
+        hi = self._xmax - m
+        bad = lo > hi
+        if bad.any():
+            mid = 0.5 * (self._xmin + self._xmax)
+            lo[bad] = hi[bad] = mid[bad]
+        return lo, hi
+
+    def _compute_margins(self, evaluate: bool = True) -> bool:
+        """Evaluate the margin hook on (xb, ub) (unless already done by the merged call) and write
+        the shrunk x box; False when non-finite."""
+        h = self.ocp.margin_fn
+        if h is None:
+            return True
+        if evaluate and self._margin_call is not None:
+            self._margin_call()
+        elif evaluate:
+            m = np.asarray(h(self._xb.copy(), self._ub.copy()), dtype=float)
+            if m.shape != self._margins.shape:
+                raise SolverError(
+                    "rti",
+                    f"margin hook returned shape {m.shape}, expected {self._margins.shape}",
+                    "return one margin per state and stage 0..N",
+                )
+            np.copyto(self._margins, m)
+        if not np.isfinite(self._margins).all():
+            return False
+        np.maximum(self._margins, 0.0, out=self._margins)
+        m = self._margins[1:]
+        np.add(self._xmin, m, out=self._l_xb)
+        np.subtract(self._xmax, m, out=self._u_xb)
+        bad = self._l_xb > self._u_xb
+        if bad.any():  # tightening exceeds the box: collapse to the midpoint (likely infeasible)
+            mid = 0.5 * (self._xmin + self._xmax)
+            self._l_xb[bad] = mid[bad]
+            self._u_xb[bad] = mid[bad]
+        return True
+
+    def _fallback(self, status: str, iters: int, t0: float) -> StepResult:
+        np.copyto(self._z, self._zb)
+        np.copyto(self._y, self._yb)
+        return self._result(status, True, iters, t0)
+
+    def _result(self, status: str, failed: bool, iters: int, t0: float) -> StepResult:
+        nX = self._nX
+        x_plan = self._z[:nX].reshape(self.N + 1, self.nx).copy()
+        u_plan = self._z[nX:].reshape(self.N, self.nu).copy()
+        return StepResult(
+            u=u_plan[0].copy(),
+            x_plan=x_plan,
+            u_plan=u_plan,
+            status=status,
+            failed=failed,
+            qp_iter=int(iters),
+            t_prep_ms=self._t_prep,
+            t_feedback_ms=(time.perf_counter() - t0) * 1e3,
+            margins=self._margins.copy() if self.ocp.margin_fn is not None else None,
+        )
+
+    def _ipopt_solver(self) -> ca.Function:
+        if self._ipopt is not None:
+            return self._ipopt
+        ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
+        w = ca.MX.sym("w", self._n)
+        ref = ca.MX.sym("ref", nx * (N + 1))
+        X = ca.reshape(w[: self._nX], nx, N + 1)
+        U = ca.reshape(w[self._nX :], nu, N)
+        Rf = ca.reshape(ref, nx, N + 1)
+        E = X - Rf
+        cost = 0
+        for i in range(N):
+            cost += ca.bilin(ocp.Q, E[:, i], E[:, i]) + ca.bilin(
+                ocp.R, U[:, i], U[:, i]
+            )  # (5.5a)/(4.46)
+        cost += ca.bilin(ocp.P, E[:, N], E[:, N])
+        Fn = ocp.F.map(N).call([X[:, :N], U])[0]
+        g = ca.vec(X[:, 1:] - Fn)
+        self._ipopt = ca.nlpsol(
+            "rti_reference", "ipopt", {"x": w, "p": ref, "f": cost, "g": g}, self.ipopt_options
+        )
+        return self._ipopt

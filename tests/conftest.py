@@ -1,0 +1,29 @@
+"""Shared fixtures: compose the real Hydra configuration with overrides, outputs redirected to a tmp dir."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+from gpmpc.cli import conf_dir
+
+CONF = conf_dir()
+EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+
+
+def compose_cfg(overrides: list[str], tmp: Path | None = None):
+    GlobalHydra.instance().clear()
+    extra = [f"paths.data_dir={tmp / 'data'}", f"paths.results_dir={tmp / 'results'}"] if tmp else []
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="config", overrides=[*overrides, *extra])
+
+
+@pytest.fixture
+def make_cfg(tmp_path):
+    def _make(*overrides: str):
+        return compose_cfg(list(overrides), tmp_path)
+
+    return _make

@@ -1,0 +1,141 @@
+"""GP artifact: round trip, typed errors for missing/corrupt/mismatched files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpmpc.errors import ArtifactError, MissingInputError
+from gpmpc.gp import GPDataset, fit_gp, load_gp
+from gpmpc.gp.artifact import FORMAT, VERSION
+
+
+def make_data(n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    Z = rng.normal(size=(n, 3))
+    Y = np.stack([np.sin(Z[:, 0]), Z[:, 1] * Z[:, 2]], axis=1) + 0.05 * rng.normal(size=(n, 2))
+    return GPDataset(Z, Y, ["q", "qd", "u"], ["d1", "d2"])
+
+
+@pytest.fixture(scope="module")
+def models():
+    ds = make_data()
+    return {"svgp": fit_gp(ds, "svgp", num_inducing=7, iterations=30)[0], "exact": fit_gp(ds, "exact", iterations=5)[0]}
+
+
+def rewrite(src: Path, dst: Path, *, meta_update=None, drop=None, replace=None) -> Path:
+    """Copy an artifact with edits (meta keys, dropped or replaced arrays)."""
+    with np.load(src, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(arrays["meta"][()]))
+    for k, v in (meta_update or {}).items():
+        if v is None:
+            meta.pop(k)
+        else:
+            meta[k] = v
+    arrays["meta"] = np.array(json.dumps(meta))
+    for k in drop or ():
+        arrays.pop(k)
+    arrays.update(replace or {})
+    np.savez(dst, **arrays)
+    return dst
+
+
+@pytest.mark.parametrize("method", ["svgp", "exact"])
+def test_round_trip_identical(models, method, tmp_path):
+    model = models[method]
+    path = model.save(tmp_path / f"{method}.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{method}.npz"]  # no temporary left behind
+    loaded = load_gp(path, expect_input_dim=3, expect_output_dim=2)
+    assert type(loaded) is type(model) and loaded.method == method
+    assert loaded.input_names == ["q", "qd", "u"] and loaded.output_names == ["d1", "d2"]
+    assert loaded.metadata["method"] == method and loaded.metadata["seed"] == 0
+    Z = np.random.default_rng(5).normal(size=(50, 3))
+    for a, b in zip(model.predict(Z), loaded.predict(Z), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(model.noise_variance, loaded.noise_variance)
+    z = Z[:1].T
+    for a, b in zip(model.to_casadi()(z), loaded.to_casadi()(z), strict=True):
+        np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+def test_meta_is_self_describing(models, tmp_path):
+    path = models["svgp"].save(tmp_path / "m.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        meta = json.loads(str(npz["meta"][()]))
+        assert npz["q_sqrt"].shape == (2, 7, 7) and npz["inducing"].shape == (2, 7, 3)
+    assert meta["format"] == FORMAT and meta["version"] == VERSION and meta["method"] == "svgp"
+    assert (meta["D"], meta["P"]) == (3, 2)
+    assert set(meta["normalisation"]) == {"z_mean", "z_std", "y_mean", "y_std"}
+    assert np.array(meta["hyperparameters"]["lengthscales"]).shape == (2, 3)
+    assert meta["training"]["iterations"] == 30
+
+
+def test_save_overwrites_atomically(models, tmp_path):
+    path = tmp_path / "sub" / "gp.npz"
+    models["exact"].save(path)
+    models["svgp"].save(path)
+    assert load_gp(path).method == "svgp"
+    assert [p.name for p in path.parent.iterdir()] == ["gp.npz"]
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(MissingInputError) as exc:
+        load_gp(tmp_path / "nope.npz", producer="gpmpc train experiment=x")
+    assert "gpmpc train experiment=x" in exc.value.fix
+
+
+def test_corrupted_file(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"this is not a zip archive")
+    with pytest.raises(ArtifactError, match="not a readable"):
+        load_gp(bad)
+    np.savez(tmp_path / "nometa.npz", x=np.zeros(3))
+    with pytest.raises(ArtifactError, match="missing key 'meta'"):
+        load_gp(tmp_path / "nometa.npz")
+    np.savez(tmp_path / "badjson.npz", meta=np.array("{not json"))
+    with pytest.raises(ArtifactError, match="not valid JSON"):
+        load_gp(tmp_path / "badjson.npz")
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        ({"meta_update": {"format": "other"}}, "format"),
+        ({"meta_update": {"version": 2}}, "version 2"),
+        ({"meta_update": {"method": "fitc9"}}, "unknown GP method"),
+        ({"meta_update": {"D": None}}, "missing key 'D'"),
+        ({"meta_update": {"settings": None}}, "missing key 'settings'"),
+        ({"meta_update": {"input_names": ["a"]}}, "inconsistent dims"),
+        ({"drop": ["q_mu"]}, "missing array 'q_mu'"),
+        ({"drop": ["raw_lengthscale"]}, "missing array 'raw_lengthscale'"),
+        ({"replace": {"q_sqrt": np.zeros((2, 6, 6))}}, r"'q_sqrt' has shape \(2, 6, 6\), expected \(2, 7, 7\)"),
+        ({"replace": {"z_std": np.zeros(3)}}, "stds"),
+        ({"replace": {"q_mu": np.full((2, 7), np.nan)}}, "non-finite"),
+        ({"replace": {"q_mu": np.zeros((2, 7), dtype=np.float32)}}, "dtype"),
+    ],
+)
+def test_malformed_artifacts(models, tmp_path, edit, match):
+    src = models["svgp"].save(tmp_path / "ok.npz")
+    with pytest.raises(ArtifactError, match=match) as exc:
+        load_gp(rewrite(src, tmp_path / "edited.npz", **edit))
+    assert exc.value.fix
+
+
+def test_exact_wrong_training_shape(models, tmp_path):
+    src = models["exact"].save(tmp_path / "ok.npz")
+    bad = rewrite(src, tmp_path / "e.npz", replace={"train_Y": np.zeros((60, 3))})
+    with pytest.raises(ArtifactError, match=r"'train_Y' has shape \(60, 3\), expected \(60, 2\)"):
+        load_gp(bad)
+
+
+def test_expected_dims(models, tmp_path):
+    path = models["svgp"].save(tmp_path / "m.npz")
+    with pytest.raises(ArtifactError, match="input dimension is 3") as exc:
+        load_gp(path, expect_input_dim=6)
+    assert "re-train" in exc.value.fix
+    with pytest.raises(ArtifactError, match="output dimension is 2"):
+        load_gp(path, expect_output_dim=3)

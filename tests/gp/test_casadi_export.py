@@ -1,0 +1,86 @@
+"""to_casadi(): the SX function equals predict() and is compact and differentiable."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gpmpc.gp import GPDataset, fit_gp
+
+D, P = 6, 2
+SCALES = np.array([1.0, 1.0, 0.5, 0.5, 3.0, 3.0])
+
+
+def make_data(n, seed):
+    rng = np.random.default_rng(seed)
+    Z = rng.normal(size=(n, D)) * SCALES
+    Y = np.stack(
+        [2 * np.sin(Z[:, 0]) - 0.5 * Z[:, 2] + 0.1 * Z[:, 4], np.sin(Z[:, 0] + Z[:, 1]) + 0.2 * Z[:, 5]], axis=1
+    )
+    return GPDataset(Z, Y + 0.03 * rng.normal(size=Y.shape))
+
+
+@pytest.fixture(scope="module")
+def models():
+    svgp, _ = fit_gp(make_data(300, 0), "svgp", num_inducing=20, iterations=100)
+    exact, _ = fit_gp(make_data(40, 1), "exact", iterations=20)
+    return {"svgp": svgp, "exact": exact}
+
+
+def casadi_eval(f, Z):
+    F = f.map(Z.shape[0])
+    mean, var = F(Z.T)
+    return np.array(mean).T, np.array(var).T
+
+
+@pytest.mark.parametrize("method", ["svgp", "exact"])
+def test_function_interface(models, method):
+    f = models[method].to_casadi("gp_test")
+    assert f.name() == "gp_test"
+    assert f.n_in() == 1 and f.n_out() == 2
+    assert f.name_in() == ["z"] and f.name_out() == ["mean", "var"]
+    assert f.size_in(0) == (D, 1) and f.size_out(0) == (P, 1) and f.size_out(1) == (P, 1)
+    assert f.is_a("SXFunction")
+
+
+@pytest.mark.parametrize("method", ["svgp", "exact"])
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), spread=st.sampled_from([0.1, 1.0, 3.0, 10.0]))
+def test_casadi_equals_predict(models, method, seed, spread):
+    model = models[method]
+    Z = np.random.default_rng(seed).normal(size=(16, D)) * SCALES * spread
+    mu, var = model.predict(Z)
+    cm, cv = casadi_eval(model.to_casadi(), Z)
+    np.testing.assert_allclose(cm, mu, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(cv, var, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("method", ["svgp", "exact"])
+def test_casadi_far_away_reverts_to_prior(models, method):
+    model = models[method]
+    cm, cv = casadi_eval(model.to_casadi(), np.full((1, D), 1e3))
+    np.testing.assert_allclose(cm[0], model.standardisation.y_mean, atol=1e-12)
+    np.testing.assert_allclose(cv[0], model.signal_variance, rtol=1e-12)
+
+
+def test_svgp_function_is_compact_and_jacobian_matches_finite_differences(models):
+    model = models["svgp"]
+    f = model.to_casadi()
+    assert f.n_instructions() < 6000  # M=20, D=6, P=2: vectorised SX, triangular constants stored sparse
+    z = ca.SX.sym("z", D)
+    mean, var = f(z)
+    J = ca.Function("J", [z], [ca.jacobian(ca.vertcat(mean, var), z)])
+    z0 = np.array([0.3, -0.2, 0.1, 0.05, 1.0, -2.0])
+    Jc = np.array(J(z0))
+    h = 1e-5
+    Jfd = np.zeros((2 * P, D))
+    for i in range(D):
+        e = np.zeros(D)
+        e[i] = h
+        mp, vp = model.predict((z0 + e)[None])
+        mm, vm = model.predict((z0 - e)[None])
+        Jfd[:, i] = np.concatenate([mp[0] - mm[0], vp[0] - vm[0]]) / (2 * h)
+    np.testing.assert_allclose(Jc, Jfd, atol=1e-6 * max(1.0, np.abs(Jfd).max()))

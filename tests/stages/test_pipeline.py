@@ -1,0 +1,146 @@
+"""A short end-to-end pipeline run with tiny settings, and the bad inputs of the spine issue."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gpmpc.errors import ArtifactError, LogError, MissingInputError, NonFiniteDataError
+from gpmpc.logs.reader import read_log
+from gpmpc.stages import bench, common, rollout, tabulate, train
+from tests.conftest import compose_cfg
+
+TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0"]
+
+
+@pytest.fixture(scope="module")
+def pipeline_dir(tmp_path_factory):
+    """collect (train + test) -> train -> evaluate x4 -> tabulate, all with tiny settings."""
+    tmp = tmp_path_factory.mktemp("pipeline")
+    for exp in ("planar2_train", "planar2_test"):
+        rollout.run_collect(compose_cfg([f"experiment={exp}", *TINY], tmp))
+    train.run(compose_cfg(["experiment=planar2_train", *TINY], tmp))
+    for exp in ("planar2_train", "planar2_test"):
+        for ctrl in ("linear_mpc", "gp_mpc"):
+            rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *TINY], tmp))
+    out = tabulate.run(compose_cfg(TINY, tmp))
+    return tmp, out
+
+
+def test_pipeline_writes_every_output(pipeline_dir):
+    tmp, out = pipeline_dir
+    for exp in ("planar2_train", "planar2_test"):
+        assert (tmp / "data" / exp / "collect.mcap").exists()
+        for ctrl in ("linear_mpc", "gp_mpc"):
+            assert (tmp / "results" / exp / f"{ctrl}.mcap").exists()
+    assert (tmp / "data/planar2_train/gp_svgp.npz").exists()
+    assert (tmp / "data/planar2_train/gp_svgp_training.mcap").exists()
+    table = pd.read_csv(tmp / "results/tables.csv")
+    assert list(table.columns) == tabulate.COLUMNS
+    ours = table[table.source == "gpmpc"]
+    assert len(ours) == 4 and set(table.source) == {"gpmpc", "thesis"}
+    assert np.all(np.isfinite(ours[["rmse_q", "rmse_p", "rmse_pred", "t_solver_median_ms"]].to_numpy()))
+    assert "| experiment | controller | source |" in (tmp / "results/tables.md").read_text()
+    assert {p.name for p in out["figures"]} >= {"tracking_error_planar2_train.png", "gp_disturbance_planar2_test.png",
+                                                "solver_time_planar2_test.png", "gp_training_planar2_train.png"}
+
+
+def test_collect_log_has_the_documented_channels_and_metadata(pipeline_dir):
+    tmp, _ = pipeline_dir
+    log = read_log(tmp / "results/planar2_test/gp_mpc.mcap")
+    assert {"/state/measured", "/reference", "/control/u", "/control/tau", "/prediction/one_step",
+            "/gp/prediction", "/solver/stats"} <= set(log.topics)
+    steps = 40
+    assert len(log.topic("/control/u")) == steps and len(log.topic("/state/measured")) == steps + 1
+    cfg = log.meta_json("run", "config")
+    assert cfg["experiment"]["name"] == "planar2_test" and log.meta_json("run", "seed") == 0
+    assert log.vector("/gp/prediction", "var").min() >= 0
+
+
+def test_same_config_gives_the_same_log_up_to_timing(pipeline_dir, tmp_path):
+    tmp, _ = pipeline_dir
+    shutil.copytree(tmp / "data", tmp_path / "data")
+    cfg = compose_cfg(["experiment=planar2_test", "controller=gp_mpc", *TINY], tmp_path)
+    rollout.run_evaluate(cfg)
+    a = read_log(tmp / "results/planar2_test/gp_mpc.mcap")
+    b = read_log(tmp_path / "results/planar2_test/gp_mpc.mcap")
+    for topic in a.topics:
+        cols = [c for c in a.topics[topic].columns if not c.startswith("t_") or c == "t"]
+        pd.testing.assert_frame_equal(a.topics[topic][cols], b.topics[topic][cols])
+
+
+def test_train_without_collected_data_names_the_producer(tmp_path):
+    with pytest.raises(MissingInputError, match="gpmpc collect experiment=planar2_train"):
+        train.run(compose_cfg(["experiment=planar2_train", *TINY], tmp_path))
+
+
+def test_gp_mpc_without_trained_gp_names_the_producer(tmp_path):
+    with pytest.raises(MissingInputError, match="gpmpc train experiment=planar2_train"):
+        rollout.run_evaluate(compose_cfg(["experiment=planar2_test", "controller=gp_mpc", *TINY], tmp_path))
+    assert not (tmp_path / "results/planar2_test/gp_mpc.mcap").exists()
+
+
+def test_wrong_shaped_gp_artifact_is_rejected(pipeline_dir, tmp_path):
+    tmp, _ = pipeline_dir
+    cfg = compose_cfg(["experiment=planar2_test", "controller=gp_mpc", *TINY], tmp_path)
+    art = common.gp_artifact_path(cfg, "planar2_train")
+    art.parent.mkdir(parents=True)
+    with np.load(tmp / "data/planar2_train/gp_svgp.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["D"] = 4
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(art, **arrays)
+    with pytest.raises(ArtifactError):
+        rollout.run_evaluate(cfg)
+    art.write_bytes(b"not an npz")
+    with pytest.raises(ArtifactError):
+        rollout.run_evaluate(cfg)
+    assert not (tmp_path / "results/planar2_test/gp_mpc.mcap").exists()
+
+
+def test_truncated_log_is_reported_and_earlier_results_survive(pipeline_dir, tmp_path):
+    tmp, _ = pipeline_dir
+    shutil.copytree(tmp / "data", tmp_path / "data")
+    log = tmp_path / "data/planar2_train/collect.mcap"
+    log.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    art = tmp_path / "data/planar2_train/gp_svgp.npz"
+    before = art.read_bytes()
+    with pytest.raises(LogError):
+        train.run(compose_cfg(["experiment=planar2_train", *TINY], tmp_path))
+    assert art.read_bytes() == before
+
+
+def test_nan_in_collected_data_names_the_sample(pipeline_dir, tmp_path, monkeypatch):
+    tmp, _ = pipeline_dir
+    log = read_log(tmp / "data/planar2_train/collect.mcap")
+    log.topics["/control/u"].loc[7, "u_1"] = math.nan
+    with pytest.raises(NonFiniteDataError, match="index 7"):
+        train.dataset_from_log(log, 0.01)
+
+
+def test_bench_writes_records_with_the_required_keys(pipeline_dir, tmp_path):
+    tmp, _ = pipeline_dir
+    shutil.copytree(tmp / "data", tmp_path / "data")
+    out = bench.run(compose_cfg(["experiment=planar2_train", *TINY], tmp_path))
+    recs = json.loads((tmp_path / "results/bench/solver.json").read_text())
+    assert [r["controller"] for r in recs] == ["linear_mpc", "gp_mpc"] == [r["controller"] for r in out["records"]]
+    for key in ("system", "controller", "horizon", "qp_solver", "t_total_median_ms", "t_total_p99_ms",
+                "t_total_max_ms", "t_prep_median_ms", "t_feedback_median_ms", "qp_iter_median", "compile_s",
+                "failures"):
+        assert key in recs[0]
+
+
+def test_infeasible_qp_inside_a_run_is_logged_not_raised(tmp_path):
+    cfg = compose_cfg(["experiment=planar2_train", "experiment.duration=0.2", "experiment.qd0=[0.5,0.5]",
+                       "robot.limits.qd_max=[0.1,0.1]", "robot.limits.qdd_max=[1.0,1.0]", "progress_every=0"],
+                      tmp_path)
+    out = rollout.run_evaluate(cfg)
+    stats = read_log(out["path"]).topic("/solver/stats")
+    assert out["failures"] > 0 and stats["failed"].sum() == out["failures"]
+    assert (stats.loc[stats["failed"], "status"] != "solved").all()

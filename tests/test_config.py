@@ -1,0 +1,43 @@
+"""Every experiment composes and dry-runs: robot, simulator, reference, initial state, baseline controller."""
+
+import numpy as np
+import pytest
+from hydra.utils import instantiate
+
+from gpmpc.stages import common
+from tests.conftest import EXPERIMENTS, compose_cfg
+
+
+def test_there_are_experiments():
+    assert {"planar2_train", "planar2_test"} <= set(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_experiment_composes_and_dry_runs(experiment, tmp_path):
+    cfg = compose_cfg([f"experiment={experiment}"], tmp_path)
+    assert cfg.experiment.name == experiment
+    robot = common.build_robot(cfg)
+    sim = common.build_simulator(cfg, robot)
+    steps, N = common.n_steps(cfg), common.horizon(cfg)
+    t, ref = common.state_reference(cfg, robot, steps + N)
+    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    assert ref.shape == (steps + N + 1, 2 * robot.limits.nq) and np.all(np.isfinite(ref))
+    assert np.all(np.abs(ref[:, robot.limits.nq:]) <= robot.limits.qd_max), "reference violates velocity limits"
+    sim.reset(q0, qd0)
+    ctrl = instantiate(cfg.controller.mpc, _partial_=True)(limits=robot.limits)
+    ctrl.reset(np.concatenate([q0, qd0]))
+    ctrl.prepare(ref[: N + 1])
+    res = ctrl.feedback(sim.measure().x)
+    assert res.u.shape == (robot.limits.nq,) and not res.failed
+
+
+def test_thesis_values_of_tables_6_1_to_6_4():
+    train = compose_cfg(["experiment=planar2_train"])
+    test = compose_cfg(["experiment=planar2_test", "controller=gp_mpc"])
+    assert common.n_steps(train) == 1000 and common.n_steps(test) == 1500
+    mpc = test.controller.mpc
+    assert mpc.horizon == 24 and mpc.ts == 0.01 and mpc.epsilon == 0.0456
+    assert list(mpc.q_weight) == [100, 100] and list(mpc.qd_weight) == [10, 10] and list(mpc.r_weight) == [1, 1]
+    assert list(train.experiment.q0_deg) == [10, 75] and list(test.experiment.q0_deg) == [30, 90]
+    assert train.trajectory.name == "trefoil" and test.trajectory.name == "lissajous"
+    assert test.gp.num_inducing == 20 and test.gp.batch_size == 128 and test.gp.noise_std_floor == 1e-4
