@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, open_dict
 
 from gpmpc.atomic import atomic_write_text
 from gpmpc.closed_loop import run_closed_loop
@@ -49,7 +49,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                           f"run `gpmpc bench solver experiment={b.experiment}`")
     records = []
     for name, ctrl_cfg in b.controllers.items():
-        ccfg = OmegaConf.merge(cfg, {"controller": ctrl_cfg})
+        ccfg = cfg.copy()
+        with open_dict(ccfg):
+            ccfg.controller = ctrl_cfg
         robot = common.build_robot(ccfg)
         steps, N = common.n_steps(ccfg), common.horizon(ccfg)
         _, ref = common.state_reference(ccfg, robot, steps + N)
