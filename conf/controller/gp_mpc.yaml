@@ -13,10 +13,11 @@ mpc:
   epsilon: 0.0456             # constraint-violation probability of the two-sided bounds (2 sigma)
   tighten: true               # apply the chance-constraint tightening (4.51) on q and qd
   include_process_noise: true # add the GP noise variance Sigma_w to the propagated covariance
-  qp:
+  qp:                         # OSQP settings, as for linear_mpc
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5
     max_iter: 4000
+    rho: 0.5                  # initial ADMM step; fewer iterations than OSQP's 0.1 here (gpmpc bench solver)
     polish: false
     warm_starting: true
     adaptive_rho: true

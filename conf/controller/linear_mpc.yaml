@@ -9,10 +9,11 @@ mpc:
   qd_weight: [10.0, 10.0]     # Q block for joint velocities
   r_weight: [1.0, 1.0]        # R on the acceleration input
   terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
-  qp:                         # OSQP settings (https://osqp.org/docs/interfaces/solver_settings.html)
+  qp:                         # OSQP settings (names of osqp 1.x; see gpmpc/ocp/qp/osqp_.py for defaults)
     eps_abs: 1.0e-5           # thesis: KKT tolerance 1e-5
     eps_rel: 1.0e-5
     max_iter: 4000
+    rho: 0.5                  # initial ADMM step; fewer iterations than OSQP's 0.1 here (gpmpc bench solver)
     polish: false
     warm_starting: true
     adaptive_rho: true

@@ -8,3 +8,10 @@ noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target 
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 log_every: 50           # record the training curve every this many steps
 device: cpu             # torch device (cpu; cuda only where available)
+# How the kernel hyperparameters (lengthscales, signal and noise variance) are chosen:
+#   elbo     - learned with the SVGP ELBO together with the inducing inputs (thesis §6.1.2);
+#   exact_ml - type-II ML of the exact GP (eqs. 4.20-4.21) on the full data set, then q(u) refitted
+#              (collapsed optimum) at the SVGP's learned inducing inputs. Longer, better-extrapolating
+#              lengthscales: on planar2_test it cuts GP-MPC's one-step prediction error (see README).
+hyperparameters: exact_ml
+exact_ml_iterations: 200  # L-BFGS iterations of the exact-GP hyperparameter fit

@@ -300,3 +300,30 @@ def fit_gp(
         np.array2string(hist.rmse[-1], precision=4),
     )
     return model, hist
+
+
+def with_exact_ml_hyperparameters(
+    model: SVGP,
+    dataset: GPDataset,
+    *,
+    iterations: int | None = None,
+    seed: int = 0,
+    noise_std_floor: float = 1e-4,
+    num_threads: int | None = 1,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> SVGP:
+    """Replace an SVGP's kernel hyperparameters by the exact GP's type-II ML estimate (eqs. 4.20-4.21).
+
+    The inducing inputs of ``model`` are kept and q(u) is set to the collapsed (Titsias) optimum for the
+    new hyperparameters, i.e. the sparse posterior (4.28-4.29) with M inducing points. For trajectory
+    data (N ~ 1e3) the exact marginal likelihood is cheap and picks longer, better-extrapolating
+    lengthscales than the M-point ELBO.
+    """
+    exact, _ = fit_gp(dataset, "exact", iterations=iterations, seed=seed, noise_std_floor=noise_std_floor,
+                      num_threads=num_threads, progress=progress)
+    out = SVGP.from_hyperparameters(dataset, model.inducing_inputs(), exact.lengthscales, exact.signal_variance,
+                                    exact.noise_variance, init_q="collapsed", noise_std_floor=noise_std_floor)
+    out.metadata = {**model.metadata, "hyperparameters": "exact_ml",
+                    "exact_ml_iterations_run": exact.metadata["iterations_run"],
+                    "exact_ml_wall_s": exact.metadata["wall_s"]}
+    return out

@@ -47,6 +47,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if str(b.experiment) != str(cfg.experiment.name):
         raise ConfigError("bench.experiment", f"'{b.experiment}' differs from experiment={cfg.experiment.name}",
                           f"run `gpmpc bench solver experiment={b.experiment}`")
+    if not isinstance(b.get("controllers"), DictConfig) or not b.controllers:
+        raise ConfigError("bench.controllers", "must map names to controller configs",
+                          "see conf/bench/solver.yaml")
     records = []
     for name, ctrl_cfg in b.controllers.items():
         ccfg = cfg.copy()

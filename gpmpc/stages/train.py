@@ -9,7 +9,9 @@ import numpy as np
 from omegaconf import DictConfig
 
 from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
+from gpmpc.errors import ConfigError
 from gpmpc.gp import GPDataset, fit_gp, residual_dataset
+from gpmpc.gp.training import with_exact_ml_hyperparameters
 from gpmpc.logs.reader import LogData, read_log
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
@@ -63,6 +65,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                             learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
                             noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing),
                             seed=int(cfg.seed), log_every=int(g.log_every), device=str(g.device), progress=report)
+    hyper = str(g.get("hyperparameters", "elbo"))
+    if hyper == "exact_ml" and g.method == "svgp":
+        common.progress(f"{label} kernel hyperparameters by exact type-II ML (gp.hyperparameters=exact_ml)")
+        model = with_exact_ml_hyperparameters(model, data, iterations=int(g.exact_ml_iterations), seed=int(cfg.seed),
+                                              noise_std_floor=float(g.noise_std_floor))
+    elif hyper not in ("elbo", "exact_ml"):
+        raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
     train_s = time.perf_counter() - t0
     mean, _ = model.predict(data.Z)
     rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
