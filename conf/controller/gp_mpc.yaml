@@ -2,6 +2,9 @@
 # solution (4.42-4.44), chance constraints tightened with (4.51); solved by SQP-RTI (Algorithm 2).
 name: gp_mpc
 needs_gp: true
+# Refuse GPs whose prediction sums over more points than this (an exact GP on N = 1000 samples would put a
+# ~10^6-node expression into the OCP: minutes to build, gigabytes of memory).
+max_gp_support: 200
 mpc:
   _target_: gpmpc.control.gp_mpc.GPMPC
   ts: ${sim.control_period}

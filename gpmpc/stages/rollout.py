@@ -33,6 +33,13 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     if not path.exists():
         raise MissingInputError(path, producer=f"gpmpc train experiment={source} gp={cfg.gp.method}")
     gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq)
+    support = gp.predictive_terms().centres.shape[1]  # points the prediction sums over (M, or N for exact)
+    limit = int(cfg.controller.get("max_gp_support", 200))
+    if support > limit:
+        raise ConfigError("controller.max_gp_support",
+                          f"the {gp.method} GP in {path} predicts from {support} points (limit {limit}); its CasADi "
+                          "expression inside the OCP would be too large to build and evaluate in real time",
+                          "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support")
     ctrl = make(limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
     return ctrl, gp
 

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gpmpc.errors import ArtifactError, LogError, MissingInputError, NonFiniteDataError
+from gpmpc.errors import ArtifactError, ConfigError, LogError, MissingInputError, NonFiniteDataError
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import bench, common, rollout, tabulate, train
 from tests.conftest import compose_cfg
@@ -144,3 +144,13 @@ def test_infeasible_qp_inside_a_run_is_logged_not_raised(tmp_path):
     stats = read_log(out["path"]).topic("/solver/stats")
     assert out["failures"] > 0 and stats["failed"].sum() == out["failures"]
     assert (stats.loc[stats["failed"], "status"] != "solved").all()
+
+
+def test_exact_gp_too_large_for_the_ocp_is_refused(pipeline_dir, tmp_path):
+    tmp, _ = pipeline_dir
+    shutil.copytree(tmp / "data", tmp_path / "data")
+    train.run(compose_cfg(["experiment=planar2_train", "gp=exact", "gp.iterations=2", *TINY[:1]], tmp_path))
+    cfg = compose_cfg(["experiment=planar2_test", "controller=gp_mpc", "gp=exact", "controller.max_gp_support=10",
+                       *TINY], tmp_path)
+    with pytest.raises(ConfigError, match="controller.max_gp_support"):
+        rollout.run_evaluate(cfg)
