@@ -12,6 +12,7 @@ import torch
 
 from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel
+from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
 from gpmpc.gp.dataset import GPDataset
 from gpmpc.gp.exact import ExactGP, train_exact
 from gpmpc.gp.kernels import torch_threads
@@ -19,9 +20,11 @@ from gpmpc.gp.svgp import SVGP, train_svgp
 
 log = logging.getLogger(__name__)
 
-METHODS = ("exact", "svgp")
+METHODS = ("exact", "fitc", "vfe", "svgp")
 # method -> (iterations, learning_rate, log_every) used when the argument is None
-DEFAULTS = {"exact": (200, 1.0, 1), "svgp": (2000, 0.05, 50)}
+DEFAULTS = {"exact": (200, 1.0, 1), "fitc": (300, 1.0, 1), "vfe": (300, 1.0, 1), "svgp": (2000, 0.05, 50)}
+# fitc / vfe with optimizer="adam": (iterations, learning_rate, log_every) when the argument is None
+ADAM_DEFAULTS = (2000, 0.05, 50)
 
 
 @dataclass
@@ -163,8 +166,9 @@ def fit_gp(
     final_q: str = "collapsed",
     jitter: float = 1e-6,
     num_threads: int | None = 1,
+    train_inducing: bool = True,
 ) -> tuple[GPModel, TrainingHistory]:
-    """Train a GP of ``method`` ("exact" or "svgp") on ``dataset``; returns (model, history).
+    """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
     Common: ``iterations`` (None -> exact 200 L-BFGS iterations, stopping early when the relative
     objective change per iteration is below ``tolerance``; svgp 2000 Adam steps), ``learning_rate``
@@ -173,7 +177,10 @@ def fit_gp(
     ``device`` ("cpu" | "cuda"), ``progress(iteration, total, objective)`` called at each logged step.
     init_lengthscale / init_signal_var / init_noise_var are in standardised units (inputs and targets
     scaled to zero mean, unit std when ``normalise``; stds floored at ``std_floor``).
-    Exact only: ``optimizer`` ("lbfgs" | "adam"), ``tolerance``.
+    Exact, FITC and VFE: ``optimizer`` ("lbfgs" | "adam"), ``tolerance`` (L-BFGS relative-change stop).
+    FITC / VFE (see :mod:`gpmpc.gp.collapsed`): iterations None -> 300 L-BFGS iterations (2000 with
+    adam), learning_rate None -> 1.0 (0.05 with adam), log_every None -> 1 (50 with adam); num_inducing,
+    init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too).
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -193,6 +200,8 @@ def fit_gp(
             "build it with GPDataset(Z, Y) or residual_dataset(...)",
         )
     d_iter, d_lr, d_log = DEFAULTS[method]
+    if method in COLLAPSED_METHODS and optimizer == "adam":
+        d_iter, d_lr, d_log = ADAM_DEFAULTS
     iterations = d_iter if iterations is None else iterations
     learning_rate = d_lr if learning_rate is None else learning_rate
     log_every = d_log if log_every is None else log_every
@@ -244,6 +253,17 @@ def fit_gp(
                 on_log=rec,
             )
             settings.update(optimizer=optimizer, tolerance=tolerance)
+        elif method in COLLAPSED_METHODS:
+            _positive("gp.num_inducing", num_inducing, integer=True)
+            init = collapsed_class(method).initial(dataset, int(num_inducing), init_inducing=init_inducing,
+                                                   seed=seed, jitter=jitter, **inits)
+            model = train_collapsed(init, iterations=int(iterations), optimizer=optimizer,
+                                    learning_rate=float(learning_rate), tolerance=tolerance,
+                                    train_inducing=bool(train_inducing), log_every=int(log_every), device=dev,
+                                    num_threads=num_threads, on_log=rec)
+            settings.update(num_inducing=int(model.num_inducing), optimizer=optimizer, tolerance=tolerance,
+                            jitter=jitter, train_inducing=bool(train_inducing),
+                            init_inducing=init_inducing if isinstance(init_inducing, str) else "array")
         else:
             _positive("gp.num_inducing", num_inducing, integer=True)
             svgp = SVGP.initial(

@@ -26,7 +26,7 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     # _partial_: objects (limits, CasADi functions) are passed to the constructor as they are, not via OmegaConf
     make = instantiate(cfg.controller.mpc, _partial_=True)
     if not cfg.controller.get("needs_gp", False):
-        return make(limits=robot.limits), None
+        return make(limits=robot.limits, field_prefix="controller.mpc"), None
     source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
     path = common.gp_artifact_path(cfg, source)
     nq = robot.limits.nq
@@ -40,7 +40,7 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
                           f"the {gp.method} GP in {path} predicts from {support} points (limit {limit}); its CasADi "
                           "expression inside the OCP would be too large to build and evaluate in real time",
                           "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support")
-    ctrl = make(limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
+    ctrl = make(limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance, field_prefix="controller.mpc")
     return ctrl, gp
 
 

@@ -1,0 +1,411 @@
+"""Collapsed sparse GPs: FITC (Snelson & Ghahramani 2005; eqs. 4.23-4.24) and VFE (Titsias 2009; 4.26-4.29).
+
+Both approximate the N x N kernel matrix through M inducing inputs Z_u per output p. With
+L = chol(K_uu + jitter sf2 I) and the whitened projection A = L^{-1} K_uf (M, N), Q_ff = A^T A and the
+objectives are, per output (standardised units),
+
+    FITC: log N(y | 0, Q_ff + Lambda),  Lambda = diag(K_ff - Q_ff) + sigma_n^2 I        (4.23)
+    VFE:  log N(y | 0, Q_ff + sigma_n^2 I) - tr(K_ff - Q_ff) / (2 sigma_n^2)            (Titsias bound, 4.26-4.27)
+
+evaluated in O(N M^2) by Woodbury with B = I + A Lambda^{-1} A^T (VFE: Lambda = sigma_n^2 I). The
+posterior of the whitened inducing values v = L^{-1} u is q(v) = N(B^{-1} A Lambda^{-1} y, B^{-1}), which
+gives the prediction (4.24) / (4.28-4.29) in the shared inducing-point form of :mod:`gpmpc.gp.base`:
+alpha = L^{-T} B^{-1} A Lambda^{-1} y, R = L_B^{-1} (so ||R a||^2 = a^T B^{-1} a = k^T Gamma^{-1} k).
+
+Hyperparameters AND inducing inputs are trained jointly (all P outputs in one batched torch objective)
+by L-BFGS with a strong-Wolfe line search and a relative-change stopping rule, or by Adam.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from typing import ClassVar
+
+import numpy as np
+import torch
+
+from gpmpc.errors import ConfigError, NumericalError
+from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
+from gpmpc.gp.dataset import GPDataset, Standardisation
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
+from gpmpc.gp.linalg import robust_cholesky
+from gpmpc.gp.svgp import KUU_NAME, initial_inducing_inputs
+
+log = logging.getLogger(__name__)
+
+B_NAME = "I + A Lambda^-1 A^T of output {index}"
+COLLAPSED_METHODS = ("fitc", "vfe")
+
+LogFn = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+def _check_method(method: str) -> None:
+    if method not in COLLAPSED_METHODS:
+        raise ConfigError("gp.method", f"unknown collapsed sparse method {method!r}", f"use one of {COLLAPSED_METHODS}")
+
+
+def _kuu_chol(zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, jitter: float) -> torch.Tensor:
+    """L = chol(K_uu + jitter sf2 I), (P, M, M)."""
+    M = zu.shape[1]
+    eye = torch.eye(M, dtype=zu.dtype, device=zu.device)
+    return robust_cholesky(se_ard(zu, zu, ls, sf2) + (jitter * sf2)[:, None, None] * eye, KUU_NAME)
+
+
+def _woodbury_parts(
+    method: str, xs: torch.Tensor, zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, nv: torch.Tensor,
+    jitter: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """L (P, M, M), A = L^{-1} K_uf (P, M, N), Lambda diagonal (P, N), L_B = chol(B) (P, M, M)."""
+    L = _kuu_chol(zu, ls, sf2, jitter)
+    kuf = se_ard(zu, xs, ls, sf2)
+    A = torch.linalg.solve_triangular(L, kuf, upper=False)
+    if method == "fitc":
+        lam = (sf2[:, None] - (A * A).sum(1)).clamp_min(0.0) + nv[:, None]  # diag(K_ff - Q_ff) + s2  (4.23)
+    else:
+        lam = nv[:, None].expand(A.shape[0], A.shape[2])
+    Ai = A / lam[:, None, :]
+    eye = torch.eye(zu.shape[1], dtype=zu.dtype, device=zu.device)
+    LB = robust_cholesky(eye + Ai @ A.transpose(-1, -2), B_NAME)
+    return L, A, lam, LB
+
+
+def collapsed_objective_std(
+    method: str,
+    xs: torch.Tensor,
+    ys: torch.Tensor,
+    zu: torch.Tensor,
+    ls: torch.Tensor,
+    sf2: torch.Tensor,
+    nv: torch.Tensor,
+    jitter: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """FITC log marginal likelihood or VFE bound per output, standardised units (see module docstring).
+
+    method "fitc" | "vfe"; xs (N, D), ys (N, P) standardised; zu (P, M, D); ls (P, D), sf2 (P,), nv (P,).
+    Returns objective (P,) (differentiable) and the predictive mean at xs (P, N) (detached).
+    """
+    _check_method(method)
+    _, A, lam, LB = _woodbury_parts(method, xs, zu, ls, sf2, nv, jitter)
+    N = xs.shape[0]
+    yt = ys.T
+    c = torch.linalg.solve_triangular(LB, (A @ (yt / lam)[:, :, None]), upper=False)  # (P, M, 1)
+    quad = (yt * yt / lam).sum(-1) - (c * c).sum((-1, -2))  # y^T (Q + Lambda)^{-1} y  (Woodbury)
+    logdet = torch.log(lam).sum(-1) + 2.0 * torch.log(torch.diagonal(LB, dim1=-2, dim2=-1)).sum(-1)
+    obj = -0.5 * quad - 0.5 * logdet - 0.5 * N * math.log(2.0 * math.pi)
+    if method == "vfe":
+        obj = obj - 0.5 * (N * sf2 - (A * A).sum((-1, -2))) / nv  # - tr(K_ff - Q_ff) / (2 s2)  (Titsias)
+    with torch.no_grad():
+        v = torch.linalg.solve_triangular(LB.transpose(-1, -2), c, upper=True)  # B^{-1} A Lambda^{-1} y
+        mean = (A * v).sum(1)
+    return obj, mean
+
+
+class CollapsedSparseGP(GPModel):
+    """Base of FITC and VFE. Arrays: inducing (P, M, D) standardised units, train_Z (N, D), train_Y (N, P)
+    original units (kept so that the objective and the posterior can be recomputed after loading)."""
+
+    method: ClassVar[str] = ""
+
+    def __init__(self, inducing: np.ndarray, train_Z: np.ndarray, train_Y: np.ndarray, jitter: float = 1e-6,
+                 **common) -> None:
+        super().__init__(**common)
+        P, D = self.output_dim, self.input_dim
+        self.inducing = np.asarray(inducing, dtype=np.float64)
+        self.train_Z = np.asarray(train_Z, dtype=np.float64)
+        self.train_Y = np.asarray(train_Y, dtype=np.float64)
+        M = self.inducing.shape[1] if self.inducing.ndim == 3 else -1
+        N = self.train_Z.shape[0] if self.train_Z.ndim == 2 else -1
+        if self.inducing.shape != (P, M, D) or self.train_Z.shape != (N, D) or self.train_Y.shape != (N, P):
+            raise ConfigError(
+                f"gp.{self.method}",
+                f"inconsistent shapes inducing {self.inducing.shape}, train_Z {self.train_Z.shape}, "
+                f"train_Y {self.train_Y.shape} for P={P}, D={D}",
+                "pass (P, M, D) standardised inducing inputs, (N, D) inputs and (N, P) targets",
+            )
+        if not jitter >= 0:
+            raise ConfigError("gp.jitter", f"must be >= 0, got {jitter}", "use e.g. 1e-6")
+        self.jitter = float(jitter)
+
+    @property
+    def num_inducing(self) -> int:
+        return int(self.inducing.shape[1])
+
+    def inducing_inputs(self) -> np.ndarray:
+        """(P, M, D) inducing inputs in ORIGINAL units."""
+        s = self.standardisation
+        return self.inducing * s.z_std + s.z_mean
+
+    def replace(self, **kw) -> CollapsedSparseGP:
+        """Copy with some constructor arguments replaced (e.g. raw_lengthscale=..., inducing=...)."""
+        args = dict(
+            inducing=self.inducing, train_Z=self.train_Z, train_Y=self.train_Y, jitter=self.jitter,
+            standardisation=self.standardisation, raw_lengthscale=self.raw_lengthscale,
+            raw_signal_var=self.raw_signal_var, raw_noise_std=self.raw_noise_std,
+            noise_std_floor=self.noise_std_floor, input_names=self.input_names,
+            output_names=self.output_names, metadata=self.metadata,
+        )
+        args.update(kw)
+        return type(self)(**args)
+
+    # ---- construction -------------------------------------------------------------------------------
+    @staticmethod
+    def _standardisation(dataset: GPDataset, normalise: bool, std_floor: float) -> Standardisation:
+        if normalise:
+            return Standardisation.fit(dataset.Z, dataset.Y, std_floor)
+        return Standardisation.identity(dataset.input_dim, dataset.output_dim)
+
+    @classmethod
+    def from_hyperparameters(
+        cls,
+        dataset: GPDataset,
+        inducing_inputs: np.ndarray,
+        lengthscales,
+        signal_var,
+        noise_var,
+        *,
+        jitter: float = 1e-6,
+        noise_std_floor: float = 1e-4,
+        normalise: bool = True,
+        std_floor: float = 1e-8,
+    ) -> CollapsedSparseGP:
+        """Model with GIVEN hyperparameters (original units) and inducing inputs (M, D) / (P, M, D) in
+        original units."""
+        std = cls._standardisation(dataset, normalise, std_floor)
+        xs = (dataset.Z - std.z_mean) / std.z_std
+        zu = initial_inducing_inputs(xs, 0, inducing_inputs, dataset.output_dim, 0, std)
+        raws = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
+        return cls(zu, dataset.Z, dataset.Y, jitter, standardisation=std, raw_lengthscale=raws[0],
+                   raw_signal_var=raws[1], raw_noise_std=raws[2], noise_std_floor=noise_std_floor,
+                   input_names=dataset.input_names, output_names=dataset.output_names)
+
+    @classmethod
+    def initial(
+        cls,
+        dataset: GPDataset,
+        num_inducing: int = 20,
+        *,
+        init_inducing: str | np.ndarray = "kmeans",
+        seed: int = 0,
+        kmeans_iterations: int = 25,
+        init_lengthscale: float = 3.0,
+        init_signal_var: float = 1.0,
+        init_noise_var: float = 0.01,
+        jitter: float = 1e-6,
+        noise_std_floor: float = 1e-4,
+        normalise: bool = True,
+        std_floor: float = 1e-8,
+    ) -> CollapsedSparseGP:
+        """Untrained model; init_lengthscale/init_signal_var/init_noise_var in STANDARDISED units;
+        inducing inputs by seeded k-means, a seeded random subset or a given array (original units)."""
+        std = cls._standardisation(dataset, normalise, std_floor)
+        xs = (dataset.Z - std.z_mean) / std.z_std
+        P, D = dataset.output_dim, dataset.input_dim
+        zu = initial_inducing_inputs(xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations)
+        noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
+        return cls(zu, dataset.Z, dataset.Y, jitter, standardisation=std,
+                   raw_lengthscale=np.full((P, D), inv_positive_np(init_lengthscale)),
+                   raw_signal_var=np.full(P, inv_positive_np(init_signal_var)),
+                   raw_noise_std=inv_positive_np(noise_std - noise_std_floor), noise_std_floor=noise_std_floor,
+                   input_names=dataset.input_names, output_names=dataset.output_names)
+
+    # ---- inference ----------------------------------------------------------------------------------
+    def standardised_data(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
+        """Training inputs (N, D) and targets (N, P) in standardised units (float64 tensors)."""
+        s = self.standardisation
+        return (torch.as_tensor((self.train_Z - s.z_mean) / s.z_std, dtype=DTYPE, device=device),
+                torch.as_tensor((self.train_Y - s.y_mean) / s.y_std, dtype=DTYPE, device=device))
+
+    def objective(self) -> np.ndarray:
+        """(P,) FITC log marginal likelihood / VFE bound in ORIGINAL units (standardised value - N log y_std)."""
+        xs, ys = self.standardised_data()
+        ls, sf2, nv = self.torch_hyperparameters()
+        with torch.no_grad():
+            obj, _ = collapsed_objective_std(self.method, xs, ys, torch.as_tensor(self.inducing), ls, sf2, nv,
+                                             self.jitter)
+        return obj.numpy() - xs.shape[0] * np.log(self.standardisation.y_std)
+
+    def posterior_q(self) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened posterior q(v) = N(m, S) of v = L^{-1} u: m (P, M), chol(S) (P, M, M) (standardised)."""
+        xs, ys = self.standardised_data()
+        ls, sf2, nv = self.torch_hyperparameters()
+        with torch.no_grad():
+            _, A, lam, LB = _woodbury_parts(self.method, xs, torch.as_tensor(self.inducing), ls, sf2, nv,
+                                            self.jitter)
+            m = torch.cholesky_solve(A @ (ys.T / lam)[:, :, None], LB)[..., 0]
+            S = torch.cholesky_inverse(LB)
+            Ls = robust_cholesky(0.5 * (S + S.transpose(-1, -2)), "S of output {index}")
+        return m.numpy(), Ls.numpy()
+
+    def _compute_predictive_terms(self) -> PredictiveTerms:
+        xs, ys = self.standardised_data()
+        ls, sf2, nv = self.torch_hyperparameters()
+        zu = torch.as_tensor(self.inducing)
+        with torch.no_grad():
+            L, A, lam, LB = _woodbury_parts(self.method, xs, zu, ls, sf2, nv, self.jitter)
+            w = torch.cholesky_solve(A @ (ys.T / lam)[:, :, None], LB)  # B^{-1} A Lambda^{-1} y
+            alpha = torch.linalg.solve_triangular(L.transpose(-1, -2), w, upper=True)[..., 0]  # (4.24)/(4.29)
+            eye = torch.eye(self.num_inducing, dtype=DTYPE).expand_as(LB)
+            r = torch.linalg.solve_triangular(LB, eye, upper=False)  # L_B^{-1}: a^T B^{-1} a = ||R a||^2
+        return PredictiveTerms(centres=self.inducing.copy(), lengthscale=ls.numpy(), signal_var=sf2.numpy(),
+                               alpha=alpha.numpy(), chol=L.numpy(), r=r.numpy())
+
+    # ---- persistence --------------------------------------------------------------------------------
+    def method_arrays(self) -> dict[str, np.ndarray]:
+        return {"inducing": self.inducing, "train_Z": self.train_Z, "train_Y": self.train_Y}
+
+    def method_settings(self) -> dict:
+        return {"num_inducing": self.num_inducing, "N": int(self.train_Z.shape[0]), "jitter": self.jitter,
+                "inducing_units": "standardised"}
+
+    @classmethod
+    def method_array_shapes(cls, D: int, P: int, settings: dict) -> dict[str, tuple[int, ...]]:
+        M, N = int(settings["num_inducing"]), int(settings["N"])
+        return {"inducing": (P, M, D), "train_Z": (N, D), "train_Y": (N, P)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], settings: dict, common: dict) -> CollapsedSparseGP:
+        return cls(arrays["inducing"], arrays["train_Z"], arrays["train_Y"], float(settings["jitter"]), **common)
+
+
+@register_method
+class FITC(CollapsedSparseGP):
+    """Fully independent training conditional (Snelson & Ghahramani 2005; eqs. 4.23-4.24)."""
+
+    method = "fitc"
+
+
+@register_method
+class VFE(CollapsedSparseGP):
+    """Variational free energy, Titsias' collapsed bound (eqs. 4.26-4.29)."""
+
+    method = "vfe"
+
+
+# ---- training -------------------------------------------------------------------------------------
+def train_collapsed(
+    model: CollapsedSparseGP,
+    *,
+    iterations: int = 300,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 1.0,
+    tolerance: float = 1e-9,
+    train_inducing: bool = True,
+    history_size: int = 20,
+    max_line_search: int = 25,
+    cache_size: int = 8,
+    log_every: int = 1,
+    device: str | torch.device = "cpu",
+    num_threads: int | None = 1,
+    on_log: LogFn | None = None,
+) -> CollapsedSparseGP:
+    """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
+    inputs if ``train_inducing``).
+
+    optimizer "lbfgs" (strong-Wolfe line search; ``learning_rate`` = initial step; stops when the relative
+    change of the objective in one iteration is <= ``tolerance``, or after ``iterations``) or "adam"
+    (``iterations`` steps of size ``learning_rate``). ``on_log(it, objective (P,), rmse (P,), lengthscales,
+    signal_var, noise_var)`` (original units) at iteration 0, every ``log_every`` and at the end.
+    """
+    if optimizer not in ("lbfgs", "adam"):
+        raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}",
+                          "use 'lbfgs' or 'adam'")
+    with torch_threads(num_threads):
+        return _train(model, iterations, optimizer, learning_rate, tolerance, train_inducing, history_size,
+                      max_line_search, cache_size, log_every, device, on_log)
+
+
+def _train(model, iterations, optimizer, learning_rate, tolerance, train_inducing, history_size, max_line_search,
+           cache_size, log_every, device, on_log) -> CollapsedSparseGP:
+    xs, ys = model.standardised_data(device)
+    N = xs.shape[0]
+    s = model.standardisation
+    y_std = torch.as_tensor(s.y_std, dtype=DTYPE, device=device)
+    log_y_std = np.log(s.y_std)
+    hyp = [torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
+           for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)]
+    zu = torch.tensor(model.inducing, dtype=DTYPE, device=device, requires_grad=train_inducing)
+    params = [*hyp, zu] if train_inducing else hyp
+
+    def current() -> CollapsedSparseGP:
+        raws = [p.detach().cpu().numpy() for p in hyp]
+        return model.replace(raw_lengthscale=raws[0], raw_signal_var=raws[1], raw_noise_std=raws[2],
+                             inducing=zu.detach().cpu().numpy().copy())
+
+    def evaluate(grad: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.set_grad_enabled(grad):
+            ls, sf2, nv = constrained_hyperparameters(*hyp, model.noise_std_floor, y_std)
+            return collapsed_objective_std(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+
+    def emit(it: int, obj_s: torch.Tensor, mean_s: torch.Tensor) -> float:
+        obj = obj_s.detach().cpu().numpy() - N * log_y_std
+        if on_log is not None:
+            err = (mean_s - ys.T).cpu().numpy() * s.y_std[:, None]
+            cur = current()
+            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance,
+                   cur.noise_variance)
+        return float(obj.sum())
+
+    if optimizer == "lbfgs":
+        opt: torch.optim.Optimizer = torch.optim.LBFGS(
+            params, lr=learning_rate, max_iter=1, max_eval=1 + max_line_search, history_size=history_size,
+            line_search_fn="strong_wolfe")
+    else:
+        opt = torch.optim.Adam(params, lr=learning_rate)
+    # memo keyed by parameter bytes: LBFGS re-evaluates the accepted point at the start of every step()
+    cache: dict[bytes, tuple] = {}
+
+    def key() -> bytes:
+        return b"".join(p.detach().cpu().numpy().tobytes() for p in params)
+
+    def closure() -> torch.Tensor:
+        k = key()
+        hit = cache.get(k)
+        if hit is None:
+            opt.zero_grad()
+            obj_s, mean_s = evaluate(True)
+            loss = -obj_s.sum() / N
+            loss.backward()
+            hit = (loss.detach(), [p.grad.clone() for p in params], obj_s.detach(), mean_s)
+            cache[k] = hit
+            while len(cache) > cache_size:
+                cache.pop(next(iter(cache)))
+        else:
+            for p, g in zip(params, hit[1], strict=True):
+                p.grad = g.clone()
+        return hit[0]
+
+    def at_current() -> tuple[torch.Tensor, torch.Tensor]:
+        hit = cache.get(key())
+        return (hit[2], hit[3]) if hit is not None else evaluate(False)
+
+    f_prev = emit(0, *at_current())
+    for it in range(1, iterations + 1):
+        if optimizer == "lbfgs":
+            opt.step(closure)
+        else:
+            closure()
+            opt.step()
+        should_log = it % log_every == 0 or it == iterations
+        if not (should_log or optimizer == "lbfgs"):
+            continue
+        obj_s, mean_s = at_current()
+        f = float((obj_s.cpu().numpy() - N * log_y_std).sum())
+        if not math.isfinite(f):
+            raise NumericalError(f"{model.method} training objective", f"became {f} at iteration {it}",
+                                 "raise gp.noise_std_floor or gp.jitter, or lower gp.learning_rate")
+        converged = optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f))
+        if should_log or converged:
+            emit(it, obj_s, mean_s)
+        if converged:
+            log.info("%s converged after %d L-BFGS iterations (objective %.6g)", model.method, it, f)
+            break
+        f_prev = f
+    return current()
+
+
+def collapsed_class(method: str) -> type[CollapsedSparseGP]:
+    """FITC or VFE class for ``method``."""
+    _check_method(method)
+    return FITC if method == "fitc" else VFE

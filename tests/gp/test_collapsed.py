@@ -1,0 +1,173 @@
+"""FITC and VFE (4.23-4.29): identities with the exact GP and SVGP, batching, gradients, persistence, export."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import torch
+
+from gpmpc.errors import ConfigError, NumericalError
+from gpmpc.gp import FITC, SVGP, VFE, ExactGP, GPDataset, fit_gp, load_gp
+from gpmpc.gp.collapsed import collapsed_objective_std
+
+HYP = {"lengthscales": [[0.8, 1.5], [1.2, 0.7]], "signal_var": [1.0, 0.5], "noise_var": [0.01, 0.004]}
+CLASSES = {"fitc": FITC, "vfe": VFE}
+
+
+@pytest.fixture(scope="module")
+def small():
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-2, 2, size=(25, 2))
+    Y = np.stack([np.sin(2 * X[:, 0]), X[:, 1] * np.cos(X[:, 0])], axis=1) + 0.05 * rng.normal(size=(25, 2))
+    return GPDataset(X, Y, ["a", "b"], ["d1", "d2"]), rng.uniform(-2.5, 2.5, size=(30, 2))
+
+
+def given(cls, ds, inducing, **kw):
+    return cls.from_hyperparameters(ds, inducing, HYP["lengthscales"], HYP["signal_var"], HYP["noise_var"], **kw)
+
+
+def exact(ds):
+    return ExactGP.from_hyperparameters(ds, HYP["lengthscales"], HYP["signal_var"], HYP["noise_var"])
+
+
+def test_vfe_bound_equals_lml_with_inducing_at_training_inputs(small):
+    ds, _ = small
+    lml = exact(ds).log_marginal_likelihood()
+    np.testing.assert_allclose(given(VFE, ds, ds.Z, jitter=0.0).objective(), lml, rtol=1e-8)
+
+
+def test_vfe_bound_below_lml_and_grows_with_inducing_points(small):
+    ds, _ = small
+    lml = exact(ds).log_marginal_likelihood()
+    prev = -np.inf
+    for M in (2, 5, 12):
+        b = given(VFE, ds, ds.Z[:M]).objective()  # nested inducing sets: the bound cannot decrease
+        assert np.all(b < lml)
+        assert np.all(b >= prev - 1e-9)
+        prev = b
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_predictions_equal_exact_with_inducing_at_training_inputs(small, method):
+    ds, Xs = small
+    me, ve = exact(ds).predict(Xs)
+    m, v = given(CLASSES[method], ds, ds.Z, jitter=0.0).predict(Xs)
+    np.testing.assert_allclose(m, me, atol=1e-8 * np.abs(me).max())
+    np.testing.assert_allclose(v, ve, atol=1e-8 * ve.max())
+    np.testing.assert_allclose(given(FITC, ds, ds.Z, jitter=0.0).objective(), exact(ds).log_marginal_likelihood(),
+                               rtol=1e-8)
+
+
+def test_fitc_differs_from_vfe_with_few_inducing_points(small):
+    ds, Xs = small
+    f, v = given(FITC, ds, ds.Z[:4]), given(VFE, ds, ds.Z[:4])
+    assert np.max(np.abs(f.predict(Xs)[0] - v.predict(Xs)[0])) > 1e-3
+    assert np.all(np.abs(f.objective() - v.objective()) > 1e-3)
+
+
+def test_svgp_with_optimal_q_reproduces_vfe(small):
+    ds, Xs = small
+    v = given(VFE, ds, ds.Z[:6])
+    s = SVGP.from_hyperparameters(ds, ds.Z[:6], HYP["lengthscales"], HYP["signal_var"], HYP["noise_var"])
+    np.testing.assert_allclose(s.elbo(ds), v.objective(), rtol=1e-10)
+    for a, b in zip(s.predict(Xs), v.predict(Xs), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    m, Ls = v.posterior_q()
+    np.testing.assert_allclose(m, s.q_mu, atol=1e-10)
+    np.testing.assert_allclose(Ls @ np.swapaxes(Ls, -1, -2), s.q_sqrt @ np.swapaxes(s.q_sqrt, -1, -2), atol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_batched_equals_one_output_at_a_time(small, method):
+    ds, Xs = small
+    both = given(CLASSES[method], ds, ds.Z[:7])
+    obj, (mean, var) = both.objective(), both.predict(Xs)
+    for p in range(2):
+        one = CLASSES[method].from_hyperparameters(
+            GPDataset(ds.Z, ds.Y[:, [p]]), ds.Z[:7], [HYP["lengthscales"][p]], HYP["signal_var"][p],
+            HYP["noise_var"][p])
+        np.testing.assert_allclose(one.objective(), obj[p], rtol=1e-12)
+        m1, v1 = one.predict(Xs)
+        np.testing.assert_allclose(m1[:, 0], mean[:, p], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(v1[:, 0], var[:, p], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_objective_gradient_matches_finite_differences(method):
+    rng = np.random.default_rng(1)
+    t = lambda a: torch.tensor(a, dtype=torch.float64, requires_grad=True)  # noqa: E731
+    xs, ys = torch.as_tensor(rng.normal(size=(15, 2))), torch.as_tensor(rng.normal(size=(15, 2)))
+    zu, ls = t(rng.normal(size=(2, 4, 2))), t(rng.uniform(0.5, 1.5, size=(2, 2)))
+    sf2, nv = t([1.0, 0.7]), t([0.1, 0.05])
+
+    def f(zu, ls, sf2, nv):
+        return collapsed_objective_std(method, xs, ys, zu, ls, sf2, nv, 1e-6)[0]
+
+    assert torch.autograd.gradcheck(f, (zu, ls, sf2, nv), eps=1e-6, atol=1e-5, rtol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def trained(small):
+    ds, _ = small
+    return {m: fit_gp(ds, m, num_inducing=6, iterations=40)[0] for m in ("fitc", "vfe")}
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_training_increases_objective_and_is_deterministic(small, trained, method):
+    ds, _ = small
+    model, hist = fit_gp(ds, method, num_inducing=6, iterations=40)
+    assert np.all(np.diff(hist.objective) >= -1e-9)  # L-BFGS with strong Wolfe: monotone
+    assert hist.objective[-1] > hist.objective[0] + 1.0
+    assert np.array_equal(model.raw_lengthscale, trained[method].raw_lengthscale)
+    assert not np.array_equal(model.inducing, CLASSES[method].initial(ds, 6).inducing)  # inducing inputs moved
+    np.testing.assert_allclose(model.objective().sum(), hist.objective[-1], rtol=1e-10)
+
+
+def test_adam_option_and_bad_optimizer(small):
+    ds, _ = small
+    model, hist = fit_gp(ds, "vfe", num_inducing=5, optimizer="adam", iterations=30, log_every=10)
+    assert hist.iteration.tolist() == [0, 10, 20, 30] and model.metadata["optimizer"] == "adam"
+    assert hist.objective[-1] > hist.objective[0]
+    with pytest.raises(ConfigError, match="optimizer"):
+        fit_gp(ds, "fitc", optimizer="sgd")
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_save_load_round_trip(small, trained, method, tmp_path):
+    ds, Xs = small
+    model = trained[method]
+    back = load_gp(model.save(tmp_path / f"{method}.npz"), expect_input_dim=2)
+    assert type(back) is CLASSES[method] and back.metadata["method"] == method
+    for a, b in zip(model.predict(Xs), back.predict(Xs), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_casadi_export_equals_torch(small, trained, method):
+    ds, Xs = small
+    model = trained[method]
+    f = model.to_casadi("gp")
+    mean, var = f.map(Xs.shape[0])(Xs.T)
+    m, v = model.predict(Xs)
+    np.testing.assert_allclose(np.array(mean).T, m, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(np.array(var).T, v, rtol=1e-9, atol=1e-11)
+    z = ca.SX.sym("z", 2)
+    jac = ca.Function("j", [z], [ca.jacobian(f(z)[0], z)])
+    assert np.all(np.isfinite(np.array(jac(Xs[0]))))
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_singular_data_trains_without_nan_or_fails_clearly(method):
+    rng = np.random.default_rng(5)
+    Z = np.repeat(rng.normal(size=(4, 2)), 10, axis=0)  # every input 10 times
+    ds = GPDataset(Z, np.repeat(rng.normal(size=(4, 1)), 10, axis=0))  # exactly noise-free targets
+    try:
+        model, hist = fit_gp(ds, method, num_inducing=8, iterations=30, init_inducing="random")
+    except NumericalError as err:
+        assert "fix" in str(err)
+        return
+    assert np.all(np.isfinite(hist.objective))
+    m, v = model.predict(Z)
+    assert np.all(np.isfinite(m)) and np.all(np.isfinite(v)) and np.all(v >= 0)
+    assert np.sqrt(model.noise_variance[0]) >= model.noise_std_floor
