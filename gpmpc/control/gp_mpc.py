@@ -21,10 +21,10 @@ from gpmpc.control.linear_mpc import (
     check_horizon_ts,
     check_limits,
     terminal_weight,
+    tracking_ocp,
     tracking_weights,
 )
 from gpmpc.errors import ConfigError
-from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.rti import RTISolver
 
 
@@ -108,22 +108,7 @@ class GPMPC(RTIController):
                 self.epsilon,
                 self.gp_noise_var if self.include_process_noise else None,
             )
-        ocp = OCP(
-            N=self.horizon,
-            nx=self.nx,
-            nu=self.nu,
-            F=F,
-            Q=self.Q,
-            R=self.R,
-            P=self.P,
-            x_min=limits.x_min,
-            x_max=limits.x_max,
-            u_min=limits.qdd_min,
-            u_max=limits.qdd_max,
-            affine=False,
-            margin_fn=margins,
-            name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
-        )
+        ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, field_prefix=field_prefix)
         self.solver = RTISolver(ocp, _qp_settings(qp, field_prefix))
 
         self._gp_in = np.zeros(self.nx + self.nu)

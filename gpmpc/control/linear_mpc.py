@@ -189,22 +189,17 @@ class LinearMPC(RTIController):
         F = ca.Function(
             "double_integrator", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)]
         )
-        ocp = OCP(
-            N=self.horizon,
-            nx=self.nx,
-            nu=self.nu,
-            F=F,
-            Q=self.Q,
-            R=self.R,
-            P=self.P,
-            x_min=limits.x_min,
-            x_max=limits.x_max,
-            u_min=limits.qdd_min,
-            u_max=limits.qdd_max,
-            affine=True,
-            name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
-        )
-        self.solver = RTISolver(ocp, _qp_settings(qp, field_prefix))
+        self.solver = RTISolver(tracking_ocp(self, F, affine=True, field_prefix=field_prefix),
+                                _qp_settings(qp, field_prefix))
+
+
+def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_prefix: str = "") -> OCP:
+    """The joint-space tracking OCP (5.5 / 5.9) of a feedback-linearised controller with weights Q, R, P,
+    state box from ``ctrl.limits`` and the acceleration input bounded by qdd limits."""
+    lim = ctrl.limits
+    return OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
+               x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
+               margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp")
 
 
 def _qp_settings(qp: Mapping | None, prefix: str) -> dict:

@@ -106,3 +106,26 @@ def make_all(cfg: DictConfig, logs: dict[tuple[str, str], LogData], out: Path) -
         if train_log.exists():  # optional input; a corrupt one is an error like any other log
             paths.append(training_curve(exp, read_log(train_log, require_topics=(T_TRAINING,)), out))
     return paths
+
+
+def gp_heldout(train_exp: str, test_exp: str, method: str, t: np.ndarray, y: np.ndarray, mean: np.ndarray,
+               std: np.ndarray, out: Path) -> Path:
+    """Fig. 6.13: GP predicted disturbance (mean ±2σ) vs the true one on another experiment's data.
+
+    t (n,) [s]; y, mean, std (n, P) with std the predictive std of an observation (latent + noise).
+    Writes ``gp_heldout_<method>_<train>_on_<test>.png``.
+    """
+    P = y.shape[1]
+    fig, axes = plt.subplots(P, 1, sharex=True, figsize=(7, 2.2 * P))
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        ax.plot(t, y[:, j], color="0.5", lw=0.8, label="true")
+        ax.plot(t, mean[:, j], color="C0", lw=1.0, label="GP mean")
+        ax.fill_between(t, mean[:, j] - 2 * std[:, j], mean[:, j] + 2 * std[:, j], color="C0", alpha=0.25,
+                        label="±2σ")
+        rmse = float(np.sqrt(np.mean((mean[:, j] - y[:, j]) ** 2)))
+        ax.set_ylabel(f"d{j + 1}")
+        ax.set_title(f"output {j + 1}: RMSE {rmse:.4g}", fontsize=8)
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"{method} GP trained on {train_exp}, evaluated on {test_exp}")
+    return _save(fig, out / f"gp_heldout_{method}_{train_exp}_on_{test_exp}.png")
