@@ -9,7 +9,7 @@ GPMPC  := $(BIN)/gpmpc
 # Extra Hydra overrides for every stage, e.g. `make reproduce-tables ARGS="seed=1"`.
 ARGS   ?=
 
-.PHONY: all venv test test-all lint bench reproduce-tables clean-results
+.PHONY: all venv test test-all lint bench bench-gp reproduce-tables clean-results
 
 all: reproduce-tables
 
@@ -45,6 +45,12 @@ data/planar2_train/gp_svgp.npz: | $(STAMP)
 bench: $(STAMP) data/planar2_train/gp_svgp.npz
 	$(GPMPC) bench solver experiment=planar2_train $(ARGS)
 	@echo "benchmark: results/bench/solver.json"
+
+# GP training benchmark (issue: sparse GP suite). Its Adam baseline (bench.baseline_iterations, 40 000 by default)
+# takes long on 2 cores; e.g. `make bench-gp ARGS="bench.baseline_iterations=2000"` for a quick look.
+bench-gp: $(STAMP) data/planar2_train/gp_svgp.npz
+	$(GPMPC) bench gp $(ARGS)
+	@echo "benchmark: results/bench/gp_training.json"
 
 clean-results:
 	rm -rf results/planar2_* results/figures results/bench results/.multirun

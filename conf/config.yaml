@@ -9,6 +9,7 @@ defaults:
   - sim: erk4               # simulator back end
   - tabulate: default       # which experiments/controllers `tabulate` gathers
   - bench: solver           # what `gpmpc bench` measures
+  - cv: default             # what `gpmpc cv` cross-validates (methods compared, M~ sweep, folds)
   - experiment: planar2_train  # global override file selecting the scenario
   - _self_
 
@@ -18,8 +19,9 @@ seed: 0
 paths:
   data_dir: data        # collected datasets and trained GPs: <data_dir>/<experiment>/...
   results_dir: results  # closed-loop logs, tables, figures, benchmarks
-  # Suffix appended to output file stems so that sweeps over other knobs do not overwrite each other,
-  # e.g. `gpmpc evaluate -m controller=gp_mpc seed=0,1 paths.variant=_s\${seed}`.
+  # Suffix appended to every file stem a stage reads and writes (collect log, GP artifact, evaluation log), so
+  # that sweeps over other knobs do not overwrite each other; use the same variant through a whole chain, e.g.
+  # `gpmpc collect -m seed=0,1 'paths.variant=_s\${seed}'`, then train/evaluate with the same sweep.
   variant: ""
 
 collect:
@@ -27,6 +29,11 @@ collect:
   # Closed-loop data without it make u a function of the disturbance it compensates (u ~ qdd_ref - d), so a GP
   # learns the spurious d ~ -u and GP-MPC believes its input has no effect; a small dither identifies dd/du.
   excitation_std: 1.0
+
+# `gpmpc train` only: name of another experiment (e.g. planar2_test) whose collect log is used to report the trained
+# GP's per-output held-out RMSE (stored in the artifact metadata and results/<experiment>/gp_<method>_eval_<other>.csv)
+# and to draw the predicted-vs-true disturbance figure (Fig. 6.13) to results/figures/. null: no held-out evaluation.
+eval_on: null
 
 # Print a progress line every this fraction of a closed-loop run (0 disables).
 progress_every: 0.25

@@ -9,11 +9,12 @@ from pathlib import Path
 STAGES = {  # stage -> (what it does, what it writes)
     "collect": ("run the linear MPC in simulation and log the data", "data/<experiment>/collect.mcap"),
     "train": ("fit the residual GP on a collected log", "data/<experiment>/gp_<method>.npz"),
+    "cv": ("K-fold CV: method comparison and M~ sweep", "results/<experiment>/cv_*.csv, results/figures/"),
     "evaluate": ("closed-loop run of a controller", "results/<experiment>/<controller>.mcap"),
     "tabulate": ("tables and figures from the evaluation logs", "results/tables.{md,csv}, results/figures/"),
-    "bench": ("solver timing benchmark (`gpmpc bench solver`)", "results/bench/solver.{json,csv}"),
+    "bench": ("benchmarks: `gpmpc bench solver` | `gpmpc bench gp`", "results/bench/{solver,gp_training}.json"),
 }
-BENCH_TARGETS = ("solver",)
+BENCH_TARGETS = ("solver", "gp")
 
 
 def conf_dir() -> Path:
@@ -27,6 +28,7 @@ def usage() -> str:
     lines += ["", "examples:", "  gpmpc collect experiment=planar2_train",
               "  gpmpc train experiment=planar2_train gp=svgp gp.iterations=2000",
               "  gpmpc evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc",
+              "  gpmpc cv experiment=planar2_train cv.folds=5",
               "  gpmpc tabulate", "", "`gpmpc <stage> --cfg job` prints the composed config; see conf/ for every knob."]
     return "\n".join(lines)
 

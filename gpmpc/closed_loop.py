@@ -55,6 +55,8 @@ def run_closed_loop(
     ``gp_eval(x, u) -> (mean, var)`` (optional) is evaluated outside the timed phases and logged.
     ``excitation(k) -> (nu,)`` (optional) is added to the controller's input before it is applied (and logged as
     /control/u), to excite the system while collecting identification data; /control/u_mpc keeps the MPC's own input.
+    A controller with ``input_kind == "torque"`` (NMPC) is applied without the inverse dynamics: its u, and so
+    /control/u and /control/u_mpc, is then the joint torque [N m] (equal to /control/tau).
     """
     nq = q0.shape[0]
     N = controller.horizon
@@ -62,6 +64,7 @@ def run_closed_loop(
     need = steps + N + 1
     if reference.shape[0] < need:
         reference = np.vstack([reference, np.repeat(reference[-1:], need - reference.shape[0], axis=0)])
+    torque_input = getattr(controller, "input_kind", "acceleration") == "torque"
     sim.reset(q0, qd0)
     controller.reset(np.concatenate([q0, qd0]))
     times = np.zeros(steps)
@@ -73,7 +76,8 @@ def run_closed_loop(
         x = meas.x
         res = controller.feedback(x)
         u = res.u if excitation is None else res.u + excitation(k)
-        tau = prior_inverse_dynamics(meas.q, meas.qd, u)
+        # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque
+        tau = u if torque_input else prior_inverse_dynamics(meas.q, meas.qd, u)
         times[k] = res.t_prep_ms + res.t_feedback_ms
         failures += int(res.failed)
         if writer is not None:

@@ -40,6 +40,9 @@ class Controller(ABC):
     """
 
     name: str
+    #: what ``StepResult.u`` is: "acceleration" (feedback-linearised, torque via the prior inverse
+    #: dynamics (5.1)) or "torque" (applied directly, e.g. the NMPC (5.6))
+    input_kind: str = "acceleration"
     nx: int
     nu: int
     horizon: int

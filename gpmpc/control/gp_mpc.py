@@ -17,9 +17,11 @@ from gpmpc.control.chance import _check_gp, margin_function, tightening_factor
 from gpmpc.control.double_integrator import disturbance_matrix, double_integrator
 from gpmpc.control.linear_mpc import (
     _fld,
-    _qp_settings,
+    backend_settings,
     check_horizon_ts,
     check_limits,
+    check_qp_solver,
+    soft_penalties,
     terminal_weight,
     tracking_ocp,
     tracking_weights,
@@ -31,7 +33,8 @@ from gpmpc.ocp.rti import RTISolver
 class GPMPC(RTIController):
     """GP-MPC (5.9) with x = [q, qd], u = joint acceleration, z = [q, qd, u] as GP input.
 
-    limits, ts, horizon, q_weight, qd_weight, r_weight, terminal, qp, field_prefix: as in LinearMPC
+    limits, ts, horizon, q_weight, qd_weight, r_weight, terminal, qp, qp_solver, hpipm, codegen,
+    soft_state, field_prefix: as in LinearMPC
     (the Riccati terminal weight uses the nominal double integrator). gp: casadi.Function z (nx+nu,
     1) -> (mean (nq,1), latent variance (nq,1)) of the disturbance d (5.7). gp_noise_var: (nq,) GP
     noise variances Sigma_w. epsilon: violation probability of each two-sided bound (default 0.0456
@@ -57,9 +60,15 @@ class GPMPC(RTIController):
         include_process_noise: bool = True,
         terminal="riccati",
         qp: Mapping | None = None,
+        qp_solver: str = "osqp",
+        hpipm: Mapping | None = None,
+        codegen: Mapping | None = None,
+        soft_state: Mapping | None = None,
         field_prefix: str = "",
     ) -> None:
         limits = check_limits(limits, field_prefix)
+        self.qp_solver = check_qp_solver(qp_solver, field_prefix)
+        self.slack_l1, self.slack_l2 = soft_penalties(soft_state, field_prefix)
         self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
         nq = limits.nq
         self.nq, self.nx, self.nu = nq, 2 * nq, nq
@@ -109,7 +118,9 @@ class GPMPC(RTIController):
                 self.gp_noise_var if self.include_process_noise else None,
             )
         ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, field_prefix=field_prefix)
-        self.solver = RTISolver(ocp, _qp_settings(qp, field_prefix))
+        self.solver = RTISolver(
+            ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen
+        )
 
         self._gp_in = np.zeros(self.nx + self.nu)
         self._gp_mean = np.zeros(nq)

@@ -154,8 +154,13 @@ class LinearMPC(RTIController):
 
     limits: joint limits (x box on stages 1..N, u box = qdd limits); ts: sampling time [s]; horizon:
     N; q_weight, qd_weight, r_weight: per-joint weights (Q = diag(q ++ qd), R = diag(r)); terminal:
-    "riccati" (default, DARE (3.7)) or the terminal weight; qp: QP settings (see RTISolver);
-    field_prefix: prefix of the config field names in errors (e.g. "controller.mpc").
+    "riccati" (default, DARE (3.7)) or the terminal weight; qp: OSQP settings (see RTISolver);
+    qp_solver: QP back end, "osqp" (default) or "hpipm"; hpipm: HPIPM settings (see
+    :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`), used when qp_solver == "hpipm"; codegen:
+    code-generation settings of the linearisation (see :func:`gpmpc.ocp.codegen.codegen_settings`,
+    None = CasADi VM); soft_state: None (hard state bounds, default) or {l1, l2} slack penalties
+    (5.16)-(5.17) of soft state bounds (OSQP only); field_prefix: prefix of the config field names
+    in errors (e.g. "controller.mpc").
 
     The dynamics are constant, so one warm-started QP solve per step changes only q (reference) and
     l/u (x0).
@@ -174,9 +179,15 @@ class LinearMPC(RTIController):
         r_weight,
         terminal="riccati",
         qp: Mapping | None = None,
+        qp_solver: str = "osqp",
+        hpipm: Mapping | None = None,
+        codegen: Mapping | None = None,
+        soft_state: Mapping | None = None,
         field_prefix: str = "",
     ) -> None:
         limits = check_limits(limits, field_prefix)
+        self.qp_solver = check_qp_solver(qp_solver, field_prefix)
+        self.slack_l1, self.slack_l2 = soft_penalties(soft_state, field_prefix)
         self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
         nq = limits.nq
         self.nq, self.nx, self.nu = nq, 2 * nq, nq
@@ -189,17 +200,58 @@ class LinearMPC(RTIController):
         F = ca.Function(
             "double_integrator", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)]
         )
-        self.solver = RTISolver(tracking_ocp(self, F, affine=True, field_prefix=field_prefix),
-                                _qp_settings(qp, field_prefix))
+        self.solver = RTISolver(
+            tracking_ocp(self, F, affine=True, field_prefix=field_prefix),
+            backend_settings(self.qp_solver, qp, hpipm, field_prefix),
+            codegen=codegen,
+        )
 
 
 def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_prefix: str = "") -> OCP:
     """The joint-space tracking OCP (5.5 / 5.9) of a feedback-linearised controller with weights Q, R, P,
-    state box from ``ctrl.limits`` and the acceleration input bounded by qdd limits."""
+    state box from ``ctrl.limits`` (soft with ``ctrl.slack_l1/l2`` when set) and the acceleration input
+    bounded by qdd limits."""
     lim = ctrl.limits
     return OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
                x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
-               margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp")
+               margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+               slack_l1=getattr(ctrl, "slack_l1", None), slack_l2=getattr(ctrl, "slack_l2", None))
+
+
+QP_SOLVERS = ("osqp", "hpipm")
+
+
+def soft_penalties(soft_state, prefix: str = "") -> tuple:
+    """The ``soft_state`` knob -> (slack_l1, slack_l2) of :class:`~gpmpc.ocp.problem.OCP`: None for
+    hard state bounds, or a mapping {l1, l2} (scalars or per-state lists) of eqs. (5.16)-(5.17)."""
+    if soft_state is None:
+        return None, None
+    fld = _fld(prefix, "soft_state")
+    if not hasattr(soft_state, "get") or set(map(str, soft_state.keys())) - {"l1", "l2"}:
+        raise ConfigError(fld, f"expected a mapping with l1 and/or l2, got {soft_state!r}",
+                          "e.g. soft_state: {l1: 1.0e3, l2: 10.0} (null = hard bounds)")
+
+    def vec(v):
+        return None if v is None else np.asarray(list(v) if hasattr(v, "__iter__") else [v], float)
+
+    return vec(soft_state.get("l1")), vec(soft_state.get("l2"))
+
+
+def check_qp_solver(qp_solver, prefix: str = "") -> str:
+    """Validate the ``qp_solver`` knob (one of :data:`QP_SOLVERS`)."""
+    if str(qp_solver) not in QP_SOLVERS:
+        raise ConfigError(
+            _fld(prefix, "qp_solver"), f"unknown QP back end {qp_solver!r}", "use osqp or hpipm"
+        )
+    return str(qp_solver)
+
+
+def backend_settings(qp_solver: str, qp: Mapping | None, hpipm: Mapping | None, prefix: str) -> dict:
+    """RTISolver ``qp_settings`` for the selected back end: the ``qp`` (OSQP) or ``hpipm`` mapping
+    plus ``backend``."""
+    if qp_solver == "hpipm":
+        return {**_qp_settings(hpipm, _fld(prefix, "hpipm")), "backend": "hpipm"}
+    return {**_qp_settings(qp, prefix), "backend": "osqp"}
 
 
 def _qp_settings(qp: Mapping | None, prefix: str) -> dict:

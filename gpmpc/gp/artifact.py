@@ -6,7 +6,8 @@ meta = {"format": "gpmpc-gp", "version": 1, "method", "D", "P", "input_names", "
 Arrays: z_mean, z_std (D,), y_mean, y_std (P,), raw_lengthscale (P, D), raw_signal_var, raw_noise_std (P,),
 lengthscale (P, D), signal_var, noise_var (P,) (constrained, original units, informative) and the
 method arrays (exact: train_Z (N, D), train_Y (N, P); svgp: inducing (P, M, D), q_mu (P, M),
-q_sqrt (P, M, M)). The raw arrays are authoritative; loading reproduces predictions bit for bit.
+q_sqrt (P, M, M); fitc, vfe: inducing (P, M, D), train_Z (N, D), train_Y (N, P)).
+The raw arrays are authoritative; loading reproduces predictions bit for bit.
 """
 
 from __future__ import annotations

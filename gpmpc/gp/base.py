@@ -1,4 +1,4 @@
-"""GPModel: interface shared by every GP approximation (exact, SVGP, later FITC/VFE).
+"""GPModel: interface shared by every GP approximation (exact, FITC, VFE, SVGP).
 
 Every method reduces, for prediction, to the same *inducing-point form* per output p
 (standardised units, a = L_p^{-1} k_p(z)):
@@ -8,7 +8,8 @@ Every method reduces, for prediction, to the same *inducing-point form* per outp
 
 with k_p(z) = SE-ARD kernel between z and the M "centres" of output p. Exact GPR (4.35): centres =
 training inputs, L = chol(K + sigma_n^2 I), no R. SVGP (4.28/4.52, whitened): centres = inducing inputs,
-L = chol(K_uu), alpha = L^{-T} m, R = L_S^T. A subclass only provides these :class:`PredictiveTerms`;
+L = chol(K_uu), alpha = L^{-T} m, R = L_S^T. FITC/VFE (4.24, 4.28-4.29): as SVGP with the closed-form
+q(v) (see :mod:`gpmpc.gp.collapsed`). A subclass only provides these :class:`PredictiveTerms`;
 ``predict`` and ``to_casadi`` are shared, so they agree by construction.
 """
 

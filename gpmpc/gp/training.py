@@ -31,7 +31,8 @@ ADAM_DEFAULTS = (2000, 0.05, 50)
 class TrainingHistory:
     """Logged training trajectory (K logged steps; original units throughout).
 
-    iteration (K,), objective (K,) = ELBO (svgp) / log marginal likelihood (exact) summed over outputs,
+    iteration (K,), objective (K,) = ELBO (svgp) / log marginal likelihood (exact, fitc) / collapsed bound
+    (vfe) summed over outputs,
     objective_per_output (K, P), rmse (K, P) of the mean on the full training set, noise_var (K, P),
     signal_var (K, P), lengthscales (K, P, D), wall_s (K,) seconds since training start.
     """

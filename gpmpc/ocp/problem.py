@@ -1,11 +1,13 @@
 """Multiple-shooting OCP: least-squares tracking cost and box bounds (eqs. 3.8, 5.5, 5.9).
 
-    min  sum_{i<N} ||x_i - r_i||_Q^2 + ||u_i||_R^2 + ||x_N - r_N||_P^2
+    min  sum_{i<N} ||x_i - r_i||_Q^2 + ||u_i||_R^2 [+ ||y(x_i, u_i)||_W^2] + ||x_N - r_N||_P^2
     s.t. x_{i+1} = F(x_i, u_i),  x_0 = x0,
          x_min + m_i <= x_i <= x_max - m_i  (i = 1..N),   u_min <= u_i <= u_max  (i = 0..N-1)
 
 where the bound margins m_i (N+1, nx) >= 0 come from an optional hook evaluated on the linearisation
-trajectory (chance-constraint tightening, eq. 4.51); stage 0 is fixed by x0 and never bounded.
+trajectory (chance-constraint tightening, eq. 4.51); stage 0 is fixed by x0 and never bounded. The
+optional nonlinear least-squares residual y (e.g. the forward-dynamics acceleration of the NMPC
+(5.6a)) enters the QP through its Gauss-Newton approximation (eq. 3.15).
 """
 
 from __future__ import annotations
@@ -31,7 +33,12 @@ class OCP:
     (nu,1)) -> x_next (nx,1) (first output used); affine: True when F is affine in (x, u) (constant
     Jacobians, no re-linearisation); Q (nx,nx), R (nu,nu), P (nx,nx): symmetric weights (Q, P PSD, R
     PD); x_min/x_max (nx,), u_min/u_max (nu,): bounds (+-inf allowed); margin_fn: optional
-    :data:`MarginHook`; name: prefix for error messages.
+    :data:`MarginHook`; name: prefix for error messages; residual: optional nonlinear
+    least-squares residual casadi.Function (x (nx,1), u (nu,1)) -> y (ny,1) of stages 0..N-1 with
+    the symmetric PSD weight W (ny, ny) (required with residual); slack_l1, slack_l2: (nx,) >= 0
+    linear and quadratic penalties of soft state bounds (eqs. 5.16-5.17): with either given, every
+    x box row of stages 1..N gets a slack s >= 0, x_min + m - s <= x <= x_max - m + s, and the QP
+    cost l1^T s + 0.5 s^T diag(l2) s (None, None = hard bounds).
     """
 
     N: int
@@ -48,6 +55,10 @@ class OCP:
     affine: bool = False
     margin_fn: MarginHook | None = None
     name: str = field(default="ocp")
+    residual: ca.Function | None = None
+    W: np.ndarray | None = None
+    slack_l1: np.ndarray | None = None
+    slack_l2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         p = self.name
@@ -70,6 +81,55 @@ class OCP:
         )
         self.affine = bool(self.affine)
         self._check_margin_fn()
+        self._check_residual()
+        self._check_slacks()
+
+    @property
+    def soft(self) -> bool:
+        """True when the state bounds are soft (slack penalties given)."""
+        return self.slack_l1 is not None or self.slack_l2 is not None
+
+    def _check_slacks(self) -> None:
+        if not self.soft:
+            return
+        for attr in ("slack_l1", "slack_l2"):
+            v = getattr(self, attr)
+            a = np.zeros(self.nx) if v is None else np.asarray(v, dtype=float).reshape(-1)
+            if a.size == 1:
+                a = np.full(self.nx, float(a[0]))
+            if a.shape != (self.nx,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+                raise ConfigError(
+                    f"{self.name}.{attr}",
+                    f"needs {self.nx} finite non-negative penalties (or one scalar)",
+                    "e.g. slack_l1: 1.0e3, slack_l2: 1.0e4",
+                )
+            setattr(self, attr, a)
+        if not np.any(self.slack_l1 + self.slack_l2 > 0):
+            raise ConfigError(
+                f"{self.name}.slack_l1", "all slack penalties are zero", "give positive penalties"
+            )
+
+    @property
+    def ny(self) -> int:
+        """Size of the nonlinear least-squares residual (0 without one)."""
+        return 0 if self.residual is None else int(self.residual.size1_out(0))
+
+    def _check_residual(self) -> None:
+        r = self.residual
+        fld = f"{self.name}.residual"
+        if r is None:
+            if self.W is not None:
+                raise ConfigError(f"{self.name}.W", "given without a residual", "drop W or add residual")
+            return
+        if not isinstance(r, ca.Function) or r.n_in() != 2 or r.n_out() < 1:
+            raise ConfigError(
+                fld, "must be a casadi.Function (x, u) -> y", "e.g. casadi.Function('y', [x, u], [qdd])"
+            )
+        if (r.size_in(0), r.size_in(1)) != ((self.nx, 1), (self.nu, 1)) or r.size2_out(0) != 1:
+            raise ConfigError(fld, "inputs must be x (nx,1), u (nu,1), output a column", "fix shapes")
+        if self.W is None:
+            raise ConfigError(f"{self.name}.W", "missing residual weight", "give W (ny, ny)")
+        self.W = _weight(self.W, self.ny, f"{self.name}.W", definite=False)
 
     def _check_dynamics(self) -> None:
         f = self.F

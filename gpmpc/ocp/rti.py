@@ -32,7 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from gpmpc.control.base import StepResult
-from gpmpc.errors import NonFiniteDataError, SolverError
+from gpmpc.errors import ConfigError, NonFiniteDataError, SolverError
+from gpmpc.ocp.codegen import codegen_settings, compile_function
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
 
@@ -88,6 +89,40 @@ def _linearisation_function(F: ca.Function, nx: int, nu: int, N: int) -> ca.Func
     )
 
 
+def _gauss_newton_function(res: ca.Function, W: np.ndarray, nx: int, nu: int, N: int) -> ca.Function:
+    """(X (nx,N), U (nu,N)) -> (H (nz, nz N), g (nz, N)), nz = nx + nu: the Gauss-Newton Hessian
+    H_i = J_i^T W J_i and gradient g_i = J_i^T W (y_i - J_i z_i) of 0.5 ||y(x_i, u_i)||_W^2 in
+    absolute variables z_i = [x_i; u_i] (eq. 3.15), dense, one stage block per column block."""
+    for sym in (ca.SX, ca.MX):
+        try:
+            x, u = sym.sym("x", nx), sym.sym("u", nu)
+            y = res.call([x, u])[0]
+        except (RuntimeError, NotImplementedError, TypeError):
+            continue
+        z = ca.vertcat(x, u)
+        J = ca.jacobian(y, z)
+        JW = ca.mtimes(J.T, ca.DM(W))
+        stage = ca.Function(
+            "gn_stage", [x, u],
+            [ca.densify(ca.mtimes(JW, J)), ca.densify(ca.mtimes(JW, y - ca.mtimes(J, z)))],
+        )
+        X, U = sym.sym("X", nx, N), sym.sym("U", nu, N)
+        H, g = stage.map(N)(X, U)
+        return ca.Function("gn_horizon", [X, U], [ca.densify(H), ca.densify(g)])
+    raise SolverError(
+        "rti", "residual cannot be evaluated symbolically", "build it from CasADi SX/MX operations"
+    )
+
+
+def _csc_positions(M: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Data-array positions of the entries (rows, cols) of the sorted CSC matrix M."""
+    pos = np.empty(rows.size, dtype=np.int64)
+    for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
+        lo, hi = M.indptr[c], M.indptr[c + 1]
+        pos[k] = lo + np.searchsorted(M.indices[lo:hi], r)
+    return pos
+
+
 def _merged_function(
     lin: ca.Function, margin_fn: ca.Function, nx: int, nu: int, N: int
 ) -> ca.Function | None:
@@ -121,10 +156,13 @@ class _Buffered:
 class RTISolver:
     """SQP-RTI engine for an :class:`~gpmpc.ocp.problem.OCP`.
 
-    qp_settings: QP back-end settings (optional key ``backend``, default ``"osqp"``; the rest goes
-    to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`). accept_inaccurate: treat
+    qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default) or
+    ``"hpipm"``; the rest goes to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`
+    and :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`). accept_inaccurate: treat
     ``solved_inaccurate`` as a usable solution (default True: the iterate satisfies the relaxed
     tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.
+    codegen: code generation of the linearisation (bool or mapping, see
+    :func:`gpmpc.ocp.codegen.codegen_settings`; default None = CasADi VM).
     """
 
     def __init__(
@@ -134,20 +172,33 @@ class RTISolver:
         *,
         accept_inaccurate: bool = True,
         ipopt_options: Mapping | None = None,
+        codegen: bool | Mapping | None = None,
     ) -> None:
         self.ocp = ocp
+        self.codegen = codegen_settings(codegen)
+        self.compile_s = 0.0  # code generation + compilation time of this instance [s]
+        self.compiled = False  # True when the linearisation runs generated C
         N, nx, nu = ocp.N, ocp.nx, ocp.nu
         self.N, self.nx, self.nu = N, nx, nu
         self.accept_inaccurate = bool(accept_inaccurate)
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
         settings = dict(qp_settings or {})
         backend = str(settings.pop("backend", "osqp"))
+        if backend == "hpipm" and ocp.soft:
+            raise ConfigError(
+                "qp_solver", "soft state bounds need general constraint rows", "use qp_solver: osqp"
+            )
+        if backend == "hpipm":  # HPIPM exploits the stage structure of the stage-stacked QP
+            settings.update(N=N, nx=nx, nu=nu)
         self.qp = make_qp_backend(backend, settings)
 
         nX, nU = (N + 1) * nx, N * nu
-        self._nX, self._n = nX, nX + nU
-        m = (2 * N + 1) * nx + N * nu
+        nS = N * nx if ocp.soft else 0  # slacks of the soft x box rows (5.16)
+        self._nX, self._nU, self._nS = nX, nU, nS
+        self._n = nX + nU + nS
+        m = (2 * N + 1) * nx + N * nu + 2 * nS  # soft: + (x - s <= hi) rows and s >= 0 rows
         self._m = m
+        r_xu = (2 * N + 1) * nx + N * nu  # first row of the soft upper-bound block
         r_xb, r_ub = (N + 1) * nx, (2 * N + 1) * nx  # first row of the x / u bound blocks
 
         # ---- iterates (z, y), shifted copies (zb, yb) and numpy views on them ----
@@ -156,13 +207,14 @@ class RTISolver:
         self._zb = np.zeros(self._n)
         self._yb = np.zeros(m)
         self._xb = self._zb[:nX].reshape(N + 1, nx)
-        self._ub = self._zb[nX:].reshape(N, nu)
+        self._ub = self._zb[nX : nX + nU].reshape(N, nu)
         self._perm_z, self._perm_y = self._shift_permutations()
 
         # ---- QP vectors ----
         self._q = np.zeros(self._n)
         self._qx = self._q[: N * nx].reshape(N, nx)
         self._qN = self._q[N * nx : nX]
+        self._qu = self._q[nX : nX + nU].reshape(N, nu)
         self._negQ = -ocp.Q
         self._negP = -ocp.P
         self._l = np.empty(m)
@@ -170,10 +222,17 @@ class RTISolver:
         self._l_dyn, self._u_dyn = self._l[nx:r_xb], self._u[nx:r_xb]
         self._l_xb = self._l[r_xb:r_ub].reshape(N, nx)
         self._u_xb = self._u[r_xb:r_ub].reshape(N, nx)
+        if nS:  # soft: x + s >= lo (block r_xb), x - s <= hi (block r_xu), s >= 0
+            self._u[r_xb:r_ub] = np.inf
+            self._u_xb = self._u[r_xu : r_xu + nS].reshape(N, nx)
+            self._l[r_xu : r_xu + nS] = -np.inf
+            self._l[r_xu + nS :] = 0.0
+            self._u[r_xu + nS :] = np.inf
+            self._q[nX + nU :] = np.tile(ocp.slack_l1, N)  # linear penalty (5.17)
         self._xmin = np.tile(ocp.x_min, (N, 1))
         self._xmax = np.tile(ocp.x_max, (N, 1))
-        self._l[r_ub:] = np.tile(ocp.u_min, N)
-        self._u[r_ub:] = np.tile(ocp.u_max, N)
+        self._l[r_ub:r_xu] = np.tile(ocp.u_min, N)
+        self._u[r_ub:r_xu] = np.tile(ocp.u_max, N)
         self._l_xb[:] = self._xmin
         self._u_xb[:] = self._xmax
         self._l[:nx] = 0.0
@@ -184,7 +243,8 @@ class RTISolver:
         self._linbuf = np.zeros(n_c + n_a + n_b)
         self._lin_c = self._linbuf[:n_c]
         self._lin_jac = self._linbuf[n_c:]
-        self._lin_fn = _linearisation_function(ocp.F, nx, nu, N)
+        lin_vm = _linearisation_function(ocp.F, nx, nu, N)
+        self._lin_fn = self._maybe_compile(lin_vm)
         lin_res = [self._lin_c, self._linbuf[n_c : n_c + n_a], self._linbuf[n_c + n_a :]]
         self._lin = _Buffered(self._lin_fn, [self._xb[:N], self._ub], lin_res)
 
@@ -195,14 +255,21 @@ class RTISolver:
         self._merged = None
         if isinstance(ocp.margin_fn, ca.Function):
             self._margin_call = _Buffered(ocp.margin_fn, [self._xb, self._ub], [self._margins])
-            merged = _merged_function(self._lin_fn, ocp.margin_fn, nx, nu, N)
+            merged = _merged_function(lin_vm, ocp.margin_fn, nx, nu, N)
             if merged is not None and not ocp.affine:
+                merged = self._maybe_compile(merged)
                 self._merged = _Buffered(merged, [self._xb, self._ub], [*lin_res, self._margins])
 
         # ---- fixed sparsity: Hessian and constraint matrix ----
-        P_qp = sp.block_diag([ocp.Q] * N + [ocp.P] + [ocp.R] * N, format="csc")
+        blocks = [ocp.Q] * N + [ocp.P] + [ocp.R] * N
+        if nS:
+            blocks += [np.diag(ocp.slack_l2)] * N  # quadratic slack penalty (5.17)
+        P_qp = sp.block_diag(blocks, format="csc")
         P_qp = sp.csc_matrix(sp.triu(P_qp, format="csc"))
         P_qp.sort_indices()
+        self._gn = None
+        if ocp.residual is not None:
+            P_qp = self._setup_gauss_newton(P_qp)
         A_qp, self._pos_jac = self._constraint_matrix()
         self._Ax = A_qp.data  # CSC data array, written in place
         self._nonfinite = False
@@ -224,6 +291,51 @@ class RTISolver:
         self.reset(np.zeros(nx))
 
     # ------------------------------------------------------------------ structure
+    def _setup_gauss_newton(self, P_base: sp.csc_matrix) -> sp.csc_matrix:
+        """Hessian pattern with dense (x_i, u_i) stage blocks for the residual; builds the
+        buffered Gauss-Newton call and the index maps used by prepare()."""
+        N, nx, nu, nX = self.N, self.nx, self.nu, self._nX
+        nz = nx + nu
+        r, c = np.triu_indices(nz)  # local upper triangle of a stage block
+        i = np.repeat(np.arange(N), r.size)
+        rr, cc = np.tile(r, N), np.tile(c, N)
+
+        def var(stage, k):
+            return np.where(k < nx, stage * nx + k, nX + stage * nu + (k - nx))
+
+        rows, cols = var(i, rr), var(i, cc)
+        b = P_base.tocoo()
+        # union pattern; duplicates summed, explicit zeros of the residual blocks kept
+        P = sp.csc_matrix(
+            (np.concatenate([b.data, np.zeros(rows.size)]),
+             (np.concatenate([b.row, rows]), np.concatenate([b.col, cols]))),
+            shape=P_base.shape,
+        )
+        P.sum_duplicates()
+        P.sort_indices()
+        self._gn_rows, self._gn_cols = rows, cols  # QP Hessian entries of the residual blocks
+        self._gn_pos = _csc_positions(P, rows, cols)
+        self._gn_src = (i * nz + cc) * nz + rr  # entry (rr, i nz + cc) of the dense H output
+        self._Px = P.data  # written in place by prepare()
+        self._gn_base = P.data[self._gn_pos].copy()
+        self._gn_tmp = np.empty_like(self._gn_base)
+        self._gn_H = np.zeros(nz * nz * N)
+        self._gn_g = np.zeros((N, nz))
+        gn = self._maybe_compile(_gauss_newton_function(self.ocp.residual, self.ocp.W, nx, nu, N))
+        self._gn = _Buffered(gn, [self._xb[:N], self._ub], [self._gn_H, self._gn_g])
+        self._gn()
+        if np.isfinite(self._gn_H).all():
+            self._Px[self._gn_pos] = self._gn_base + self._gn_H[self._gn_src]
+        return P
+
+    def _maybe_compile(self, fn: ca.Function) -> ca.Function:
+        """``fn`` as generated C when code generation is enabled (cached, see
+        :mod:`gpmpc.ocp.codegen`), else unchanged."""
+        out = compile_function(fn, self.codegen)
+        self.compile_s += out.compile_s
+        self.compiled = self.compiled or out.compiled
+        return out.fn
+
     def _shift_permutations(self) -> tuple[np.ndarray, np.ndarray]:
         """Index arrays implementing 'shift by one stage, duplicate the last' on z and on y."""
         N, nx, nu = self.N, self.nx, self.nu
@@ -232,12 +344,16 @@ class RTISolver:
         su = np.minimum(np.arange(N) + 1, N - 1)  # input stage k <- k+1
         px = (sx[:, None] * nx + np.arange(nx)).ravel()
         pu = nX + (su[:, None] * nu + np.arange(nu)).ravel()
-        perm_z = np.concatenate([px, pu])
         r_xb, r_ub = (N + 1) * nx, (2 * N + 1) * nx
         sb = np.minimum(np.arange(N) + 1, N - 1)  # x-bound block k (stage k+1) <- block k+1
-        py_xb = r_xb + (sb[:, None] * nx + np.arange(nx)).ravel()
+        blk = (sb[:, None] * nx + np.arange(nx)).ravel()
+        py_xb = r_xb + blk
         py_ub = r_ub + (su[:, None] * nu + np.arange(nu)).ravel()
+        perm_z = np.concatenate([px, pu, nX + self._nU + blk[: self._nS]])  # slacks like x bounds
         perm_y = np.concatenate([px, py_xb, py_ub])  # state-definition blocks shift like the states
+        if self._nS:
+            r_xu = r_ub + N * nu
+            perm_y = np.concatenate([perm_y, r_xu + blk, r_xu + self._nS + blk])
         return perm_z, perm_y
 
     def _constraint_matrix(self) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -254,8 +370,18 @@ class RTISolver:
         cols_x = nx + np.arange(N * nx)
         rows_u = (2 * N + 1) * nx + np.arange(N * nu)
         cols_u = nX + np.arange(N * nu)
-        rows = np.concatenate([rows_a, rows_b, rows_e, rows_x, rows_u])
-        cols = np.concatenate([cols_a, cols_b, cols_e, cols_x, cols_u])
+        rows_l = [rows_a, rows_b, rows_e, rows_x, rows_u]
+        cols_l = [cols_a, cols_b, cols_e, cols_x, cols_u]
+        vals_l = [np.ones(rows_e.size + rows_x.size + rows_u.size)]
+        nS = self._nS
+        if nS:
+            s_cols = nX + self._nU + np.arange(nS)
+            r_xu = (2 * N + 1) * nx + N * nu
+            rows_l += [rows_x, r_xu + np.arange(nS), r_xu + np.arange(nS), r_xu + nS + np.arange(nS)]
+            cols_l += [s_cols, cols_x, s_cols, s_cols]  # x + s >= lo; x - s <= hi; s >= 0
+            vals_l += [np.ones(nS), np.ones(nS), -np.ones(nS), np.ones(nS)]
+        rows = np.concatenate(rows_l)
+        cols = np.concatenate(cols_l)
         n_jac = rows_a.size + rows_b.size
         ids = np.arange(rows.size, dtype=float) + 1.0  # unique non-zero markers
         A = sp.csc_matrix((ids, (rows, cols)), shape=(self._m, self._n))
@@ -267,7 +393,7 @@ class RTISolver:
         pos = np.empty(rows.size, dtype=np.int64)
         pos[A.data.astype(np.int64) - 1] = np.arange(A.nnz)
         A.data[:] = 0.0
-        A.data[pos[n_jac:]] = 1.0
+        A.data[pos[n_jac:]] = np.concatenate(vals_l)
         return A, pos[:n_jac]
 
     # ------------------------------------------------------------------ public API
@@ -285,14 +411,17 @@ class RTISolver:
     def solution(self) -> tuple[np.ndarray, np.ndarray]:
         """Current plan (x (N+1, nx), u (N, nu)), copies."""
         x = self._z[: self._nX].reshape(self.N + 1, self.nx)
-        u = self._z[self._nX :].reshape(self.N, self.nu)
+        u = self._z[self._nX : self._nX + self._nU].reshape(self.N, self.nu)
         return x.copy(), u.copy()
 
-    def reset(self, x0: np.ndarray) -> None:
-        """Initial guess: x0 (nx,) repeated over the horizon, zero inputs, zero multipliers."""
+    def reset(self, x0: np.ndarray, u0: np.ndarray | None = None) -> None:
+        """Initial guess: x0 (nx,) repeated over the horizon, inputs u0 (nu,) repeated (default
+        zero), zero multipliers."""
         x0 = self._check_x0(x0)
         self._z[: self._nX] = np.tile(x0, self.N + 1)
-        self._z[self._nX :] = 0.0
+        self._z[self._nX :] = 0.0  # inputs and slacks
+        if u0 is not None:
+            self._z[self._nX : self._nX + self._nU] = np.tile(np.asarray(u0, float).reshape(self.nu), self.N)
         self._y[:] = 0.0
         self._zb[:] = self._z
         self._yb[:] = 0.0
@@ -341,8 +470,19 @@ class RTISolver:
         # cost (3.14): gradient -Q r_i, -P r_N  (the Hessian is constant)
         np.matmul(ref[: self.N], self._negQ, out=self._qx)
         np.matmul(self._negP, ref[self.N], out=self._qN)
+        if self._gn is not None:  # Gauss-Newton terms of the residual (3.15)
+            self._gn()
+            if np.isfinite(self._gn_H).all() and np.isfinite(self._gn_g).all():
+                np.add(self._gn_base, self._gn_H[self._gn_src], out=self._gn_tmp)
+                self._Px[self._gn_pos] = self._gn_tmp
+                self._qx += self._gn_g[:, : self.nx]
+                np.copyto(self._qu, self._gn_g[:, self.nx :])  # R has no linear term
+            else:
+                self._nonfinite = True
         if not self._nonfinite:
-            if self.ocp.affine:
+            if self._gn is not None:
+                self.qp.update(q=self._q, Px=self._Px, Ax=self._Ax)
+            elif self.ocp.affine:
                 self.qp.update(q=self._q)
             else:
                 self.qp.update(q=self._q, Ax=self._Ax)
@@ -416,14 +556,22 @@ class RTISolver:
         ubx = np.empty(self._n)
         lo, hi = self._shrunk_bounds(self._margins[1:])
         lbx[:nx] = ubx[:nx] = x0
-        lbx[nx:nX], ubx[nx:nX] = lo.ravel(), hi.ravel()
-        lbx[nX:] = np.tile(self.ocp.u_min, N)
-        ubx[nX:] = np.tile(self.ocp.u_max, N)
-        sol = solver(x0=self._z, p=ref.ravel(), lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        nU, nS = self._nU, self._nS
+        lbg, ubg = np.zeros(N * nx + 2 * nS), np.zeros(N * nx + 2 * nS)
+        if nS:  # soft bounds as constraints x + s >= lo, x - s <= hi, s >= 0
+            lbx[nx:nX], ubx[nx:nX] = -np.inf, np.inf
+            lbg[N * nx :], ubg[N * nx :] = np.concatenate([lo.ravel(), np.full(nS, -np.inf)]), np.concatenate(
+                [np.full(nS, np.inf), hi.ravel()])
+            lbx[nX + nU :], ubx[nX + nU :] = 0.0, np.inf
+        else:
+            lbx[nx:nX], ubx[nx:nX] = lo.ravel(), hi.ravel()
+        lbx[nX : nX + nU] = np.tile(self.ocp.u_min, N)
+        ubx[nX : nX + nU] = np.tile(self.ocp.u_max, N)
+        sol = solver(x0=self._z, p=ref.ravel(), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         z = np.asarray(sol["x"]).ravel()
         x_plan = z[:nX].reshape(N + 1, nx)
-        u_plan = z[nX:].reshape(N, self.nu)
+        u_plan = z[nX : nX + nU].reshape(N, self.nu)
         return StepResult(
             u=u_plan[0].copy(),
             x_plan=x_plan,
@@ -499,7 +647,7 @@ class RTISolver:
     def _result(self, status: str, failed: bool, iters: int, t0: float) -> StepResult:
         nX = self._nX
         x_plan = self._z[:nX].reshape(self.N + 1, self.nx).copy()
-        u_plan = self._z[nX:].reshape(self.N, self.nu).copy()
+        u_plan = self._z[nX : nX + self._nU].reshape(self.N, self.nu).copy()
         return StepResult(
             u=u_plan[0].copy(),
             x_plan=x_plan,
@@ -519,7 +667,7 @@ class RTISolver:
         w = ca.MX.sym("w", self._n)
         ref = ca.MX.sym("ref", nx * (N + 1))
         X = ca.reshape(w[: self._nX], nx, N + 1)
-        U = ca.reshape(w[self._nX :], nu, N)
+        U = ca.reshape(w[self._nX : self._nX + self._nU], nu, N)
         Rf = ca.reshape(ref, nx, N + 1)
         E = X - Rf
         cost = 0
@@ -528,8 +676,19 @@ class RTISolver:
                 ocp.R, U[:, i], U[:, i]
             )  # (5.5a)/(4.46)
         cost += ca.bilin(ocp.P, E[:, N], E[:, N])
+        if ocp.residual is not None:  # nonlinear least-squares term, e.g. (5.6a) ||qdd||_Ru^2
+            Y = ocp.residual.map(N).call([X[:, :N], U])[0]
+            for i in range(N):
+                cost += ca.bilin(ocp.W, Y[:, i], Y[:, i])
         Fn = ocp.F.map(N).call([X[:, :N], U])[0]
         g = ca.vec(X[:, 1:] - Fn)
+        if self._nS:  # soft state bounds (5.16) with the penalties (5.17), 2x the QP scaling as above
+            S = ca.reshape(w[self._nX + self._nU :], nx, N)
+            for i in range(N):
+                cost += 2 * ca.dot(ca.DM(ocp.slack_l1), S[:, i]) + ca.bilin(
+                    ca.DM(np.diag(ocp.slack_l2)), S[:, i], S[:, i]
+                )
+            g = ca.vertcat(g, ca.vec(X[:, 1:] + S), ca.vec(X[:, 1:] - S))
         self._ipopt = ca.nlpsol(
             "rti_reference", "ipopt", {"x": w, "p": ref, "f": cost, "g": g}, self.ipopt_options
         )

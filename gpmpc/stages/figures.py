@@ -129,3 +129,40 @@ def gp_heldout(train_exp: str, test_exp: str, method: str, t: np.ndarray, y: np.
     np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7)
     fig.suptitle(f"{method} GP trained on {train_exp}, evaluated on {test_exp}")
     return _save(fig, out / f"gp_heldout_{method}_{train_exp}_on_{test_exp}.png")
+
+
+def cv_inducing(exp: str, summary, out: Path) -> Path:
+    """Fig. 6.14: CV RMSE (mean ± std over folds) per output vs the number of inducing points M~, and the
+    training time. ``summary``: DataFrame with columns num_inducing, output, rmse_mean, rmse_std, train_s_mean."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3))
+    for name, grp in summary.groupby("output", sort=False):
+        a1.errorbar(grp["num_inducing"], grp["rmse_mean"], yerr=grp["rmse_std"], marker="o", capsize=3, label=name)
+    t = summary.drop_duplicates("num_inducing")
+    a2.plot(t["num_inducing"], t["train_s_mean"], marker="o")
+    a1.set_xlabel("inducing points M~")
+    a1.set_ylabel("CV RMSE")
+    a1.legend()
+    a2.set_xlabel("inducing points M~")
+    a2.set_ylabel("training time, all outputs [s]")
+    fig.suptitle(f"{summary['method'].iloc[0]}: {int(summary['folds'].iloc[0])}-fold CV vs M~, {exp}")
+    return _save(fig, out / f"cv_inducing_{exp}.png")
+
+
+def cv_methods(exp: str, summary, out: Path) -> Path:
+    """Fig. 6.31: CV RMSE per output (bars with ± std) and mean training time per output for each method.
+    ``summary``: DataFrame with columns method, output, rmse_mean, rmse_std, train_s_per_output."""
+    methods = list(dict.fromkeys(summary["method"]))
+    outputs = list(dict.fromkeys(summary["output"]))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3))
+    w = 0.8 / len(methods)
+    for i, m in enumerate(methods):
+        grp = summary[summary["method"] == m].set_index("output").loc[outputs]
+        a1.bar(np.arange(len(outputs)) + i * w, grp["rmse_mean"], w, yerr=grp["rmse_std"], capsize=3, label=m)
+    a1.set_xticks(np.arange(len(outputs)) + 0.4 - w / 2, outputs)
+    a1.set_ylabel("CV RMSE")
+    a1.legend()
+    t = summary.drop_duplicates("method")
+    a2.bar(t["method"], t["train_s_per_output"], color=[f"C{i}" for i in range(len(t))])
+    a2.set_ylabel("mean training time per output [s]")
+    fig.suptitle(f"{int(summary['folds'].iloc[0])}-fold CV method comparison, {exp}")
+    return _save(fig, out / f"cv_methods_{exp}.png")

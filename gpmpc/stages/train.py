@@ -64,7 +64,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     model, history = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
                             learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
                             noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing),
-                            seed=int(cfg.seed), log_every=int(g.log_every), device=str(g.device), progress=report)
+                            seed=int(cfg.seed), log_every=int(g.log_every), device=str(g.device), progress=report,
+                            **_optional_gp_args(g))
     hyper = str(g.get("hyperparameters", "elbo"))
     if hyper == "exact_ml" and g.method == "svgp":
         common.progress(f"{label} kernel hyperparameters by exact type-II ML (gp.hyperparameters=exact_ml)")
@@ -77,10 +78,28 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
     model.metadata.update({"experiment": exp, "source_log": str(src), "train_s": train_s, "seed": int(cfg.seed),
                            "train_rmse": rmse.tolist()})
+    other = cfg.get("eval_on")
+    heldout = None
+    if other is not None:
+        from gpmpc.stages.gp_eval import evaluate_on
+
+        heldout = evaluate_on(cfg, model, str(other))
+        model.metadata["heldout"] = {k: heldout[k] for k in ("experiment", "n", "rmse", "mae", "coverage_2sigma")}
+        common.progress(f"{label} held-out RMSE per output on {other}: {np.round(heldout['rmse'], 5).tolist()} "
+                        f"(±2σ coverage {np.round(heldout['coverage_2sigma'], 3).tolist()}); wrote {heldout['csv']}, "
+                        f"{heldout['figure']}")
     out = common.gp_artifact_path(cfg)
     model.save(out)
     with LogWriter(common.gp_training_log_path(cfg), metadata=common.run_metadata(cfg, "train")) as w:
         for rec in history.records():  # log time = iteration x 1 ms (a training "clock" for Foxglove)
             w.write(T_TRAINING, float(rec["iteration"]) * 1e-3, flat_record(rec))
     common.progress(f"{label} wrote {out} in {train_s:.1f} s; training RMSE per output {np.round(rmse, 5).tolist()}")
-    return {"path": str(out), "train_s": train_s, "train_rmse": rmse.tolist()}
+    result = {"path": str(out), "train_s": train_s, "train_rmse": rmse.tolist()}
+    if heldout is not None:
+        result["heldout"] = heldout
+    return result
+
+
+def _optional_gp_args(g: DictConfig) -> dict[str, Any]:
+    """Keys only some gp/*.yaml files set (fitc, vfe: optimizer, tolerance, jitter); absent -> fit_gp defaults."""
+    return {k: g[k] for k in ("optimizer", "tolerance", "jitter") if k in g}

@@ -22,7 +22,7 @@ def ds():
 
 def test_unknown_method_and_bad_arguments(ds):
     with pytest.raises(ConfigError) as exc:
-        fit_gp(ds, "fitc")
+        fit_gp(ds, "sparse_spectrum")
     assert exc.value.field == "gp.method" and "exact" in exc.value.fix
     with pytest.raises(ConfigError, match="gp.dataset"):
         fit_gp((ds.Z, ds.Y), "exact")

@@ -127,7 +127,7 @@ def test_nan_in_collected_data_names_the_sample(pipeline_dir, tmp_path, monkeypa
 def test_bench_writes_records_with_the_required_keys(pipeline_dir, tmp_path):
     tmp, _ = pipeline_dir
     shutil.copytree(tmp / "data", tmp_path / "data")
-    out = bench.run(compose_cfg(["experiment=planar2_train", *TINY], tmp_path))
+    out = bench.run(compose_cfg(["experiment=planar2_train", "bench.skip=[nmpc]", *TINY], tmp_path))
     recs = json.loads((tmp_path / "results/bench/solver.json").read_text())
     assert [r["controller"] for r in recs] == ["linear_mpc", "gp_mpc"] == [r["controller"] for r in out["records"]]
     for key in ("system", "controller", "horizon", "qp_solver", "t_total_median_ms", "t_total_p99_ms",

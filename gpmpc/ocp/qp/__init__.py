@@ -93,12 +93,17 @@ class QPBackend(ABC):
 
 
 def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBackend:
-    """Create the adapter called ``name`` (only ``"osqp"`` for now) with back-end ``settings``."""
+    """Create the adapter called ``name`` (``"osqp"`` or ``"hpipm"``) with back-end ``settings``
+    (HPIPM also needs the OCP structure N, nx, nu in ``settings``; RTISolver adds it)."""
     if name == "osqp":
         from gpmpc.ocp.qp.osqp_ import OSQPBackend
 
         return OSQPBackend(settings)
-    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp'")
+    if name == "hpipm":
+        from gpmpc.ocp.qp.hpipm_ import HPIPMBackend
+
+        return HPIPMBackend(settings)
+    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp' or 'hpipm'")
 
 
 __all__ = [

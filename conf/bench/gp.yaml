@@ -1,0 +1,30 @@
+# `gpmpc bench gp`: GP training time and 5-fold time-block CV RMSE of each method with M~ inducing points, against an
+# Adam baseline of the same method (thesis §6.1.2 trained with Adam for 40 000+ iterations). Writes <out>.json/.csv.
+# Each method's settings are its full gp/<method>.yaml config (e.g. `bench.methods.vfe.tolerance=1e-7`).
+target: gp                  # selects the GP benchmark in gpmpc.stages.bench.run
+defaults:
+  - /gp@methods.vfe: vfe
+  - /gp@methods.fitc: fitc
+  - /gp@methods.svgp: svgp
+  - _self_
+
+datasets: [planar2_train, ur10e_synthetic]  # experiment names (their collect logs) and/or ur10e_synthetic
+compare: [vfe, fitc, svgp]  # methods benchmarked (keys of bench.methods)
+num_inducing: 20            # M~ for every method
+folds: 5                    # contiguous time-block CV folds (see conf/cv/default.yaml)
+baseline_iterations: 40000  # Adam iterations of the baseline run of each method (0 = skip the baseline)
+baseline_learning_rate: 0.01  # Adam step size of the baseline
+baseline_cv: true           # also cross-validate the baseline (K more baseline fits per method and dataset)
+methods:
+  svgp:
+    hyperparameters: elbo   # benchmark the SVGP's own objective
+# Documented synthetic stand-in for the UR10e data set until its real collect log exists: N samples of
+# z = [q, qd, u] (6 + 6 + 6 = 18 inputs, seeded normal with per-group scales) and 6 smooth nonlinear targets
+# d_j = sum_i a_ji sin(w_ji^T z + b_ji) + noise (seeded), i.e. the shape of the thesis' 2667-sample, 18-input set.
+synthetic:
+  n: 2700
+  scales: [1.0, 2.0, 5.0]   # std of the q [rad], qd [rad/s] and u [rad/s^2] inputs
+  components: 4             # sine components per output
+  noise_std: 0.05           # target noise std
+  seed: 0
+out: ${paths.results_dir}/bench/gp_training  # writes <out>.json and <out>.csv

@@ -1,0 +1,135 @@
+"""C code generation of CasADi functions, compiled with a C compiler and cached on disk.
+
+A function is generated to C (``casadi.CodeGenerator``), compiled into a shared library
+(``<compiler> <flags> -fPIC -shared``) and loaded with ``casadi.external``. The library is cached
+under ``cache_dir`` with a file name keyed by a SHA-256 hash of the function's serialisation, the
+CasADi version, the compiler and its flags, so an unchanged OCP is compiled once (tests and CI reuse
+it) and any change of the OCP (weights inside the function, horizon, dynamics) or of the flags
+rebuilds it. Without a compiler the CasADi virtual machine is used, with a logged warning.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from gpmpc.errors import ConfigError, SolverError
+
+log = logging.getLogger(__name__)
+
+#: Defaults of :func:`codegen_settings`: enabled (generate C, else CasADi VM), cache_dir (library
+#: cache, git-ignored), compiler (executable name or path), flags (optimisation flags; -fPIC
+#: -shared are always added), timeout_s (compiler wall-time limit [s]).
+DEFAULT_CODEGEN_SETTINGS: dict = {
+    "enabled": False,
+    "cache_dir": ".cache/gpmpc/codegen",
+    "compiler": "gcc",
+    "flags": ["-O2"],
+    "timeout_s": 600.0,
+}
+
+
+def codegen_settings(settings: bool | Mapping | None, field: str = "codegen") -> dict:
+    """Normalise the ``codegen`` knob: a bool (enabled or not) or a mapping of
+    :data:`DEFAULT_CODEGEN_SETTINGS` keys; None = defaults (disabled)."""
+    out = dict(DEFAULT_CODEGEN_SETTINGS)
+    out["flags"] = list(out["flags"])
+    if settings is None:
+        return out
+    if isinstance(settings, bool):
+        out["enabled"] = settings
+        return out
+    if not hasattr(settings, "items"):
+        raise ConfigError(
+            field, f"expected true/false or a mapping, got {settings!r}", "e.g. codegen: {enabled: true}"
+        )
+    for key, value in settings.items():
+        key = str(key)
+        if key not in out:
+            raise ConfigError(
+                f"{field}.{key}", "unknown code-generation setting", f"use one of {sorted(out)}"
+            )
+        out[key] = [str(f) for f in value] if key == "flags" else value
+    out["enabled"] = bool(out["enabled"])
+    return out
+
+
+@dataclass
+class CompiledFunction:
+    """Result of :func:`compile_function`: fn (the external function, or the input function on the
+    VM fallback), compiled (True when fn runs generated C), cached (library reused from the cache),
+    compile_s (generation + compilation wall time of THIS call [s], 0 when cached), path (library
+    path, None on the fallback)."""
+
+    fn: ca.Function
+    compiled: bool
+    cached: bool
+    compile_s: float
+    path: Path | None
+
+
+def cache_key(fn: ca.Function, compiler: str, flags: list[str]) -> str:
+    """Hex SHA-256 over the function's serialisation, the CasADi version, compiler and flags."""
+    h = hashlib.sha256()
+    for part in (fn.serialize(), ca.__version__, compiler, " ".join(flags)):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:32]
+
+
+def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) -> CompiledFunction:
+    """Generate, compile and load ``fn`` (see the module docstring); returns the VM function
+    unchanged when code generation is disabled or no compiler is found (warning logged)."""
+    cfg = codegen_settings(settings)
+    if not cfg["enabled"]:
+        return CompiledFunction(fn, False, False, 0.0, None)
+    compiler = shutil.which(str(cfg["compiler"]))
+    if compiler is None:
+        log.warning(
+            "codegen: compiler %r not found; using the CasADi virtual machine for %s",
+            cfg["compiler"], fn.name(),
+        )
+        return CompiledFunction(fn, False, False, 0.0, None)
+    flags = list(cfg["flags"])
+    cache = Path(str(cfg["cache_dir"]))
+    lib = cache / f"{fn.name()}_{cache_key(fn, str(cfg['compiler']), flags)}.so"
+    t0 = time.perf_counter()
+    cached = lib.exists()
+    if not cached:
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            src = f"{fn.name()}.c"
+            cg = ca.CodeGenerator(src, {"with_header": False})
+            cg.add(fn)
+            cg.generate(tmp + os.sep)
+            out = Path(tmp) / "lib.so"
+            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp) / src), "-o", str(out), "-lm"]
+            try:
+                proc = subprocess.run(
+                    cmd, capture_output=True, text=True, timeout=float(cfg["timeout_s"]), check=False
+                )
+            except subprocess.TimeoutExpired as exc:
+                raise SolverError(
+                    "codegen", f"compiling {fn.name()} exceeded {cfg['timeout_s']} s",
+                    "raise codegen.timeout_s or use lower optimisation flags (-O1)",
+                ) from exc
+            if proc.returncode != 0:
+                raise SolverError(
+                    "codegen", f"{Path(compiler).name} failed on {fn.name()}: {proc.stderr[-400:]}",
+                    "check codegen.compiler/flags or set codegen.enabled: false",
+                )
+            os.replace(out, lib)  # atomic: concurrent builds of the same key are harmless
+    ext = ca.external(fn.name(), str(lib))
+    dt = 0.0 if cached else time.perf_counter() - t0
+    log.debug("codegen: %s %s (%.2f s)", fn.name(), "reused" if cached else "compiled", dt)
+    return CompiledFunction(ext, True, cached, dt, lib)

@@ -1,0 +1,151 @@
+"""`gpmpc cv`: K-fold cross-validation of the GP methods on one experiment's collect log (Fig. 6.14, Fig. 6.31).
+
+Folds are contiguous time blocks (see conf/cv/default.yaml for why). Two studies:
+* ``methods``: every method of ``cv.compare`` (FITC vs VFE vs SVGP, Fig. 6.31) with its own gp config;
+* ``inducing``: the M~ sweep of ``cv.sweep_method`` over ``cv.sweep_num_inducing`` (Fig. 6.14).
+Each writes results/<experiment>/cv_<study>.csv (per output: RMSE mean and std over folds, training time)
+and cv_<study>_folds.csv (one row per fold and output) and a figure results/figures/cv_<study>_<experiment>.png.
+Training times are for all P outputs at once (one batched torch computation); ``train_s_per_output`` = train_s / P.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, ListConfig
+
+from gpmpc.atomic import atomic_write_text
+from gpmpc.errors import ConfigError
+from gpmpc.gp import GPDataset, GPModel, fit_gp
+from gpmpc.gp.training import with_exact_ml_hyperparameters
+from gpmpc.logs.reader import read_log
+from gpmpc.stages import common
+
+STUDIES = ("methods", "inducing")
+
+
+def time_block_folds(n: int, k: int) -> list[np.ndarray]:
+    """Test indices of ``k`` contiguous, near-equal time blocks covering 0..n-1 (in order)."""
+    if not isinstance(k, int) or k < 2 or k > n:
+        raise ConfigError("cv.folds", f"must be an integer in [2, N={n}], got {k!r}", "use e.g. cv.folds=5")
+    return np.array_split(np.arange(n), k)
+
+
+def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel, float]:
+    """Train the GP described by one gp/<method>.yaml config (as `gpmpc train` does); returns (model, seconds)."""
+    optional = {k: g[k] for k in ("optimizer", "tolerance", "jitter") if k in g}
+    t0 = time.perf_counter()
+    model, _ = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
+                      learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
+                      noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing), seed=seed,
+                      log_every=int(g.log_every), device=str(g.device), **optional)
+    hyper = str(g.get("hyperparameters", "elbo"))
+    if hyper == "exact_ml" and g.method == "svgp":
+        model = with_exact_ml_hyperparameters(model, data, iterations=int(g.exact_ml_iterations), seed=seed,
+                                              noise_std_floor=float(g.noise_std_floor))
+    elif hyper not in ("elbo", "exact_ml"):
+        raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
+    return model, time.perf_counter() - t0
+
+
+def cross_validate(data: GPDataset, g: DictConfig, k: int, seed: int) -> list[dict[str, Any]]:
+    """K-fold time-block CV of one gp config. One record per fold: fold, n_train, n_test, rmse (P,), train_s."""
+    rows = []
+    for i, test in enumerate(time_block_folds(data.num_samples, k)):
+        train = np.setdiff1d(np.arange(data.num_samples), test)
+        tr = GPDataset(data.Z[train], data.Y[train], data.input_names, data.output_names)
+        model, secs = fit_from_config(tr, g, seed)
+        mean, _ = model.predict(data.Z[test])
+        rmse = np.sqrt(np.mean((mean - data.Y[test]) ** 2, axis=0))
+        rows.append({"fold": i, "n_train": int(train.size), "n_test": int(test.size), "rmse": rmse, "train_s": secs})
+    return rows
+
+
+def summarise(label: dict[str, Any], folds: list[dict[str, Any]], outputs: list[str]) -> tuple[list, list]:
+    """(summary rows per output, fold rows per output) for one CV run; ``label`` columns prefix every row."""
+    rmse = np.array([f["rmse"] for f in folds])  # (K, P)
+    secs = np.array([f["train_s"] for f in folds])
+    P = rmse.shape[1]
+    summary = [{**label, "output": name, "rmse_mean": float(rmse[:, j].mean()), "rmse_std": float(rmse[:, j].std()),
+                "train_s_mean": float(secs.mean()), "train_s_std": float(secs.std()),
+                "train_s_per_output": float(secs.mean() / P), "folds": len(folds)}
+               for j, name in enumerate(outputs)]
+    per_fold = [{**label, "fold": f["fold"], "output": name, "rmse": float(f["rmse"][j]), "train_s": f["train_s"],
+                 "n_train": f["n_train"], "n_test": f["n_test"]} for f in folds for j, name in enumerate(outputs)]
+    return summary, per_fold
+
+
+def _method_cfg(cfg: DictConfig, name: str) -> DictConfig:
+    methods = cfg.cv.get("methods")
+    if not isinstance(methods, DictConfig) or name not in methods:
+        raise ConfigError("cv.methods", f"no gp config for method '{name}'",
+                          "add it to conf/cv/default.yaml defaults, e.g. `- /gp@methods.fitc: fitc`")
+    return methods[name]
+
+
+def _write(exp_dir: Path, study: str, summary: list, per_fold: list) -> Path:
+    exp_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(exp_dir / f"cv_{study}_folds.csv", pd.DataFrame(per_fold).to_csv(index=False))
+    path = exp_dir / f"cv_{study}.csv"
+    atomic_write_text(path, pd.DataFrame(summary).to_csv(index=False))
+    return path
+
+
+def _as_list(value: Any, field: str) -> list:
+    if not isinstance(value, ListConfig | list) or not value:
+        raise ConfigError(field, f"must be a non-empty list, got {value!r}", "see conf/cv/default.yaml")
+    return list(value)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    from gpmpc.stages.figures import cv_inducing, cv_methods
+    from gpmpc.stages.train import dataset_from_log
+
+    c = cfg.cv
+    exp = str(cfg.experiment.name)
+    studies = _as_list(c.studies, "cv.studies")
+    unknown = [s for s in studies if s not in STUDIES]
+    if unknown:
+        raise ConfigError("cv.studies", f"unknown studies {unknown}", f"choose from {list(STUDIES)}")
+    src = common.collect_log_path(cfg)
+    log = read_log(src, producer=f"gpmpc collect experiment={exp}", require_topics=("/state/measured", "/control/u"))
+    data = dataset_from_log(log, float(cfg.sim.control_period))
+    k, seed = int(c.folds), int(cfg.seed)
+    time_block_folds(data.num_samples, k)  # validate K before any training
+    exp_dir = Path(cfg.paths.results_dir) / exp
+    fig_dir = Path(cfg.paths.results_dir) / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    out: dict[str, Any] = {}
+    label = f"[cv {exp}]"
+    common.progress(f"{label} N={data.num_samples}, {k} contiguous time-block folds")
+    if "methods" in studies:
+        summary, per_fold = [], []
+        for name in _as_list(c.compare, "cv.compare"):
+            g = _method_cfg(cfg, str(name))
+            s, f = summarise({"method": str(name), "num_inducing": int(g.num_inducing)},
+                             cross_validate(data, g, k, seed), data.output_names)
+            summary += s
+            per_fold += f
+            common.progress(f"{label} {name}: RMSE " + ", ".join(f"{r['rmse_mean']:.4g}±{r['rmse_std']:.2g}" for r in s)
+                            + f"; {s[0]['train_s_mean']:.2f} s per fit ({s[0]['train_s_per_output']:.2f} s/output)")
+        out["methods"] = {"csv": str(_write(exp_dir, "methods", summary, per_fold)),
+                          "figure": str(cv_methods(exp, pd.DataFrame(summary), fig_dir)), "summary": summary}
+    if "inducing" in studies:
+        name = str(c.sweep_method)
+        base = _method_cfg(cfg, name)
+        summary, per_fold = [], []
+        for m in _as_list(c.sweep_num_inducing, "cv.sweep_num_inducing"):
+            g = base.copy()
+            g.num_inducing = int(m)
+            s, f = summarise({"method": name, "num_inducing": int(m)}, cross_validate(data, g, k, seed),
+                             data.output_names)
+            summary += s
+            per_fold += f
+            common.progress(f"{label} {name} M={m}: RMSE " + ", ".join(f"{r['rmse_mean']:.4g}" for r in s))
+        out["inducing"] = {"csv": str(_write(exp_dir, "inducing", summary, per_fold)),
+                           "figure": str(cv_inducing(exp, pd.DataFrame(summary), fig_dir)), "summary": summary}
+    return out

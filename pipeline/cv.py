@@ -1,0 +1,17 @@
+"""`gpmpc cv`: Hydra entry point around `gpmpc.stages.cv.run`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from gpmpc.cli import conf_dir
+from gpmpc.stages.cv import run
+from pipeline._entry import run_stage
+
+
+@hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_stage("cv", run, cfg)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,89 @@
+"""Code generation: generated C equals the CasADi VM, the cache is reused and rebuilt on change,
+VM fallback without a compiler."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gpmpc.errors import ConfigError
+from gpmpc.ocp.codegen import cache_key, codegen_settings, compile_function
+from gpmpc.ocp.rti import RTISolver
+from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp, pendulum
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+
+def _cg(tmp_path, **over) -> dict:
+    return {"enabled": True, "cache_dir": str(tmp_path / "cg"), **over}
+
+
+@pytest.mark.parametrize("margins", [False, True])
+def test_generated_equals_vm(tmp_path, margins):
+    hook = casadi_margins() if margins else None
+    vm, gen = RTISolver(make_ocp(hook), TIGHT), RTISolver(make_ocp(hook), TIGHT, codegen=_cg(tmp_path))
+    assert gen.compiled and not vm.compiled and gen.compile_s > 0.0
+    rng = np.random.default_rng(0)
+    for s in (vm, gen):
+        s.reset(X0)
+    for _ in range(3):
+        xb, ub = rng.normal(size=(11, 2)), rng.normal(size=(10, 1))
+        outs = []
+        for s in (vm, gen):
+            s._xb[:], s._ub[:] = xb, ub
+            (s._merged or s._lin)()
+            outs.append((s._linbuf.copy(), s._margins.copy()))
+        np.testing.assert_allclose(outs[1][0], outs[0][0], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(outs[1][1], outs[0][1], rtol=1e-13, atol=1e-13)
+    for s in (vm, gen):
+        s.reset(X0)
+        s.solve_sqp(X0, REF, max_iter=50, tol=1e-10)
+    np.testing.assert_allclose(gen.solution[1], vm.solution[1], atol=1e-9)
+
+
+def test_cache_reused_and_rebuilt_on_change(tmp_path):
+    cfg = _cg(tmp_path)
+    first = RTISolver(make_ocp(), codegen=cfg)
+    libs = sorted((tmp_path / "cg").glob("*.so"))
+    assert len(libs) == 1 and first.compile_s > 0.0
+    mtime = libs[0].stat().st_mtime_ns
+    second = RTISolver(make_ocp(), codegen=cfg)  # same OCP: no recompilation
+    assert second.compiled and second.compile_s == 0.0
+    assert sorted((tmp_path / "cg").glob("*.so")) == libs and libs[0].stat().st_mtime_ns == mtime
+    third = RTISolver(make_ocp(F=pendulum(ts=0.05)), codegen=cfg)  # changed dynamics: rebuild
+    assert third.compile_s > 0.0 and len(list((tmp_path / "cg").glob("*.so"))) == 2
+    RTISolver(make_ocp(), codegen=_cg(tmp_path, flags=["-O1"]))  # changed flags: rebuild
+    assert len(list((tmp_path / "cg").glob("*.so"))) == 3
+
+
+def test_key_depends_on_function_and_flags():
+    x = ca.SX.sym("x")
+    f, g = ca.Function("f", [x], [2 * x]), ca.Function("f", [x], [3 * x])
+    assert cache_key(f, "gcc", ["-O2"]) != cache_key(g, "gcc", ["-O2"])
+    assert cache_key(f, "gcc", ["-O2"]) != cache_key(f, "gcc", ["-O3"])
+    assert cache_key(f, "gcc", ["-O2"]) == cache_key(ca.Function("f", [x], [2 * x]), "gcc", ["-O2"])
+
+
+def test_no_compiler_falls_back_to_vm(tmp_path, caplog):
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [ca.sin(x)])
+    with caplog.at_level(logging.WARNING, logger="gpmpc.ocp.codegen"):
+        out = compile_function(f, _cg(tmp_path, compiler="gpmpc-no-such-cc"))
+    assert out.fn is f and not out.compiled and "not found" in caplog.text
+    assert not (tmp_path / "cg").exists()
+    s = RTISolver(make_ocp(), codegen=_cg(tmp_path, compiler="gpmpc-no-such-cc"))
+    assert not s.compiled
+
+
+def test_settings_validation():
+    assert codegen_settings(None)["enabled"] is False
+    assert codegen_settings(True)["enabled"] is True
+    assert codegen_settings({"enabled": True, "flags": ["-O3"]})["flags"] == ["-O3"]
+    with pytest.raises(ConfigError, match="codegen.optimise"):
+        codegen_settings({"optimise": 3})
+    with pytest.raises(ConfigError, match="codegen"):
+        codegen_settings("yes")

@@ -1,0 +1,96 @@
+"""HPIPM back end: same QP solution and multipliers as OSQP, same SQP/closed-loop plans, structure
+checks and failure handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from gpmpc.control.linear_mpc import LinearMPC
+from gpmpc.errors import ConfigError, SolverError
+from gpmpc.ocp.qp import SOLVED, make_qp_backend
+from gpmpc.ocp.qp.hpipm_ import hpipm_settings
+from gpmpc.ocp.rti import RTISolver
+from gpmpc.robots.limits import JointLimits
+from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp
+
+HP = {"backend": "hpipm", "inf": 1e4, "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10,
+                                                "res_d_max": 1e-10, "res_m_max": 1e-10}}
+
+
+@pytest.mark.parametrize("margins", [False, True])
+def test_one_qp_matches_osqp(margins):
+    hook = casadi_margins() if margins else None
+    a, b = RTISolver(make_ocp(hook), TIGHT), RTISolver(make_ocp(hook), HP)
+    for s in (a, b):
+        s.reset(X0)
+        s.prepare(REF)
+        r = s.feedback(X0)
+        assert r.status == SOLVED and not r.failed
+    np.testing.assert_allclose(b.solution[0], a.solution[0], atol=1e-7)
+    np.testing.assert_allclose(b.solution[1], a.solution[1], atol=1e-7)
+    # multipliers in the OSQP sign convention (input bound active at u_0 = 1.5)
+    np.testing.assert_allclose(b._y, a._y, atol=1e-5 * max(1.0, np.abs(a._y).max()))
+    assert np.abs(a._y).max() > 1.0
+
+
+def test_sqp_matches_osqp_and_ipopt():
+    a, b = RTISolver(make_ocp(), TIGHT), RTISolver(make_ocp(), HP)
+    outs = []
+    for s in (a, b):
+        s.reset(X0)
+        outs.append(s.solve_sqp(X0, REF, max_iter=50, tol=1e-9))
+    assert all(o.converged for o in outs)
+    np.testing.assert_allclose(b.solution[1], a.solution[1], atol=1e-7)
+    ip = b.solve_ipopt(X0, REF)
+    np.testing.assert_allclose(b.solution[1], ip.u_plan, atol=1e-6)
+
+
+def test_linear_mpc_closed_loop_plans_agree():
+    lim = JointLimits.symmetric([2.0, 2.0], [1.0, 1.0], [5.0, 5.0])
+    kw = dict(limits=lim, ts=0.01, horizon=12, q_weight=[100.0, 100.0], qd_weight=[10.0, 10.0],
+              r_weight=[1.0, 1.0])
+    osqp = LinearMPC(**kw, qp={"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 50000})
+    hpipm = LinearMPC(**kw, qp_solver="hpipm", hpipm={"inf": 1e4})
+    assert hpipm.solver.qp.name == "hpipm" and osqp.solver.qp.name == "osqp"
+    x = np.array([0.3, -0.2, 0.0, 0.0])
+    ref = np.zeros((13, 4))
+    ref[:, 0] = 1.0
+    for c in (osqp, hpipm):
+        c.reset(x)
+    xa = xb = x
+    for _ in range(15):
+        ra = (osqp.prepare(ref), osqp.feedback(xa))[1]
+        rb = (hpipm.prepare(ref), hpipm.feedback(xb))[1]
+        assert not ra.failed and not rb.failed
+        np.testing.assert_allclose(rb.u_plan, ra.u_plan, atol=1e-6)
+        xa, xb = osqp.A @ xa + osqp.B @ ra.u, hpipm.A @ xb + hpipm.B @ rb.u
+    assert abs(xa[0] - 0.3) > 0.05  # the run moved towards the reference
+
+
+def test_bad_knobs_and_structure():
+    with pytest.raises(ConfigError, match="qp_solver"):
+        LinearMPC(limits=JointLimits.symmetric([1.0], [1.0], [1.0]), ts=0.01, horizon=3,
+                  q_weight=[1.0], qd_weight=[1.0], r_weight=[1.0], qp_solver="qpoases")
+    with pytest.raises(ConfigError, match="eps_abs"):
+        hpipm_settings({"eps_abs": 1e-3})
+    with pytest.raises(ConfigError, match="structure"):
+        make_qp_backend("hpipm", {})
+    # a general (non-box, non-dynamics) row is rejected with a typed error
+    be = make_qp_backend("hpipm", {"N": 1, "nx": 1, "nu": 1})
+    P = sp.csc_matrix(np.eye(3))
+    A = sp.csc_matrix(np.array([[1.0, 0, 0], [-1.0, 1.0, -1.0], [1.0, 0.0, 1.0]]))
+    with pytest.raises(SolverError, match="neither a box nor a dynamics row"):
+        be.setup(P, np.zeros(3), A, -np.ones(3), np.ones(3))
+
+
+def test_infeasible_qp_falls_back():
+    s = RTISolver(make_ocp(x_min=[-np.inf, -0.1], x_max=[np.inf, 0.1]), HP)
+    x0 = np.array([0.0, 0.8])  # |omega_1| <= 0.1 is unreachable with |u| <= 1.5 in one step
+    s.reset(x0)
+    s.prepare(REF)
+    zb = s.linearisation_point
+    r = s.feedback(x0)
+    assert r.failed and r.status != SOLVED
+    np.testing.assert_array_equal(r.x_plan, zb[0])

@@ -1,0 +1,148 @@
+"""`gpmpc cv` (time-block K-fold CV, method comparison, M~ sweep) and `gpmpc train ... eval_on=` with tiny settings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gpmpc.control.double_integrator import exact_discretisation
+from gpmpc.errors import ConfigError, MissingInputError
+from gpmpc.gp import load_gp
+from gpmpc.logs.writer import LogWriter
+from gpmpc.stages import cv, train
+from gpmpc.stages.gp_eval import eval_csv_path
+from tests.conftest import compose_cfg
+
+TINY = ["experiment.duration=0.4", "progress_every=0"]
+TINY_GP = ["gp.iterations=10", "gp.log_every=5"]
+TINY_CV = ["cv.folds=3", "cv.sweep_num_inducing=[3,6]", "cv.methods.fitc.iterations=10",
+           "cv.methods.vfe.iterations=10", "cv.methods.svgp.iterations=20", "cv.methods.fitc.num_inducing=5",
+           "cv.methods.vfe.num_inducing=5", "cv.methods.svgp.num_inducing=5"]
+
+
+def write_collect(path, steps: int, seed: int, ts: float = 0.01) -> None:
+    """A collect log of a 2-joint double integrator with a smooth state-dependent disturbance (decoupled from the
+    controllers: only the channels `gpmpc train` reads)."""
+    rng = np.random.default_rng(seed)
+    A, B = exact_discretisation(2, ts)
+    x = np.zeros((steps + 1, 4))
+    x[0] = rng.normal(size=4) * 0.3
+    u = rng.normal(size=(steps, 2))
+    for k in range(steps):
+        d = np.array([np.sin(2 * x[k, 0]) + 0.3 * x[k, 2], np.cos(x[k, 1]) - 0.2 * u[k, 0]])
+        x[k + 1] = A @ x[k] + B @ (u[k] + d) + 1e-4 * rng.normal(size=4)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with LogWriter(path, metadata={"run": {"stage": "collect"}}) as w:
+        for k in range(steps + 1):
+            w.write("/state/measured", k * ts, {"q": x[k, :2], "qd": x[k, 2:]})
+            if k < steps:
+                w.write("/control/u", k * ts, {"u": u[k]})
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cv")
+    for seed, exp in enumerate(("planar2_train", "planar2_test")):
+        write_collect(tmp / "data" / exp / "collect.mcap", 40, seed)
+    return tmp
+
+
+def test_time_block_folds_are_contiguous_and_cover_everything():
+    folds = cv.time_block_folds(11, 3)
+    assert [f.tolist() for f in folds] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10]]
+    for bad in (1, 12):
+        with pytest.raises(ConfigError, match="cv.folds"):
+            cv.time_block_folds(11, bad)
+
+
+def test_cv_writes_both_studies(collected):
+    tmp = collected
+    out = cv.run(compose_cfg(["experiment=planar2_train", *TINY, *TINY_CV], tmp))
+    methods = pd.read_csv(tmp / "results/planar2_train/cv_methods.csv")
+    assert methods["method"].tolist() == ["fitc", "fitc", "vfe", "vfe", "svgp", "svgp"]
+    assert methods["output"].tolist()[:2] == ["d1", "d2"]
+    assert np.all(np.isfinite(methods[["rmse_mean", "rmse_std", "train_s_mean"]].to_numpy()))
+    assert np.all(methods["rmse_mean"] > 0) and set(methods["folds"]) == {3}
+    np.testing.assert_allclose(methods["train_s_per_output"], methods["train_s_mean"] / 2)
+    folds = pd.read_csv(tmp / "results/planar2_train/cv_methods_folds.csv")
+    assert len(folds) == 3 * 3 * 2 and sorted(set(folds["fold"])) == [0, 1, 2]
+    assert set(folds["n_train"] + folds["n_test"]) == {40}
+    # summary = mean over the fold rows
+    grp = folds.groupby(["method", "output"], sort=False)["rmse"].mean().to_numpy()
+    np.testing.assert_allclose(grp, methods["rmse_mean"].to_numpy())
+    sweep = pd.read_csv(tmp / "results/planar2_train/cv_inducing.csv")
+    assert sweep["num_inducing"].tolist() == [3, 3, 6, 6] and set(sweep["method"]) == {"vfe"}
+    for study in ("methods", "inducing"):
+        assert (tmp / f"results/figures/cv_{study}_planar2_train.png").stat().st_size > 1000
+        assert out[study]["csv"].endswith(f"cv_{study}.csv")
+
+
+def test_cv_bad_config_and_missing_log(collected, tmp_path):
+    with pytest.raises(ConfigError, match="cv.studies"):
+        cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.studies=[nope]"], collected))
+    with pytest.raises(ConfigError, match="cv.methods"):
+        cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.compare=[exactish]", "cv.studies=[methods]"],
+                           collected))
+    with pytest.raises(ConfigError, match="cv.folds"):
+        cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.folds=1"], collected))
+    with pytest.raises(MissingInputError, match="gpmpc collect"):
+        cv.run(compose_cfg(["experiment=planar2_train", *TINY], tmp_path))
+
+
+@pytest.mark.parametrize("method", ["vfe", "fitc"])
+def test_train_eval_on_reports_heldout_rmse(collected, method):
+    tmp = collected
+    cfg = compose_cfg(["experiment=planar2_train", f"gp={method}", "eval_on=planar2_test", *TINY, *TINY_GP,
+                       "gp.num_inducing=5"], tmp)
+    res = train.run(cfg)
+    csv = pd.read_csv(eval_csv_path(cfg, "planar2_test"))
+    assert csv["output"].tolist() == ["d1", "d2"] and set(csv["n"]) == {40}
+    np.testing.assert_allclose(csv["rmse"], res["heldout"]["rmse"])
+    model = load_gp(tmp / f"data/planar2_train/gp_{method}.npz")
+    assert model.method == method
+    assert model.metadata["heldout"]["experiment"] == "planar2_test"
+    np.testing.assert_allclose(model.metadata["heldout"]["rmse"], csv["rmse"])
+    # the stored number is what the loaded model predicts on the other log
+    from gpmpc.logs.reader import read_log
+
+    other = train.dataset_from_log(read_log(tmp / "data/planar2_test/collect.mcap"), float(cfg.sim.control_period))
+    mean, _ = model.predict(other.Z)
+    np.testing.assert_allclose(np.sqrt(np.mean((mean - other.Y) ** 2, axis=0)), csv["rmse"], rtol=1e-10)
+    assert (tmp / f"results/figures/gp_heldout_{method}_planar2_train_on_planar2_test.png").exists()
+
+
+def test_eval_on_missing_experiment_fails_clearly(collected):
+    cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", "eval_on=planar2_nowhere", *TINY, *TINY_GP], collected)
+    with pytest.raises(MissingInputError, match="gpmpc collect experiment=planar2_nowhere"):
+        train.run(cfg)
+
+
+def test_default_train_has_no_heldout_evaluation(collected):
+    cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", *TINY, *TINY_GP, "gp.num_inducing=4"], collected)
+    assert cfg.eval_on is None
+    res = train.run(cfg)
+    assert "heldout" not in res and "heldout" not in load_gp(res["path"]).metadata
+
+
+def test_bench_gp_writes_records_with_the_issue_keys(collected):
+    from gpmpc.stages import bench
+
+    cfg = compose_cfg(["experiment=planar2_train", "bench=gp", *TINY, "bench.datasets=[planar2_train,ur10e_synthetic]",
+                       "bench.synthetic.n=60", "bench.compare=[vfe,svgp]", "bench.num_inducing=4", "bench.folds=2",
+                       "bench.baseline_iterations=5", "bench.methods.vfe.iterations=5",
+                       "bench.methods.svgp.iterations=5"], collected)
+    recs = bench.run(cfg)["records"]
+    import json
+
+    assert json.loads((collected / "results/bench/gp_training.json").read_text()) == recs
+    keys = {"dataset", "method", "optimizer", "n_train", "n_inputs", "n_outputs", "num_inducing", "train_s", "cv_rmse",
+            "baseline_train_s", "baseline_cv_rmse"}
+    assert [(r["dataset"], r["method"]) for r in recs] == [("planar2_train", "vfe"), ("planar2_train", "svgp"),
+                                                          ("ur10e_synthetic", "vfe"), ("ur10e_synthetic", "svgp")]
+    for r in recs:
+        assert keys <= set(r) and r["num_inducing"] == 4 and r["baseline_iterations"] == 5
+        assert len(r["cv_rmse"]) == r["n_outputs"] == len(r["baseline_cv_rmse"])
+        assert r["train_s"] > 0 and r["baseline_train_s"] > 0
+    assert (recs[2]["n_train"], recs[2]["n_inputs"], recs[2]["n_outputs"]) == (60, 18, 6)
+    assert recs[0]["optimizer"] == "lbfgs" and recs[0]["n_train"] == 40
