@@ -18,10 +18,7 @@ from gpmpc.control.double_integrator import disturbance_matrix, double_integrato
 from gpmpc.control.linear_mpc import (
     _fld,
     backend_settings,
-    check_horizon_ts,
-    check_limits,
-    check_qp_solver,
-    soft_penalties,
+    init_joint_space,
     terminal_weight,
     tracking_ocp,
     tracking_weights,
@@ -66,13 +63,8 @@ class GPMPC(RTIController):
         soft_state: Mapping | None = None,
         field_prefix: str = "",
     ) -> None:
-        limits = check_limits(limits, field_prefix)
-        self.qp_solver = check_qp_solver(qp_solver, field_prefix)
-        self.slack_l1, self.slack_l2 = soft_penalties(soft_state, field_prefix)
-        self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
-        nq = limits.nq
-        self.nq, self.nx, self.nu = nq, 2 * nq, nq
-        self.limits = limits
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
         self.Bd = disturbance_matrix(nq, self.ts)  # (5.8)

@@ -185,13 +185,8 @@ class LinearMPC(RTIController):
         soft_state: Mapping | None = None,
         field_prefix: str = "",
     ) -> None:
-        limits = check_limits(limits, field_prefix)
-        self.qp_solver = check_qp_solver(qp_solver, field_prefix)
-        self.slack_l1, self.slack_l2 = soft_penalties(soft_state, field_prefix)
-        self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
-        nq = limits.nq
-        self.nq, self.nx, self.nu = nq, 2 * nq, nq
-        self.limits = limits
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
         self.P, self.K = terminal_weight(terminal, self.A, self.B, self.Q, self.R, field_prefix)
@@ -205,6 +200,17 @@ class LinearMPC(RTIController):
             backend_settings(self.qp_solver, qp, hpipm, field_prefix),
             codegen=codegen,
         )
+
+
+def init_joint_space(ctrl, limits, ts, horizon, qp_solver, soft_state, field_prefix: str) -> None:
+    """Validate and set what every joint-space controller holds: limits, t_s, N, QP back end, slack penalties,
+    and the sizes nq, nx = 2 nq (x = [q, qd]), nu = nq."""
+    ctrl.limits = check_limits(limits, field_prefix)
+    ctrl.qp_solver = check_qp_solver(qp_solver, field_prefix)
+    ctrl.slack_l1, ctrl.slack_l2 = soft_penalties(soft_state, field_prefix)
+    ctrl.horizon, ctrl.ts = check_horizon_ts(horizon, ts, field_prefix)
+    nq = ctrl.limits.nq
+    ctrl.nq, ctrl.nx, ctrl.nu = nq, 2 * nq, nq
 
 
 def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_prefix: str = "") -> OCP:

@@ -19,11 +19,8 @@ from gpmpc.control.base import RTIController
 from gpmpc.control.linear_mpc import (
     _fld,
     backend_settings,
-    check_horizon_ts,
-    check_limits,
-    check_qp_solver,
+    init_joint_space,
     per_joint,
-    soft_penalties,
 )
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.problem import OCP
@@ -101,13 +98,8 @@ class NMPC(RTIController):
         soft_state: Mapping | None = None,
         field_prefix: str = "",
     ) -> None:
-        limits = check_limits(limits, field_prefix)
-        self.qp_solver = check_qp_solver(qp_solver, field_prefix)
-        self.slack_l1, self.slack_l2 = soft_penalties(soft_state, field_prefix)
-        self.horizon, self.ts = check_horizon_ts(horizon, ts, field_prefix)
-        nq = limits.nq
-        self.nq, self.nx, self.nu = nq, 2 * nq, nq
-        self.limits = limits
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        limits, nq = self.limits, self.nq
         if isinstance(rk4_steps, bool) or not isinstance(rk4_steps, int | np.integer) or rk4_steps < 1:
             raise ConfigError(_fld(field_prefix, "rk4_steps"), f"must be an integer >= 1, got {rk4_steps!r}",
                               "e.g. rk4_steps: 1")
