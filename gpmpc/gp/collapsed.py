@@ -26,11 +26,12 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from gpmpc.errors import ConfigError, NumericalError
+from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
 from gpmpc.gp.linalg import robust_cholesky
+from gpmpc.gp.optimise import maximise_full_batch
 from gpmpc.gp.svgp import KUU_NAME, initial_inducing_inputs
 
 log = logging.getLogger(__name__)
@@ -347,61 +348,12 @@ def _train(model, iterations, optimizer, learning_rate, tolerance, train_inducin
                    cur.noise_variance)
         return float(obj.sum())
 
-    if optimizer == "lbfgs":
-        opt: torch.optim.Optimizer = torch.optim.LBFGS(
-            params, lr=learning_rate, max_iter=1, max_eval=1 + max_line_search, history_size=history_size,
-            line_search_fn="strong_wolfe")
-    else:
-        opt = torch.optim.Adam(params, lr=learning_rate)
-    # memo keyed by parameter bytes: LBFGS re-evaluates the accepted point at the start of every step()
-    cache: dict[bytes, tuple] = {}
-
-    def key() -> bytes:
-        return b"".join(p.detach().cpu().numpy().tobytes() for p in params)
-
-    def closure() -> torch.Tensor:
-        k = key()
-        hit = cache.get(k)
-        if hit is None:
-            opt.zero_grad()
-            obj_s, mean_s = evaluate(True)
-            loss = -obj_s.sum() / N
-            loss.backward()
-            hit = (loss.detach(), [p.grad.clone() for p in params], obj_s.detach(), mean_s)
-            cache[k] = hit
-            while len(cache) > cache_size:
-                cache.pop(next(iter(cache)))
-        else:
-            for p, g in zip(params, hit[1], strict=True):
-                p.grad = g.clone()
-        return hit[0]
-
-    def at_current() -> tuple[torch.Tensor, torch.Tensor]:
-        hit = cache.get(key())
-        return (hit[2], hit[3]) if hit is not None else evaluate(False)
-
-    f_prev = emit(0, *at_current())
-    for it in range(1, iterations + 1):
-        if optimizer == "lbfgs":
-            opt.step(closure)
-        else:
-            closure()
-            opt.step()
-        should_log = it % log_every == 0 or it == iterations
-        if not (should_log or optimizer == "lbfgs"):
-            continue
-        obj_s, mean_s = at_current()
-        f = float((obj_s.cpu().numpy() - N * log_y_std).sum())
-        if not math.isfinite(f):
-            raise NumericalError(f"{model.method} training objective", f"became {f} at iteration {it}",
-                                 "raise gp.noise_std_floor or gp.jitter, or lower gp.learning_rate")
-        converged = optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f))
-        if should_log or converged:
-            emit(it, obj_s, mean_s)
-        if converged:
-            log.info("%s converged after %d L-BFGS iterations (objective %.6g)", model.method, it, f)
-            break
-        f_prev = f
+    it, f = maximise_full_batch(
+        params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
+        learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
+        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what=model.method)
+    if it < iterations:
+        log.info("%s converged after %d L-BFGS iterations (objective %.6g)", model.method, it, f)
     return current()
 
 

@@ -20,6 +20,7 @@ from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
 from gpmpc.gp.linalg import robust_cholesky
+from gpmpc.gp.optimise import maximise_full_batch
 
 log = logging.getLogger(__name__)
 
@@ -312,64 +313,11 @@ def _train_exact(
             )
         return float(obj.sum())
 
-    if optimizer == "lbfgs":
-        opt: torch.optim.Optimizer = torch.optim.LBFGS(
-            params,
-            lr=learning_rate,
-            max_iter=1,  # one L-BFGS iteration per step() so that every iteration can be logged
-            max_eval=1 + max_line_search,  # torch caps line-search evaluations at max_eval - 1
-            history_size=history_size,
-            line_search_fn="strong_wolfe",
-        )
-    else:
-        opt = torch.optim.Adam(params, lr=learning_rate)
-
-    # Memo of recent evaluations keyed by the parameter bytes: torch's LBFGS re-evaluates the point
-    # accepted by the previous line search at the start of every step(); logging needs it too.
-    cache: dict[bytes, tuple] = {}
-
-    def key() -> bytes:
-        return b"".join(p.detach().cpu().numpy().tobytes() for p in params)
-
-    def closure() -> torch.Tensor:
-        k = key()
-        hit = cache.get(k)
-        if hit is None:
-            opt.zero_grad()
-            lml_s, mean_s = evaluate(True)
-            loss = -lml_s.sum() / N
-            loss.backward()
-            hit = (loss.detach(), [p.grad.clone() for p in params], lml_s.detach(), mean_s)
-            cache[k] = hit
-            while len(cache) > cache_size:
-                cache.pop(next(iter(cache)))
-        else:
-            for p, g in zip(params, hit[1], strict=True):
-                p.grad = g.clone()
-        return hit[0]
-
-    def at_current() -> tuple[torch.Tensor, torch.Tensor]:
-        hit = cache.get(key())
-        return (hit[2], hit[3]) if hit is not None else evaluate(False)
-
-    f_prev = emit(0, *at_current())
-    for it in range(1, iterations + 1):
-        if optimizer == "lbfgs":
-            opt.step(closure)
-        else:
-            closure()
-            opt.step()
-        should_log = it % log_every == 0 or it == iterations
-        if not (should_log or optimizer == "lbfgs"):
-            continue
-        lml_s, mean_s = at_current()
-        f = float((lml_s.cpu().numpy() - N * log_y_std).sum())
-        converged = optimizer == "lbfgs" and abs(f - f_prev) <= tolerance * max(1.0, abs(f))
-        if should_log or converged:
-            emit(it, lml_s, mean_s)
-        if converged:
-            log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
-            break
-        f_prev = f
+    it, f = maximise_full_batch(
+        params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
+        learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
+        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what="exact GP")
+    if it < iterations:
+        log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
     raws = [p.detach().cpu().numpy() for p in params]
     return model.with_raw(*raws)
