@@ -13,5 +13,6 @@ device: cpu             # torch device (cpu; cuda only where available)
 #   exact_ml - type-II ML of the exact GP (eqs. 4.20-4.21) on the full data set, then q(u) refitted
 #              (collapsed optimum) at the SVGP's learned inducing inputs. Longer, better-extrapolating
 #              lengthscales: on planar2_test it cuts GP-MPC's one-step prediction error (see README).
+#              The training log/curve (gp_svgp_training.mcap) records the SVGP phase.
 hyperparameters: exact_ml
 exact_ml_iterations: 200  # L-BFGS iterations of the exact-GP hyperparameter fit
