@@ -53,6 +53,13 @@ def method_class(method: str) -> type[GPModel] | None:
     return _METHODS.get(method)
 
 
+def checked_jitter(jitter: float) -> float:
+    """Relative jitter added to K_uu; must be >= 0."""
+    if not jitter >= 0:
+        raise ConfigError("gp.jitter", f"must be >= 0, got {jitter}", "use e.g. 1e-6")
+    return float(jitter)
+
+
 def registered_methods() -> list[str]:
     return sorted(_METHODS)
 
@@ -321,3 +328,18 @@ class GPModel(ABC):
             f"{type(self).__name__}(method={self.method!r}, D={self.input_dim}, P={self.output_dim}, "
             f"outputs={self.output_names})"
         )
+
+
+class InducingPointGP(GPModel):
+    """Shared by the sparse methods: ``inducing`` holds (P, M, D) inducing inputs in STANDARDISED units."""
+
+    inducing: np.ndarray
+
+    @property
+    def num_inducing(self) -> int:
+        return int(self.inducing.shape[1])
+
+    def inducing_inputs(self) -> np.ndarray:
+        """(P, M, D) inducing inputs in ORIGINAL units."""
+        s = self.standardisation
+        return self.inducing * s.z_std + s.z_mean

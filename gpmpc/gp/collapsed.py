@@ -27,7 +27,13 @@ import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError
-from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
+from gpmpc.gp.base import (
+    InducingPointGP,
+    PredictiveTerms,
+    checked_jitter,
+    raw_from_original,
+    register_method,
+)
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
 from gpmpc.gp.linalg import robust_cholesky
@@ -103,7 +109,7 @@ def collapsed_objective_std(
     return obj, mean
 
 
-class CollapsedSparseGP(GPModel):
+class CollapsedSparseGP(InducingPointGP):
     """Base of FITC and VFE. Arrays: inducing (P, M, D) standardised units, train_Z (N, D), train_Y (N, P)
     original units (kept so that the objective and the posterior can be recomputed after loading)."""
 
@@ -125,18 +131,7 @@ class CollapsedSparseGP(GPModel):
                 f"train_Y {self.train_Y.shape} for P={P}, D={D}",
                 "pass (P, M, D) standardised inducing inputs, (N, D) inputs and (N, P) targets",
             )
-        if not jitter >= 0:
-            raise ConfigError("gp.jitter", f"must be >= 0, got {jitter}", "use e.g. 1e-6")
-        self.jitter = float(jitter)
-
-    @property
-    def num_inducing(self) -> int:
-        return int(self.inducing.shape[1])
-
-    def inducing_inputs(self) -> np.ndarray:
-        """(P, M, D) inducing inputs in ORIGINAL units."""
-        s = self.standardisation
-        return self.inducing * s.z_std + s.z_mean
+        self.jitter = checked_jitter(jitter)
 
     def replace(self, **kw) -> CollapsedSparseGP:
         """Copy with some constructor arguments replaced (e.g. raw_lengthscale=..., inducing=...)."""
@@ -151,12 +146,6 @@ class CollapsedSparseGP(GPModel):
         return type(self)(**args)
 
     # ---- construction -------------------------------------------------------------------------------
-    @staticmethod
-    def _standardisation(dataset: GPDataset, normalise: bool, std_floor: float) -> Standardisation:
-        if normalise:
-            return Standardisation.fit(dataset.Z, dataset.Y, std_floor)
-        return Standardisation.identity(dataset.input_dim, dataset.output_dim)
-
     @classmethod
     def from_hyperparameters(
         cls,
@@ -173,7 +162,7 @@ class CollapsedSparseGP(GPModel):
     ) -> CollapsedSparseGP:
         """Model with GIVEN hyperparameters (original units) and inducing inputs (M, D) / (P, M, D) in
         original units."""
-        std = cls._standardisation(dataset, normalise, std_floor)
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         xs = (dataset.Z - std.z_mean) / std.z_std
         zu = initial_inducing_inputs(xs, 0, inducing_inputs, dataset.output_dim, 0, std)
         raws = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
@@ -200,7 +189,7 @@ class CollapsedSparseGP(GPModel):
     ) -> CollapsedSparseGP:
         """Untrained model; init_lengthscale/init_signal_var/init_noise_var in STANDARDISED units;
         inducing inputs by seeded k-means, a seeded random subset or a given array (original units)."""
-        std = cls._standardisation(dataset, normalise, std_floor)
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         xs = (dataset.Z - std.z_mean) / std.z_std
         P, D = dataset.output_dim, dataset.input_dim
         zu = initial_inducing_inputs(xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations)

@@ -179,6 +179,13 @@ class Standardisation:
         )
 
     @classmethod
+    def of_dataset(cls, dataset: GPDataset, normalise: bool = True, std_floor: float = 1e-8) -> Standardisation:
+        """Fitted to ``dataset`` when ``normalise``, else the identity."""
+        if normalise:
+            return cls.fit(dataset.Z, dataset.Y, std_floor)
+        return cls.identity(dataset.input_dim, dataset.output_dim)
+
+    @classmethod
     def identity(cls, D: int, P: int) -> Standardisation:
         """No standardisation (zero mean, unit std)."""
         return cls(np.zeros(D), np.ones(D), np.zeros(P), np.ones(P))

@@ -95,12 +95,6 @@ class ExactGP(GPModel):
             )
 
     # ---- construction -----------------------------------------------------------------------------
-    @staticmethod
-    def _standardisation(dataset: GPDataset, normalise: bool, std_floor: float) -> Standardisation:
-        if normalise:
-            return Standardisation.fit(dataset.Z, dataset.Y, std_floor)
-        return Standardisation.identity(dataset.input_dim, dataset.output_dim)
-
     @classmethod
     def from_hyperparameters(
         cls,
@@ -117,7 +111,7 @@ class ExactGP(GPModel):
         """Exact GP with GIVEN hyperparameters in ORIGINAL units (lengthscales (P, D)/(D,)/scalar,
         signal_var (P,)/scalar, noise_var (P,)/scalar). With normalise=True the prior mean is the
         training-target mean; with normalise=False it is zero (textbook GPR)."""
-        std = cls._standardisation(dataset, normalise, std_floor)
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         raw_ls, raw_sf2, raw_nz = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
         return cls(
             dataset.Z,
@@ -145,7 +139,7 @@ class ExactGP(GPModel):
         std_floor: float = 1e-8,
     ) -> ExactGP:
         """Untrained model; init values are in STANDARDISED units (fractions of the data scale)."""
-        std = cls._standardisation(dataset, normalise, std_floor)
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         P, D = dataset.output_dim, dataset.input_dim
         noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
         return cls(

@@ -27,7 +27,13 @@ import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError
-from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
+from gpmpc.gp.base import (
+    InducingPointGP,
+    PredictiveTerms,
+    checked_jitter,
+    raw_from_original,
+    register_method,
+)
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
 from gpmpc.gp.linalg import robust_cholesky
@@ -184,7 +190,7 @@ def collapsed_q(
 
 # ---- model ------------------------------------------------------------------------------------------
 @register_method
-class SVGP(GPModel):
+class SVGP(InducingPointGP):
     """SVGP model. Arrays (standardised units): inducing (P, M, D), q_mu (P, M), q_sqrt (P, M, M)."""
 
     method = "svgp"
@@ -210,18 +216,7 @@ class SVGP(GPModel):
                 f"{self.q_mu.shape}, q_sqrt {self.q_sqrt.shape} for P={P}, D={D}",
                 "pass (P, M, D), (P, M), (P, M, M)",
             )
-        if not jitter >= 0:
-            raise ConfigError("gp.jitter", f"must be >= 0, got {jitter}", "use e.g. 1e-6")
-        self.jitter = float(jitter)
-
-    @property
-    def num_inducing(self) -> int:
-        return int(self.inducing.shape[1])
-
-    def inducing_inputs(self) -> np.ndarray:
-        """(P, M, D) inducing inputs in ORIGINAL units."""
-        s = self.standardisation
-        return self.inducing * s.z_std + s.z_mean
+        self.jitter = checked_jitter(jitter)
 
     def _replace(self, **kw) -> SVGP:
         args = dict(
@@ -290,11 +285,7 @@ class SVGP(GPModel):
     ) -> SVGP:
         """SVGP with GIVEN hyperparameters (original units) and inducing inputs (M, D)/(P, M, D) in
         original units; q(v) is the collapsed optimum (``init_q="collapsed"``) or the prior."""
-        std = (
-            Standardisation.fit(dataset.Z, dataset.Y, std_floor)
-            if normalise
-            else Standardisation.identity(dataset.input_dim, dataset.output_dim)
-        )
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         xs = (dataset.Z - std.z_mean) / std.z_std
         zu = initial_inducing_inputs(xs, 0, inducing_inputs, dataset.output_dim, 0, std)
         raws = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
@@ -319,11 +310,7 @@ class SVGP(GPModel):
         std_floor: float = 1e-8,
     ) -> SVGP:
         """Untrained SVGP; init_lengthscale/init_signal_var/init_noise_var in STANDARDISED units."""
-        std = (
-            Standardisation.fit(dataset.Z, dataset.Y, std_floor)
-            if normalise
-            else Standardisation.identity(dataset.input_dim, dataset.output_dim)
-        )
+        std = Standardisation.of_dataset(dataset, normalise, std_floor)
         xs = (dataset.Z - std.z_mean) / std.z_std
         P, D = dataset.output_dim, dataset.input_dim
         zu = initial_inducing_inputs(xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations)
