@@ -35,6 +35,12 @@ reproduce-tables: $(STAMP)
 	$(GPMPC) collect experiment=planar2_test $(ARGS)
 	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
 	$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(ARGS)
+	$(GPMPC) collect experiment=ur10e_joint $(ARGS)
+	$(GPMPC) train experiment=ur10e_joint $(ARGS)
+	$(GPMPC) evaluate -m experiment=ur10e_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(GPMPC) collect experiment=ur10e_task $(ARGS)
+	$(GPMPC) train experiment=ur10e_task $(ARGS)
+	$(GPMPC) evaluate -m experiment=ur10e_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
 	$(GPMPC) tabulate $(ARGS)
 	@echo "tables: results/tables.md (and results/tables.csv); figures: results/figures/"
 
@@ -42,8 +48,14 @@ data/planar2_train/gp_svgp.npz: | $(STAMP)
 	$(GPMPC) collect experiment=planar2_train $(ARGS)
 	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
 
-bench: $(STAMP) data/planar2_train/gp_svgp.npz
+data/ur10e_joint/gp_vfe.npz: | $(STAMP)
+	$(GPMPC) collect experiment=ur10e_joint $(ARGS)
+	$(GPMPC) train experiment=ur10e_joint $(ARGS)
+
+# Solver timing of linear MPC, GP-MPC and NMPC on the planar arm (N = 24) and the UR10e (N = 20), one JSON file.
+bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 	$(GPMPC) bench solver experiment=planar2_train $(ARGS)
+	$(GPMPC) bench solver experiment=ur10e_joint bench.experiment=ur10e_joint bench.system=ur10e $(ARGS)
 	@echo "benchmark: results/bench/solver.json"
 
 # GP training benchmark (issue: sparse GP suite). Its Adam baseline (bench.baseline_iterations, 40 000 by default)
@@ -53,4 +65,4 @@ bench-gp: $(STAMP) data/planar2_train/gp_svgp.npz
 	@echo "benchmark: results/bench/gp_training.json"
 
 clean-results:
-	rm -rf results/planar2_* results/figures results/bench results/.multirun
+	rm -rf results/planar2_* results/ur10e_* results/figures results/bench results/.multirun

@@ -10,6 +10,7 @@ defaults:
   - tabulate: default       # which experiments/controllers `tabulate` gathers
   - bench: solver           # what `gpmpc bench` measures
   - cv: default             # what `gpmpc cv` cross-validates (methods compared, M~ sweep, folds)
+  - tuning: planar2         # controller weights/horizon of the scenario (set by the experiment file)
   - experiment: planar2_train  # global override file selecting the scenario
   - _self_
 

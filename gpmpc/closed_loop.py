@@ -55,6 +55,8 @@ def run_closed_loop(
     ``gp_eval(x, u) -> (mean, var)`` (optional) is evaluated outside the timed phases and logged.
     ``excitation(k) -> (nu,)`` (optional) is added to the controller's input before it is applied (and logged as
     /control/u), to excite the system while collecting identification data; /control/u_mpc keeps the MPC's own input.
+    A controller with ``reference_kind == "pose"`` (task space) takes reference rows [p (3), quaternion (4)] of the
+    end effector, logged as /reference {p, quat}; otherwise rows are [q, qd], logged as /reference {q, qd}.
     A controller with ``input_kind == "torque"`` (NMPC) is applied without the inverse dynamics: its u, and so
     /control/u and /control/u_mpc, is then the joint torque [N m] (equal to /control/tau).
     """
@@ -65,6 +67,7 @@ def run_closed_loop(
     if reference.shape[0] < need:
         reference = np.vstack([reference, np.repeat(reference[-1:], need - reference.shape[0], axis=0)])
     torque_input = getattr(controller, "input_kind", "acceleration") == "torque"
+    ref_msg = _pose_message if getattr(controller, "reference_kind", "joint") == "pose" else _joint_message(nq)
     sim.reset(q0, qd0)
     controller.reset(np.concatenate([q0, qd0]))
     times = np.zeros(steps)
@@ -84,7 +87,7 @@ def run_closed_loop(
             true_x = sim.true_state
             writer.write(T_MEASURED, t, {"k": k, "q": meas.q, "qd": meas.qd})
             writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
-            writer.write(T_REFERENCE, t, {"q": reference[k, :nq], "qd": reference[k, nq:]})
+            writer.write(T_REFERENCE, t, ref_msg(reference[k]))
             writer.write(T_U, t, {"u": u})
             if excitation is not None:
                 writer.write(T_U_MPC, t, {"u": res.u})
@@ -109,5 +112,13 @@ def run_closed_loop(
         t = steps * ts
         writer.write(T_MEASURED, t, {"k": steps, "q": meas.q, "qd": meas.qd})
         writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
-        writer.write(T_REFERENCE, t, {"q": reference[steps, :nq], "qd": reference[steps, nq:]})
+        writer.write(T_REFERENCE, t, ref_msg(reference[steps]))
     return ClosedLoopSummary(steps=steps, failures=failures, t_total_ms=times)
+
+
+def _joint_message(nq: int) -> Callable[[np.ndarray], dict]:
+    return lambda row: {"q": row[:nq], "qd": row[nq:]}
+
+
+def _pose_message(row: np.ndarray) -> dict:
+    return {"p": row[:3], "quat": row[3:7]}

@@ -26,3 +26,17 @@ def timing_stats(t_ms: np.ndarray) -> dict[str, float]:
     t = np.asarray(t_ms, float)
     return {"mean": float(np.mean(t)), "median": float(np.median(t)), "p99": float(np.percentile(t, 99)),
             "max": float(np.max(t))}
+
+
+def wrap_deg(a: np.ndarray) -> np.ndarray:
+    """Angles [deg] wrapped to [-180, 180)."""
+    return (np.asarray(a, float) + 180.0) % 360.0 - 180.0
+
+
+def rmse_orientation_deg(euler_deg: np.ndarray, euler_ref_deg: np.ndarray) -> float:
+    """Eq. 6.8: sqrt( 1/N_T sum_k ||Theta_k - r^Theta_k||^2 ) [deg] over Euler-angle rows, each difference wrapped
+    to [-180, 180) (the reference roll of 180 deg sits on the wrap point)."""
+    a, b = np.asarray(euler_deg, float), np.asarray(euler_ref_deg, float)
+    if a.shape != b.shape:
+        raise ValueError(f"shape mismatch {a.shape} vs {b.shape}")
+    return float(np.sqrt(np.mean(np.sum(wrap_deg(a - b) ** 2, axis=-1))))

@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-from hydra.utils import instantiate
 
-from gpmpc.stages import common
+from gpmpc.stages import common, rollout
 from tests.conftest import EXPERIMENTS, compose_cfg
 
 
@@ -19,16 +18,23 @@ def test_experiment_composes_and_dry_runs(experiment, tmp_path):
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
     steps, N = common.n_steps(cfg), common.horizon(cfg)
-    t, ref = common.state_reference(cfg, robot, steps + N)
     q0, qd0 = common.initial_state(cfg, robot.limits.nq)
-    assert ref.shape == (steps + N + 1, 2 * robot.limits.nq) and np.all(np.isfinite(ref))
-    assert np.all(np.abs(ref[:, robot.limits.nq:]) <= robot.limits.qd_max), "reference violates velocity limits"
+    ctrl, _ = rollout.build_controller(cfg, robot)
+    ref = common.controller_reference(cfg, robot, ctrl, steps + N)
+    assert ref.shape[0] == steps + N + 1 and np.all(np.isfinite(ref))
+    if ctrl.reference_kind == "joint":
+        assert ref.shape[1] == 2 * robot.limits.nq
+        assert np.all(np.abs(ref[:, robot.limits.nq:]) <= robot.limits.qd_max), "reference violates velocity limits"
+    else:  # task space: [p, unit quaternion], starting at the initial tool pose
+        assert ref.shape[1] == 7 and np.allclose(np.linalg.norm(ref[:, 3:], axis=1), 1.0)
+        p0, _ = robot.kinematics.forward_kinematics(q0)
+        assert np.allclose(ref[0, :3], p0)
     sim.reset(q0, qd0)
-    ctrl = instantiate(cfg.controller.mpc, _partial_=True)(limits=robot.limits)
     ctrl.reset(np.concatenate([q0, qd0]))
     ctrl.prepare(ref[: N + 1])
     res = ctrl.feedback(sim.measure().x)
     assert res.u.shape == (robot.limits.nq,) and not res.failed
+    assert res.x_plan.shape == (N + 1, 2 * robot.limits.nq)
 
 
 def test_thesis_values_of_tables_6_1_to_6_4():

@@ -13,8 +13,25 @@ compare: [vfe, fitc, svgp]  # methods benchmarked (keys of bench.methods)
 num_inducing: 20            # M~ for every method
 folds: 5                    # contiguous time-block CV folds (see conf/cv/default.yaml)
 baseline_iterations: 40000  # Adam iterations of the baseline run of each method (0 = skip the baseline)
-baseline_learning_rate: 0.01  # Adam step size of the baseline
+baseline_learning_rate: 0.01  # Adam step size of the baseline (constant)
+baseline_log_every: 1000    # training-curve points of a baseline fit (only logged steps pay for the diagnostics)
 baseline_cv: true           # also cross-validate the baseline (K more baseline fits per method and dataset)
+# The baseline is the thesis' training: plain Adam on everything. exact/fitc/vfe: full-batch Adam on the same
+# objective; svgp: Adam on hyperparameters, inducing inputs AND q(u) on minibatches of batch_size (128), constant
+# step, no closed-form q(u) at the end.
+baseline_overrides:
+  svgp: {q_update: adam, final_lr_fraction: 1.0, final_q: none}
+# A 40 000-step baseline with K-fold CV is K + 1 long fits per (dataset, method). Measured on the 2-core machine
+# at load ~3.5 with 1 thread: full-batch Adam ~12 ms/step for vfe and ~66 ms/step for fitc on ur10e_synthetic
+# (~8 min resp. ~44 min per fit), SVGP Adam (q in Adam, minibatch 128) ~5-13 ms/step (planar2_train: 217 s per
+# fit) -- i.e. ~50 min per method for vfe/svgp on ur10e_synthetic with 5-fold CV, several hours for fitc. Each finished fit is stored in
+# baseline_cache (null = off) under a hash of the data, the full baseline gp config, the seed and the part, and
+# reused by later invocations; baseline_parts restricts which fits THIS invocation runs (null = all; e.g.
+# [full, 0, 1] now and [2, 3, 4] in a second, possibly parallel, invocation with the same cache). Every invocation
+# writes the records with whatever is complete (baseline_cv_rmse stays null until all K folds are cached).
+baseline_cache: ${paths.results_dir}/bench/gp_baseline_cache
+baseline_parts: null
+baseline_only: false        # true: skip the (fast) main fits and CV, only run/merge baseline parts
 methods:
   svgp:
     hyperparameters: elbo   # benchmark the SVGP's own objective

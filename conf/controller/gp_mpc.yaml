@@ -8,18 +8,22 @@ max_gp_support: 200
 mpc:
   _target_: gpmpc.control.gp_mpc.GPMPC
   ts: ${sim.control_period}
-  horizon: 24
-  q_weight: [100.0, 100.0]
-  qd_weight: [10.0, 10.0]
-  r_weight: [1.0, 1.0]
+  horizon: ${tuning.horizon}
+  q_weight: ${tuning.q_weight}    # Q block for joint angles (conf/tuning/)
+  qd_weight: ${tuning.qd_weight}  # Q block for joint velocities
+  r_weight: ${tuning.r_weight}    # R on the acceleration input
   terminal: riccati
-  epsilon: 0.0456             # constraint-violation probability of the two-sided bounds (2 sigma)
+  epsilon: ${tuning.epsilon}      # constraint-violation probability of each two-sided bound
   tighten: true               # apply the chance-constraint tightening (4.51) on q and qd
   include_process_noise: true # add the GP noise variance Sigma_w to the propagated covariance
   qp_solver: osqp             # QP back end: osqp (default) | hpipm (CasADi conic, OCP stage structure)
   hpipm:                      # HPIPM settings, used when qp_solver: hpipm (see gpmpc/ocp/qp/hpipm_.py)
     inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
     hpipm: {mode: speed, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+  jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
+  # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
+  # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.
+  task_space: ${oc.select:tuning.task_space,null}
   soft_state: null            # null: hard state bounds; {l1: 1.0e3, l2: 10.0}: soft (5.16-5.17), osqp only
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
     enabled: false            # true: gcc -O2 shared library loaded with casadi.external; false: CasADi VM

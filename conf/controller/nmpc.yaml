@@ -3,24 +3,30 @@
 # logs torques [N m] for this controller.
 name: nmpc
 needs_gp: false
+needs_model: true    # the constructor gets the robot's prior dynamics object (prior_model=...)
 mpc:
   _target_: gpmpc.control.nmpc.NMPC
   ts: ${sim.control_period}   # sampling time t_s [s]
-  horizon: 24                 # N
-  prior_model: ${robot.prior_model}  # the model the NMPC plans with (never the true model)
+  horizon: ${tuning.horizon}   # N (conf/tuning/<experiment>.yaml)
   rk4_steps: 1                # ERK4 sub-steps per t_s
-  q_weight: [100.0, 100.0]    # Q as in linear_mpc
-  qd_weight: [10.0, 10.0]
-  r_qdd_weight: [1.0, 1.0]    # R_u on the forward-dynamics acceleration (= R of linear_mpc)
-  r_tau_weight: [1.0e-6, 1.0e-6]  # R_tau on the torque (small: it also penalises the gravity-holding torque)
-  tau_max: [250.0, 100.0]     # |tau| bound [N m]; not in the thesis for the planar arm (Table 6.7 is the UR10e):
-                              # above the prior gravity load (~112 / 31 N m) plus 8 rad/s^2 acceleration
-  terminal_scale: 20.0        # P = 20 Q (thesis §6.2 NMPC)
+  q_weight: ${tuning.q_weight}    # Q block for joint angles (conf/tuning/)
+  qd_weight: ${tuning.qd_weight}  # Q block for joint velocities
+  r_qdd_weight: ${tuning.nmpc.r_qdd_weight}   # R_u on the forward-dynamics acceleration
+  r_tau_weight: ${tuning.nmpc.r_tau_weight}   # R_tau on the torque
+  tau_max: ${tuning.nmpc.tau_max}             # |tau| bound [N m]
+  terminal_scale: ${tuning.nmpc.terminal_scale}  # P = terminal_scale Q
   qp_solver: hpipm            # osqp | hpipm; hpipm: 0.99 vs 1.76 ms median per step (gpmpc bench solver)
   hpipm:
     inf: 1.0e4
-    hpipm: {mode: speed, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
-  soft_state: null            # null: hard state bounds; {l1: 1.0e3, l2: 10.0}: soft (5.16-5.17), osqp only
+    # speed_abs + warm_start 1 (primal guess = shifted plan): 4 vs 6 IPM iterations, 0.41 vs 0.56 ms median per
+    # step on planar2, identical closed-loop tracking cost (gpmpc bench solver bench.suboptimality=true);
+    # warm_start 2 (primal-dual) stalls at the old point: do not use it
+    hpipm: {mode: speed_abs, warm_start: 1, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+  jerk_weight: null           # input-rate cost on the torque (not used by the thesis' NMPC)
+  # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
+  # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.
+  task_space: ${oc.select:tuning.task_space,null}
+  soft_state: null            # null: hard state bounds; {l1: 1.0e3, l2: 10.0}: soft (5.16-5.17), osqp and hpipm
   codegen:
     enabled: true             # generated C linearisation: 0.68 vs 0.99 ms per step; ~12 s gcc once, then cached
     cache_dir: .cache/gpmpc/codegen

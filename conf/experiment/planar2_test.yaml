@@ -4,10 +4,12 @@ defaults:
   - override /robot: planar2
   - override /trajectory: lissajous
   - override /sim: erk4
+  - override /tuning: planar2
 
 experiment:
   name: planar2_test
   duration: 15.0          # T [s]; 1500 samples
+  collect_duration: null  # `gpmpc collect` runs this long instead of duration (null = duration) [s]
   q0_deg: [30.0, 90.0]
   qd0: [0.0, 0.0]
   gp_source: planar2_train

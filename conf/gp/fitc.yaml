@@ -2,13 +2,26 @@
 # Kernel hyperparameters AND inducing inputs maximise the FITC log marginal likelihood (collapsed: no q(u) parameters).
 method: fitc
 num_inducing: 20        # M~, number of inducing points per output
-optimizer: lbfgs        # lbfgs (strong-Wolfe line search, stops on relative objective change) | adam (thesis-style)
-iterations: 300         # maximum optimiser iterations (L-BFGS usually stops earlier; use ~2000 with adam)
+optimizer: lbfgs        # lbfgs (strong-Wolfe line search, stops by the rules below) | adam (thesis-style, exactly
+                        # `iterations` steps; use ~2000+ iterations and learning_rate ~0.01-0.05)
+iterations: 500         # CAP on L-BFGS iterations (FITC costs ~2x VFE per iteration and creeps on longer than
+                        # VFE: at 1000 it still had not met `tolerance` on the UR10e-sized set, 48 s)
 learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
-tolerance: 1.0e-9       # L-BFGS stop: |f_k - f_{k-1}| <= tolerance * max(1, |f_k|)
+# L-BFGS stopping rules (gpmpc/gp/optimise.py), on the summed objective f (log marginal likelihood / bound, nats):
+#   tolerance: stop when the mean relative gain per iteration over the last `tolerance_window` iterations is
+#     <= tolerance, i.e. |f_k - f_(k-w)| <= w * tolerance * max(1, |f_k|). float64 itself resolves ~1e-16, but
+#     the joint problem (hyperparameters + M x D inducing coordinates per output) keeps creeping up for
+#     thousands of iterations; 2e-5 with a window of 20 (see vfe.yaml) stops planar2_train at ~225 iterations.
+#   grad_tolerance: stop when max |d(-f/N)/d theta| <= grad_tolerance (per-sample loss gradient; 0 = off).
+tolerance: 2.0e-5
+tolerance_window: 20
+grad_tolerance: 1.0e-6
+history_size: 100       # L-BFGS curvature pairs (20 -> 100: ~25% fewer iterations to the same bound here)
 batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
-log_every: 1            # record the training curve every this many iterations
+log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many
+                        # iterations (and at the stop); the RMSE needs an extra pass, so not every iteration
+num_threads: 1          # torch intra-op threads (null = all cores). 1: on a shared 2-core machine 2 threads ran 26x slower (spinning)
 device: cpu             # torch device (cpu; cuda only where available)

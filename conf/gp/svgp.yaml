@@ -7,6 +7,8 @@ batch_size: 128         # minibatch size
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 log_every: 50           # record the training curve every this many steps
+num_threads: 1          # torch intra-op threads (null = all cores): minibatch-128 ops are too small to gain from
+                        # a second thread, and extra threads spin badly when other processes share the cores
 device: cpu             # torch device (cpu; cuda only where available)
 # How the kernel hyperparameters (lengthscales, signal and noise variance) are chosen:
 #   elbo     - learned with the SVGP ELBO together with the inducing inputs (thesis §6.1.2);

@@ -1,4 +1,8 @@
-# What `gpmpc tabulate` gathers into results/tables.{md,csv} and figures.
-experiments: [planar2_train, planar2_test]
-controllers: [linear_mpc, gp_mpc]
+# What `gpmpc tabulate` gathers into results/tables.{md,csv} and figures: experiment -> controllers evaluated on it.
+# (A plain list of experiments plus `controllers: [...]` is accepted too: every listed controller on every experiment.)
+experiments:
+  planar2_train: [linear_mpc, gp_mpc]          # Table 6.5
+  planar2_test: [linear_mpc, gp_mpc]           # Table 6.5
+  ur10e_joint: [linear_mpc, gp_mpc, nmpc]      # Table 6.11
+  ur10e_task: [linear_mpc, gp_mpc, nmpc]       # Table 6.13
 reference_table: data/reference/thesis_tables.csv  # thesis values, shown as source=thesis rows

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,16 +61,36 @@ class Controller(ABC):
 
 
 class RTIController(Controller):
-    """Controller whose phases are those of a wrapped :class:`gpmpc.ocp.rti.RTISolver`
-    (``self.solver``)."""
+    """Controller whose phases are those of a wrapped :class:`gpmpc.ocp.rti.RTISolver` (``self.solver``).
+
+    Two optional cost terms change what the solver sees (gpmpc/control/cost_options.py): with ``rate`` (input-rate
+    augmentation for the jerk cost) the solver state is [x; u_prev] and u_prev is the last feedback's input; with
+    ``reference_kind == "pose"`` (task-space cost) the reference rows are tool poses [p; quaternion] passed as
+    the stage parameters, and the state reference is zero (unweighted).
+    """
 
     solver = None  # set by subclasses to an RTISolver
+    rate = None  # InputRateState when the OCP is input-rate augmented
+    reference_kind: str = "joint"
 
-    def reset(self, x0: np.ndarray) -> None:
-        self.solver.reset(x0)
+    def reset(self, x0: np.ndarray, u0: np.ndarray | None = None) -> None:
+        if self.rate is None:
+            self.solver.reset(x0, u0)
+            return
+        self.rate.reset(u0)
+        self.solver.reset(self.rate.augment(x0).copy(), u0)
 
     def prepare(self, ref: np.ndarray) -> float:
-        return self.solver.prepare(ref)
+        ref = np.asarray(ref, dtype=float)
+        if self.reference_kind == "pose":
+            return self.solver.prepare(np.zeros((ref.shape[0], self.solver.nx)), params=ref)
+        return self.solver.prepare(ref if self.rate is None else self.rate.augment_reference(ref))
 
     def feedback(self, x0: np.ndarray) -> StepResult:
-        return self.solver.feedback(x0)
+        if self.rate is None:
+            return self.solver.feedback(x0)
+        res = self.solver.feedback(self.rate.augment(x0))
+        self.rate.u_prev = res.u.copy()
+        nx = self.nx
+        return replace(res, x_plan=res.x_plan[:, :nx],
+                       margins=None if res.margins is None else res.margins[:, :nx])

@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import ConfigError
+from gpmpc.ocp.stagefns import outer_symbol, symbol_order
 
 
 def tightening_factor(epsilon: float) -> float:
@@ -56,15 +57,27 @@ def _check_gp(gp: ca.Function, nx: int, nu: int, nq: int) -> None:
         )
 
 
+def _stage_terms(gp: ca.Function, prior: ca.Function, nq: int) -> ca.Function:
+    """(x, u) -> (df_prior/dx, d mu_d/dx, sigma_d^2) of one stage, an SX function evaluated per stage by ``map``."""
+    nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
+    sym = symbol_order(gp)[0]  # MX for an MX GP (keeps its matrix operations)
+    x = sym.sym("x", nx)
+    u = sym.sym("u", nu)
+    out = gp.call([ca.vertcat(x, u)])
+    mu, var = ca.reshape(out[0], nq, 1), ca.reshape(out[1], nq, 1)
+    fx = ca.jacobian(prior.call([x, u])[0], x)
+    return ca.Function("cov_stage", [x, u], [ca.densify(fx), ca.densify(ca.jacobian(mu, x)), ca.densify(var)])
+
+
 def covariance_sequence(
     gp: ca.Function,
     prior: ca.Function,
     Bd: np.ndarray,
     N: int,
-    X: ca.SX,
-    U: ca.SX,
+    X,
+    U,
     noise_var: np.ndarray | None = None,
-) -> list[ca.SX]:
+) -> list:
     """Symbolic Sigma_0..Sigma_N (each (nx, nx)) along (X, U) with Sigma_0 = 0.
 
     Sigma_{i+1} = Atilde_i Sigma_i Atilde_i^T (4.42), Atilde_i = [df_prior/dx, B_d] and the joint
@@ -72,31 +85,24 @@ def covariance_sequence(
     [[Sx, Sx dmu^T], [dmu Sx, Sigma_d + dmu Sx dmu^T + Sigma_w]] (4.43)-(4.44), dmu = d mu_d / dx
     at stage i.
     noise_var: (nq,) process-noise variances Sigma_w = diag(noise_var), None to omit it.
+    X, U: SX (fully inlined) or MX symbols; with MX the GP terms of all stages are ONE mapped call (generated code
+    and VM graph O(1) in N instead of N inlined copies of the GP and its Jacobian).
     """
-    nx, nu = X.shape[0], U.shape[0]
+    nx = X.shape[0]
     nq = Bd.shape[1]
-    x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", nu)
-    out = gp.call([ca.vertcat(x, u)])
-    mu, var = ca.reshape(out[0], nq, 1), ca.reshape(out[1], nq, 1)
-    fx = ca.jacobian(prior.call([x, u])[0], x)
-    stage = ca.Function(
-        "cov_stage", [x, u], [ca.densify(fx), ca.densify(ca.jacobian(mu, x)), ca.densify(var)]
-    )
-    Bd_sx = ca.DM(Bd)
-    Sw = (
-        ca.DM.zeros(nq, nq)
-        if noise_var is None
-        else ca.DM(np.diag(np.asarray(noise_var, dtype=float)))
-    )
-    S = ca.SX.zeros(nx, nx)
+    stage = _stage_terms(gp, prior, nq)
+    A_all, dmu_all, v_all = stage.map(N)(X[:, :N], U)
+    Bd_dm = ca.DM(Bd)
+    Sw = ca.DM.zeros(nq, nq) if noise_var is None else ca.DM(np.diag(np.asarray(noise_var, dtype=float)))
+    zeros = type(X).zeros
+    S = zeros(nx, nx)
     seq = [S]
     for i in range(N):
-        Ai, dmu, vi = stage(X[:, i], U[:, i])
+        Ai, dmu, vi = A_all[:, i * nx:(i + 1) * nx], dmu_all[:, i * nx:(i + 1) * nx], v_all[:, i]
         Sxd = ca.mtimes(S, dmu.T)  # (4.43)
         Sd = ca.diag(vi) + ca.mtimes([dmu, S, dmu.T]) + Sw  # (4.44) + process noise
         joint = ca.vertcat(ca.horzcat(S, Sxd), ca.horzcat(Sxd.T, Sd))
-        At = ca.horzcat(Ai, Bd_sx)
+        At = ca.horzcat(Ai, Bd_dm)
         S = ca.mtimes([At, joint, At.T])  # (4.42)
         S = 0.5 * (S + S.T)
         seq.append(S)
@@ -123,17 +129,28 @@ def margin_function(
     N: int,
     epsilon: float,
     noise_var: np.ndarray | None = None,
+    symbolic: str = "auto",
 ) -> ca.Function:
     """casadi.Function (X (nx, N+1), U (nu, N)) -> margins (nx, N+1): Phi^{-1}(1-eps/2) sqrt(diag
     Sigma_i) (4.51).
 
     Column 0 is zero (Sigma_0 = 0, x0 known exactly, (4.53)); inputs are deterministic (no margin).
+    symbolic: "SX" (fully inlined: fastest for small GPs, shares subexpressions with the dynamics), "MX" (the GP
+    terms of all stages as one mapped call: small graph and generated code for large GPs, e.g. the UR10e's) or
+    "auto" (MX when N inlined stages exceed :data:`gpmpc.ocp.stagefns.INLINE_LIMIT` instructions).
     """
     nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
     _check_gp(gp, nx, nu, Bd.shape[1])
+    if symbolic not in ("SX", "MX", "auto"):
+        raise ConfigError("symbolic", f"must be SX, MX or auto, got {symbolic!r}", "use auto")
     kappa = tightening_factor(epsilon)
-    X = ca.SX.sym("X", nx, N + 1)
-    U = ca.SX.sym("U", nu, N)
+    if symbolic == "auto":
+        stage = _stage_terms(gp, prior, Bd.shape[1])
+        sym = ca.MX if stage.is_a("MXFunction") else outer_symbol(stage, N, ca.SX)
+    else:
+        sym = ca.SX if symbolic == "SX" else ca.MX
+    X = sym.sym("X", nx, N + 1)
+    U = sym.sym("U", nu, N)
     seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
     cols = [kappa * ca.sqrt(ca.fmax(ca.diag(S), 0.0)) for S in seq]
     return ca.Function("chance_margins", [X, U], [ca.densify(ca.horzcat(*cols))])

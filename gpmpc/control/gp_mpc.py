@@ -14,6 +14,7 @@ import numpy as np
 
 from gpmpc.control.base import RTIController
 from gpmpc.control.chance import _check_gp, margin_function, tightening_factor
+from gpmpc.control.cost_options import configure_cost_options
 from gpmpc.control.double_integrator import disturbance_matrix, double_integrator
 from gpmpc.control.linear_mpc import (
     _fld,
@@ -25,13 +26,14 @@ from gpmpc.control.linear_mpc import (
 )
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.rti import RTISolver
+from gpmpc.ocp.stagefns import symbol_order
 
 
 class GPMPC(RTIController):
     """GP-MPC (5.9) with x = [q, qd], u = joint acceleration, z = [q, qd, u] as GP input.
 
     limits, ts, horizon, q_weight, qd_weight, r_weight, terminal, qp, qp_solver, hpipm, codegen,
-    soft_state, field_prefix: as in LinearMPC
+    soft_state, jerk_weight, task_space, kinematics, field_prefix: as in LinearMPC
     (the Riccati terminal weight uses the nominal double integrator). gp: casadi.Function z (nx+nu,
     1) -> (mean (nq,1), latent variance (nq,1)) of the disturbance d (5.7). gp_noise_var: (nq,) GP
     noise variances Sigma_w. epsilon: violation probability of each two-sided bound (default 0.0456
@@ -61,9 +63,14 @@ class GPMPC(RTIController):
         hpipm: Mapping | None = None,
         codegen: Mapping | None = None,
         soft_state: Mapping | None = None,
+        jerk_weight=None,
+        task_space: Mapping | None = None,
+        kinematics=None,
         field_prefix: str = "",
     ) -> None:
         init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
+                               field_prefix=field_prefix)
         limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
@@ -90,8 +97,9 @@ class GPMPC(RTIController):
         self.tighten = bool(tighten)
         self.include_process_noise = bool(include_process_noise)
 
-        x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", self.nu)
+        sym = symbol_order(gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
+        x = sym.sym("x", self.nx)
+        u = sym.sym("u", self.nu)
         mu = ca.reshape(gp.call([ca.vertcat(x, u)])[0], nq, 1)
         nominal = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
         prior = ca.Function("prior", [x, u], [nominal])

@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.control.base import RTIController
+from gpmpc.control.cost_options import apply_cost_options, configure_cost_options
 from gpmpc.control.double_integrator import double_integrator
 from gpmpc.control.riccati import lqr_gain
 from gpmpc.errors import ConfigError
@@ -159,8 +160,10 @@ class LinearMPC(RTIController):
     :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`), used when qp_solver == "hpipm"; codegen:
     code-generation settings of the linearisation (see :func:`gpmpc.ocp.codegen.codegen_settings`,
     None = CasADi VM); soft_state: None (hard state bounds, default) or {l1, l2} slack penalties
-    (5.16)-(5.17) of soft state bounds (OSQP only); field_prefix: prefix of the config field names
-    in errors (e.g. "controller.mpc").
+    (5.16)-(5.17) of soft state bounds; jerk_weight: None or (nu,) S of the jerk cost by input-rate
+    augmentation (§5.1.2); task_space: None (joint-space tracking) or {pose_weight (6,), terminal_scale} of the
+    pose-error cost (5.14) with the prior ``kinematics`` (see gpmpc/control/cost_options.py); field_prefix:
+    prefix of the config field names in errors (e.g. "controller.mpc").
 
     The dynamics are constant, so one warm-started QP solve per step changes only q (reference) and
     l/u (x0).
@@ -183,9 +186,14 @@ class LinearMPC(RTIController):
         hpipm: Mapping | None = None,
         codegen: Mapping | None = None,
         soft_state: Mapping | None = None,
+        jerk_weight=None,
+        task_space: Mapping | None = None,
+        kinematics=None,
         field_prefix: str = "",
     ) -> None:
         init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
+                               field_prefix=field_prefix)
         limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
@@ -218,10 +226,11 @@ def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_pr
     state box from ``ctrl.limits`` (soft with ``ctrl.slack_l1/l2`` when set) and the acceleration input
     bounded by qdd limits."""
     lim = ctrl.limits
-    return OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
-               x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
-               margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
-               slack_l1=getattr(ctrl, "slack_l1", None), slack_l2=getattr(ctrl, "slack_l2", None))
+    ocp = OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
+              x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
+              margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+              slack_l1=getattr(ctrl, "slack_l1", None), slack_l2=getattr(ctrl, "slack_l2", None))
+    return apply_cost_options(ctrl, ocp, field_prefix)
 
 
 QP_SOLVERS = ("osqp", "hpipm")

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.control.base import RTIController
+from gpmpc.control.cost_options import apply_cost_options, configure_cost_options
 from gpmpc.control.linear_mpc import (
     _fld,
     backend_settings,
@@ -27,12 +28,19 @@ from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.rti import RTISolver
 from gpmpc.robots.limits import JointLimits
 
+#: instructions of the continuous dynamics above which ERK4 calls it (MX graph) instead of inlining it (SX)
+ERK4_INLINE_LIMIT = 1000
 
-def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4") -> ca.Function:
+
+def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4",
+         inline_limit: int = ERK4_INLINE_LIMIT) -> ca.Function:
     """Explicit RK4 discretisation (x, u) -> x(ts) of xdot = f(x, u) with ``steps`` equal sub-steps
-    (u held constant); SX function."""
+    (u held constant). SX (f inlined) for small f; for f above ``inline_limit`` instructions (e.g. the UR10e's
+    ABA) an MX function calling f, so that derivatives and generated code hold one copy of f and its
+    directional derivative instead of 4 steps x 18 directions of inlined expressions."""
     nx, nu = f.size1_in(0), f.size1_in(1)
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    sym = ca.MX if f.n_instructions() > inline_limit else ca.SX
+    x, u = sym.sym("x", nx), sym.sym("u", nu)
     h = ts / steps
     xk = x
     for _ in range(steps):
@@ -42,6 +50,32 @@ def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4") -> ca.Fu
         k4 = f(xk + h * k3, u)
         xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(name, [x, u], [xk])
+
+
+def erk4_linearised(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4_lin") -> ca.Function:
+    """MX function (x, u) -> (x(ts), A = dx(ts)/dx, B = dx(ts)/du) of ERK4 (3.9) with the sensitivities by the chain
+    rule through the four stages, k_j' = J_f(x_j, u) [x_j'; u'], from ONE SX Jacobian function of f: for the
+    UR10e's ABA that is 4 Jacobian evaluations per step instead of AD's 18 directional sweeps through each stage."""
+    nx, nu = f.size1_in(0), f.size1_in(1)
+    xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    fs = f(xs, us)
+    jf = ca.Function("f_jac", [xs, us], [fs, ca.jacobian(fs, ca.vertcat(xs, us))])
+    x, u = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+    h = ts / steps
+    xk, S = x, ca.MX.eye(nx + nu)[:nx, :]  # S = d x_k / d[x; u]
+    du = ca.horzcat(ca.MX.zeros(nu, nx), ca.MX.eye(nu))
+    for _ in range(steps):
+        k1, J1 = jf(xk, u)
+        d1 = ca.mtimes(J1, ca.vertcat(S, du))
+        k2, J2 = jf(xk + 0.5 * h * k1, u)
+        d2 = ca.mtimes(J2, ca.vertcat(S + 0.5 * h * d1, du))
+        k3, J3 = jf(xk + 0.5 * h * k2, u)
+        d3 = ca.mtimes(J3, ca.vertcat(S + 0.5 * h * d2, du))
+        k4, J4 = jf(xk + h * k3, u)
+        d4 = ca.mtimes(J4, ca.vertcat(S + h * d3, du))
+        xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        S = S + h / 6.0 * (d1 + 2 * d2 + 2 * d3 + d4)
+    return ca.Function(name, [x, u], [xk, S[:, :nx], S[:, nx:]], ["x", "u"], ["x_next", "A", "B"])
 
 
 def _forward_dynamics(prior_model, field: str) -> ca.Function:
@@ -69,7 +103,8 @@ class NMPC(RTIController):
     acceleration; r_tau_weight: R_tau on the torque (> 0); tau_max: (nq,) torque bound [N m]
     (|tau| <= tau_max); terminal_scale: P = terminal_scale Q (default 20, as §6.2 for the UR10e);
     rk4_steps: ERK4 sub-steps per sampling period (default 1); qp, qp_solver, hpipm, codegen,
-    soft_state, field_prefix: as in :class:`gpmpc.control.linear_mpc.LinearMPC`.
+    soft_state, jerk_weight, task_space, kinematics, field_prefix: as in
+    :class:`gpmpc.control.linear_mpc.LinearMPC` (task space: the pose error replaces the state tracking, 5.15).
 
     ``feedback(x0).u`` is a TORQUE (``input_kind = "torque"``): the closed loop applies it directly.
     """
@@ -96,9 +131,14 @@ class NMPC(RTIController):
         hpipm: Mapping | None = None,
         codegen: Mapping | None = None,
         soft_state: Mapping | None = None,
+        jerk_weight=None,
+        task_space: Mapping | None = None,
+        kinematics=None,
         field_prefix: str = "",
     ) -> None:
         init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
+        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
+                               field_prefix=field_prefix)
         limits, nq = self.limits, self.nq
         if isinstance(rk4_steps, bool) or not isinstance(rk4_steps, int | np.integer) or rk4_steps < 1:
             raise ConfigError(_fld(field_prefix, "rk4_steps"), f"must be an integer >= 1, got {rk4_steps!r}",
@@ -120,18 +160,23 @@ class NMPC(RTIController):
                               "use limits of the same robot")
         self.forward_dynamics = fd
         self.dynamics = erk4(fd, self.ts, int(rk4_steps))  # (5.6b)
+        if self.dynamics.is_a("MXFunction"):  # large model: chain-rule ERK4 Jacobians from one SX Jacobian of fd
+            self.dynamics = erk4_linearised(fd, self.ts, int(rk4_steps))
+        # SX residual: its Gauss-Newton Jacobian is one SX Jacobian of fd per stage (mapped over the horizon when
+        # large), cheaper than AD through an MX call
         x, tau = ca.SX.sym("x", self.nx), ca.SX.sym("tau", self.nu)
         qdd = ca.Function("qdd", [x, tau], [fd(x, tau)[nq:]])  # residual of ||qdd||_Ru^2 (5.6a)
         ocp = OCP(N=self.horizon, nx=self.nx, nu=self.nu, F=self.dynamics, Q=self.Q, R=self.R, P=self.P,
                   x_min=limits.x_min, x_max=limits.x_max, u_min=-self.tau_max, u_max=self.tau_max,
                   affine=False, residual=qdd, W=self.R_u, slack_l1=self.slack_l1, slack_l2=self.slack_l2,
                   name=_fld(field_prefix, "ocp") if field_prefix else "ocp")
+        ocp = apply_cost_options(self, ocp, field_prefix)  # task space (5.15) and/or jerk cost
         self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 
     def reset(self, x0: np.ndarray) -> None:
         """Initial guess: x0 repeated and the torque holding it (prior inverse dynamics, qdd = 0)."""
         x0 = np.asarray(x0, float).reshape(-1)
-        self.solver.reset(x0, _static_torque(self.forward_dynamics, x0, self.tau_max))
+        super().reset(x0, _static_torque(self.forward_dynamics, x0, self.tau_max))
 
 
 def _static_torque(fd: ca.Function, x0: np.ndarray, tau_max: np.ndarray) -> np.ndarray:

@@ -19,7 +19,6 @@ by L-BFGS with a strong-Wolfe line search and a relative-change stopping rule, o
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from typing import ClassVar
 
@@ -34,79 +33,30 @@ from gpmpc.gp.base import (
     raw_from_original,
     register_method,
 )
+from gpmpc.gp.collapsed_objective import (  # noqa: F401  (re-exported)
+    B_NAME,
+    COLLAPSED_METHODS,
+    MeanFn,
+    _check_method,
+    _Gram,
+    _woodbury_parts,
+    collapsed_objective,
+    collapsed_objective_std,
+)
 from gpmpc.gp.dataset import GPDataset, Standardisation
-from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
+from gpmpc.gp.kernels import (
+    DTYPE,
+    constrained_hyperparameters,
+    inv_positive_np,
+    torch_threads,
+)
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.optimise import maximise_full_batch
-from gpmpc.gp.svgp import KUU_NAME, initial_inducing_inputs
+from gpmpc.gp.svgp import initial_inducing_inputs
 
 log = logging.getLogger(__name__)
 
-B_NAME = "I + A Lambda^-1 A^T of output {index}"
-COLLAPSED_METHODS = ("fitc", "vfe")
-
 LogFn = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
-
-
-def _check_method(method: str) -> None:
-    if method not in COLLAPSED_METHODS:
-        raise ConfigError("gp.method", f"unknown collapsed sparse method {method!r}", f"use one of {COLLAPSED_METHODS}")
-
-
-def _kuu_chol(zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, jitter: float) -> torch.Tensor:
-    """L = chol(K_uu + jitter sf2 I), (P, M, M)."""
-    M = zu.shape[1]
-    eye = torch.eye(M, dtype=zu.dtype, device=zu.device)
-    return robust_cholesky(se_ard(zu, zu, ls, sf2) + (jitter * sf2)[:, None, None] * eye, KUU_NAME)
-
-
-def _woodbury_parts(
-    method: str, xs: torch.Tensor, zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, nv: torch.Tensor,
-    jitter: float,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """L (P, M, M), A = L^{-1} K_uf (P, M, N), Lambda diagonal (P, N), L_B = chol(B) (P, M, M)."""
-    L = _kuu_chol(zu, ls, sf2, jitter)
-    kuf = se_ard(zu, xs, ls, sf2)
-    A = torch.linalg.solve_triangular(L, kuf, upper=False)
-    if method == "fitc":
-        lam = (sf2[:, None] - (A * A).sum(1)).clamp_min(0.0) + nv[:, None]  # diag(K_ff - Q_ff) + s2  (4.23)
-    else:
-        lam = nv[:, None].expand(A.shape[0], A.shape[2])
-    Ai = A / lam[:, None, :]
-    eye = torch.eye(zu.shape[1], dtype=zu.dtype, device=zu.device)
-    LB = robust_cholesky(eye + Ai @ A.transpose(-1, -2), B_NAME)
-    return L, A, lam, LB
-
-
-def collapsed_objective_std(
-    method: str,
-    xs: torch.Tensor,
-    ys: torch.Tensor,
-    zu: torch.Tensor,
-    ls: torch.Tensor,
-    sf2: torch.Tensor,
-    nv: torch.Tensor,
-    jitter: float,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """FITC log marginal likelihood or VFE bound per output, standardised units (see module docstring).
-
-    method "fitc" | "vfe"; xs (N, D), ys (N, P) standardised; zu (P, M, D); ls (P, D), sf2 (P,), nv (P,).
-    Returns objective (P,) (differentiable) and the predictive mean at xs (P, N) (detached).
-    """
-    _check_method(method)
-    _, A, lam, LB = _woodbury_parts(method, xs, zu, ls, sf2, nv, jitter)
-    N = xs.shape[0]
-    yt = ys.T
-    c = torch.linalg.solve_triangular(LB, (A @ (yt / lam)[:, :, None]), upper=False)  # (P, M, 1)
-    quad = (yt * yt / lam).sum(-1) - (c * c).sum((-1, -2))  # y^T (Q + Lambda)^{-1} y  (Woodbury)
-    logdet = torch.log(lam).sum(-1) + 2.0 * torch.log(torch.diagonal(LB, dim1=-2, dim2=-1)).sum(-1)
-    obj = -0.5 * quad - 0.5 * logdet - 0.5 * N * math.log(2.0 * math.pi)
-    if method == "vfe":
-        obj = obj - 0.5 * (N * sf2 - (A * A).sum((-1, -2))) / nv  # - tr(K_ff - Q_ff) / (2 s2)  (Titsias)
-    with torch.no_grad():
-        v = torch.linalg.solve_triangular(LB.transpose(-1, -2), c, upper=True)  # B^{-1} A Lambda^{-1} y
-        mean = (A * v).sum(1)
-    return obj, mean
 
 
 class CollapsedSparseGP(InducingPointGP):
@@ -277,37 +227,44 @@ class VFE(CollapsedSparseGP):
 def train_collapsed(
     model: CollapsedSparseGP,
     *,
-    iterations: int = 300,
+    iterations: int = 1000,
     optimizer: str = "lbfgs",
     learning_rate: float = 1.0,
     tolerance: float = 1e-9,
+    grad_tolerance: float = 0.0,
+    tolerance_window: int = 1,
     train_inducing: bool = True,
     history_size: int = 20,
     max_line_search: int = 25,
     cache_size: int = 8,
     log_every: int = 1,
     device: str | torch.device = "cpu",
-    num_threads: int | None = 1,
+    num_threads: int | None = None,
     on_log: LogFn | None = None,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
 
     optimizer "lbfgs" (strong-Wolfe line search; ``learning_rate`` = initial step; stops when the relative
-    change of the objective in one iteration is <= ``tolerance``, or after ``iterations``) or "adam"
-    (``iterations`` steps of size ``learning_rate``). ``on_log(it, objective (P,), rmse (P,), lengthscales,
-    signal_var, noise_var)`` (original units) at iteration 0, every ``log_every`` and at the end.
+    change of the objective per iteration over the last ``tolerance_window`` iterations is <= ``tolerance``,
+    when the largest gradient entry of the
+    per-sample loss is <= ``grad_tolerance`` (0: off), or at the ``iterations`` cap; see
+    :mod:`gpmpc.gp.optimise`) or "adam" (exactly ``iterations`` steps of size ``learning_rate``).
+    ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
+    iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
+    while training (None: all available cores; restored afterwards).
     """
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}",
                           "use 'lbfgs' or 'adam'")
     with torch_threads(num_threads):
-        return _train(model, iterations, optimizer, learning_rate, tolerance, train_inducing, history_size,
-                      max_line_search, cache_size, log_every, device, on_log)
+        return _train(model, iterations, optimizer, learning_rate, (tolerance, grad_tolerance, tolerance_window),
+                      train_inducing, history_size, max_line_search, cache_size, log_every, device, on_log)
 
 
-def _train(model, iterations, optimizer, learning_rate, tolerance, train_inducing, history_size, max_line_search,
+def _train(model, iterations, optimizer, learning_rate, stops, train_inducing, history_size, max_line_search,
            cache_size, log_every, device, on_log) -> CollapsedSparseGP:
+    tolerance, grad_tolerance, tolerance_window = stops
     xs, ys = model.standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation
@@ -323,27 +280,29 @@ def _train(model, iterations, optimizer, learning_rate, tolerance, train_inducin
         return model.replace(raw_lengthscale=raws[0], raw_signal_var=raws[1], raw_noise_std=raws[2],
                              inducing=zu.detach().cpu().numpy().copy())
 
-    def evaluate(grad: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
             ls, sf2, nv = constrained_hyperparameters(*hyp, model.noise_std_floor, y_std)
-            return collapsed_objective_std(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+            return collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
 
-    def emit(it: int, obj_s: torch.Tensor, mean_s: torch.Tensor) -> float:
+    def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         obj = obj_s.detach().cpu().numpy() - N * log_y_std
         if on_log is not None:
-            err = (mean_s - ys.T).cpu().numpy() * s.y_std[:, None]
+            err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = current()
             on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance,
                    cur.noise_variance)
         return float(obj.sum())
 
-    it, f = maximise_full_batch(
+    it, f, reason = maximise_full_batch(
         params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
         learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
-        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what=model.method)
-    if it < iterations:
-        log.info("%s converged after %d L-BFGS iterations (objective %.6g)", model.method, it, f)
-    return current()
+        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what=model.method,
+        grad_tolerance=grad_tolerance, tolerance_window=tolerance_window)
+    log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
+    out = current()
+    out.metadata = {**out.metadata, "stop_reason": reason}
+    return out
 
 
 def collapsed_class(method: str) -> type[CollapsedSparseGP]:

@@ -230,19 +230,23 @@ def train_exact(
     optimizer: str = "lbfgs",
     learning_rate: float = 1.0,
     tolerance: float = 1e-9,
+    grad_tolerance: float = 0.0,
+    tolerance_window: int = 1,
     history_size: int = 20,
     max_line_search: int = 25,
     cache_size: int = 8,
     log_every: int = 1,
     device: str | torch.device = "cpu",
-    num_threads: int | None = 1,
+    num_threads: int | None = None,
     on_log: LogFn | None = None,
 ) -> ExactGP:
     """Type-II ML (4.21): maximise the summed LML over all hyperparameters.
 
     optimizer "lbfgs" (torch.optim.LBFGS, strong-Wolfe line search, ``learning_rate`` = initial step)
     or "adam". Stops after ``iterations`` optimiser iterations or when the relative objective change
-    of one iteration is below ``tolerance`` (|df| <= tolerance * max(1, |f|)). ``on_log`` is called at
+    per iteration over the last ``tolerance_window`` iterations is below ``tolerance``
+    (|f_k - f_{k-w}| <= w tolerance max(1, |f_k|)) or the largest gradient entry
+    of the per-sample loss is <= ``grad_tolerance`` (0: off). ``on_log`` is called at
     iteration 0, every ``log_every`` iterations and at the last iteration. ``num_threads``: torch
     intra-op threads while training (restored afterwards; None = leave). Returns the trained model.
     """
@@ -255,6 +259,8 @@ def train_exact(
             optimizer,
             learning_rate,
             tolerance,
+            grad_tolerance,
+            tolerance_window,
             history_size,
             max_line_search,
             cache_size,
@@ -270,6 +276,8 @@ def _train_exact(
     optimizer,
     learning_rate,
     tolerance,
+    grad_tolerance,
+    tolerance_window,
     history_size,
     max_line_search,
     cache_size,
@@ -287,15 +295,16 @@ def _train_exact(
         for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)
     ]
 
-    def evaluate(grad: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
             ls, sf2, nv = constrained_hyperparameters(*params, model.noise_std_floor, y_std)
-            return exact_lml_std(xs, ys, ls, sf2, nv)
+            lml, mean_s = exact_lml_std(xs, ys, ls, sf2, nv)
+            return lml, lambda: mean_s
 
-    def emit(it: int, lml_s: torch.Tensor, mean_s: torch.Tensor) -> float:
-        obj = lml_s.cpu().numpy() - N * log_y_std
+    def emit(it: int, lml_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+        obj = lml_s.detach().cpu().numpy() - N * log_y_std
         if on_log is not None:
-            err = (mean_s - ys.T).cpu().numpy() * s.y_std[:, None]
+            err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = model.with_raw(*(p.detach().cpu().numpy() for p in params))
             on_log(
                 it,
@@ -307,11 +316,11 @@ def _train_exact(
             )
         return float(obj.sum())
 
-    it, f = maximise_full_batch(
+    it, f, reason = maximise_full_batch(
         params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
         learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
-        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what="exact GP")
-    if it < iterations:
-        log.info("exact GP converged after %d L-BFGS iterations (objective %.6g)", it, f)
+        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what="exact GP",
+        grad_tolerance=grad_tolerance, tolerance_window=tolerance_window)
+    log.info("exact GP %s stopped after %d iterations (%s; objective %.6g)", optimizer, it, reason, f)
     raws = [p.detach().cpu().numpy() for p in params]
-    return model.with_raw(*raws)
+    return model.with_raw(*raws, metadata={**model.metadata, "stop_reason": reason})

@@ -8,6 +8,7 @@ batch dimension of every hyperparameter tensor is the output index ``p in 0..P-1
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
 
 import numpy as np
@@ -16,12 +17,24 @@ import torch
 DTYPE = torch.float64
 
 
+def available_cores() -> int:
+    """CPU cores this process may run on (sched affinity where the OS has it, else os.cpu_count())."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS / Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def resolve_threads(num_threads: int | None) -> int:
+    """Thread count for ``num_threads``: None or 0 -> all available cores, else the value itself."""
+    return available_cores() if not num_threads else int(num_threads)
+
+
 @contextlib.contextmanager
 def torch_threads(num_threads: int | None) -> Iterator[None]:
-    """Temporarily set torch's intra-op thread count (None: leave it unchanged)."""
+    """Temporarily set torch's intra-op thread count (None or 0: all available cores); restored on exit."""
     old = torch.get_num_threads()
-    if num_threads is not None:
-        torch.set_num_threads(num_threads)
+    torch.set_num_threads(resolve_threads(num_threads))
     try:
         yield
     finally:
@@ -61,6 +74,21 @@ def se_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal
     bb = (b * b).sum(-1)[:, None, :]
     sq = (aa + bb - 2.0 * a @ b.transpose(-1, -2)).clamp_min(0.0)
     return signal_var[:, None, None] * torch.exp(-0.5 * sq)
+
+
+def se_ard_cross(z: torch.Tensor, x: torch.Tensor, lengthscale: torch.Tensor, signal_var: torch.Tensor) -> torch.Tensor:
+    """Cross-covariance K_zx (P, M, N) of SE-ARD (eq. 4.16) for the large training-time matrices, fused.
+
+    z: (P, M, D) (e.g. inducing inputs), x: (N, D) shared by all outputs; lengthscale (P, D), signal_var (P,).
+    Evaluated as exp(log sf2 - |z|_W^2 / 2 - |x|_W^2 / 2 + z^T W x) with W = diag(l^-2): one GEMM and two
+    in-place adds before the exp, i.e. few passes over the (P, M, N) array (memory-bound on CPUs). No clamp of
+    the squared distance: a rounding-level negative distance gives at most sf2 (1 + 1e-15) off the diagonal.
+    """
+    w = lengthscale.pow(-2)  # (P, D)
+    zw = z * w[:, None, :]
+    rows = (torch.log(signal_var)[:, None] - 0.5 * (z * zw).sum(-1))[:, :, None]  # (P, M, 1)
+    cols = (-0.5 * ((x * x) @ w.T)).T[:, None, :]  # (P, 1, N)
+    return torch.exp(torch.matmul(zw, x.T).add_(rows).add_(cols))
 
 
 def constrained_hyperparameters(

@@ -15,7 +15,7 @@ from gpmpc.gp.base import GPModel
 from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
 from gpmpc.gp.dataset import GPDataset
 from gpmpc.gp.exact import ExactGP, train_exact
-from gpmpc.gp.kernels import torch_threads
+from gpmpc.gp.kernels import resolve_threads, torch_threads
 from gpmpc.gp.svgp import SVGP, train_svgp
 
 log = logging.getLogger(__name__)
@@ -160,13 +160,16 @@ def fit_gp(
     std_floor: float = 1e-8,
     optimizer: str = "lbfgs",
     tolerance: float = 1e-9,
+    grad_tolerance: float = 0.0,
+    tolerance_window: int = 1,
+    history_size: int = 20,
     init_q: str = "collapsed",
     q_update: str = "natgrad",
     natgrad_step: float = 0.3,
     final_lr_fraction: float = 0.06,
     final_q: str = "collapsed",
     jitter: float = 1e-6,
-    num_threads: int | None = 1,
+    num_threads: int | None = None,
     train_inducing: bool = True,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
@@ -178,7 +181,10 @@ def fit_gp(
     ``device`` ("cpu" | "cuda"), ``progress(iteration, total, objective)`` called at each logged step.
     init_lengthscale / init_signal_var / init_noise_var are in standardised units (inputs and targets
     scaled to zero mean, unit std when ``normalise``; stds floored at ``std_floor``).
-    Exact, FITC and VFE: ``optimizer`` ("lbfgs" | "adam"), ``tolerance`` (L-BFGS relative-change stop).
+    Exact, FITC and VFE: ``optimizer`` ("lbfgs" | "adam"), ``tolerance`` (L-BFGS stop on the relative
+    objective change per iteration, averaged over the last ``tolerance_window`` iterations) and
+    ``history_size`` (L-BFGS curvature pairs kept), ``grad_tolerance`` (L-BFGS stop on the largest gradient entry of
+    the per-sample loss; 0 = off); see :mod:`gpmpc.gp.optimise`. With adam exactly ``iterations`` steps run.
     FITC / VFE (see :mod:`gpmpc.gp.collapsed`): iterations None -> 300 L-BFGS iterations (2000 with
     adam), learning_rate None -> 1.0 (0.05 with adam), log_every None -> 1 (50 with adam); num_inducing,
     init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too).
@@ -187,9 +193,9 @@ def fit_gp(
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
     geometrically to learning_rate * final_lr_fraction), final_q ("collapsed" | "none"), jitter
     (relative to sf2 on K_uu).
-    ``num_threads``: torch intra-op threads while training, restored afterwards (1: fastest for the
-    small SVGP ops, robust on a shared machine and bit-reproducible; None: leave torch's setting,
-    which can be faster for exact GPs with N >~ 1000 on idle cores).
+    ``num_threads``: torch intra-op threads while training, restored afterwards (0: all available cores; None:
+    all available cores for exact/fitc/vfe and 1 for svgp, whose minibatch-128 ops are too small to gain from
+    threads; 1 is also the robust choice on a machine other processes keep busy: idle OpenMP threads spin).
     Deterministic for a given seed on a given device and thread count.
     """
     if method not in METHODS:
@@ -209,6 +215,10 @@ def fit_gp(
     _positive("gp.iterations", iterations, integer=True, allow_zero=True)
     _positive("gp.learning_rate", learning_rate)
     _positive("gp.log_every", log_every, integer=True)
+    _positive("gp.tolerance_window", tolerance_window, integer=True)
+    _positive("gp.history_size", history_size, integer=True)
+    _positive("gp.tolerance", tolerance, allow_zero=True)
+    _positive("gp.grad_tolerance", grad_tolerance, allow_zero=True)
     _positive("gp.batch_size", batch_size, integer=True)
     _positive("gp.noise_std_floor", noise_std_floor)
     for name, val in (
@@ -219,7 +229,9 @@ def fit_gp(
         _positive(f"gp.{name}", val)
     dev = resolve_device(device)
     if num_threads is not None:
-        _positive("gp.num_threads", num_threads, integer=True)
+        _positive("gp.num_threads", num_threads, integer=True, allow_zero=True)
+    elif method == "svgp":
+        num_threads = 1  # minibatch ops: a second thread only adds synchronisation (and spins on a busy machine)
     torch.manual_seed(seed)
     rec = _Recorder(int(iterations), progress)
     t0 = time.perf_counter()
@@ -237,7 +249,8 @@ def fit_gp(
         "learning_rate": float(learning_rate),
         "seed": int(seed),
         "device": str(dev),
-        "num_threads": num_threads,
+        "num_threads": resolve_threads(num_threads),
+        "history_size": int(history_size),
         **inits,
     }
     with torch_threads(num_threads):
@@ -248,21 +261,29 @@ def fit_gp(
                 optimizer=optimizer,
                 learning_rate=float(learning_rate),
                 tolerance=tolerance,
+                grad_tolerance=grad_tolerance,
+                tolerance_window=int(tolerance_window),
+                history_size=int(history_size),
                 log_every=int(log_every),
                 device=dev,
                 num_threads=num_threads,
                 on_log=rec,
             )
-            settings.update(optimizer=optimizer, tolerance=tolerance)
+            settings.update(optimizer=optimizer, tolerance=tolerance, grad_tolerance=grad_tolerance,
+                            tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"))
         elif method in COLLAPSED_METHODS:
             _positive("gp.num_inducing", num_inducing, integer=True)
             init = collapsed_class(method).initial(dataset, int(num_inducing), init_inducing=init_inducing,
                                                    seed=seed, jitter=jitter, **inits)
             model = train_collapsed(init, iterations=int(iterations), optimizer=optimizer,
                                     learning_rate=float(learning_rate), tolerance=tolerance,
-                                    train_inducing=bool(train_inducing), log_every=int(log_every), device=dev,
+                                    grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
+                                    history_size=int(history_size), train_inducing=bool(train_inducing),
+                                    log_every=int(log_every), device=dev,
                                     num_threads=num_threads, on_log=rec)
             settings.update(num_inducing=int(model.num_inducing), optimizer=optimizer, tolerance=tolerance,
+                            grad_tolerance=grad_tolerance,
+                tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"),
                             jitter=jitter, train_inducing=bool(train_inducing),
                             init_inducing=init_inducing if isinstance(init_inducing, str) else "array")
         else:

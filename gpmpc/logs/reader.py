@@ -93,6 +93,10 @@ class LogData:
         except (TypeError, ValueError) as exc:
             raise LogError(self.path, f"field '{topic}.{field}' is not numeric: {exc}") from exc
 
+    def has_field(self, topic: str, field: str) -> bool:
+        """True when ``topic`` carries a field named ``field``."""
+        return any(spec.name == field for spec in self.layouts.get(topic, ()))
+
     def _columns(self, topic: str, field: str, df: pd.DataFrame) -> list[str]:
         for spec in self.layouts.get(topic, ()):
             if spec.name == field:

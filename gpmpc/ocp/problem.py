@@ -1,13 +1,18 @@
 """Multiple-shooting OCP: least-squares tracking cost and box bounds (eqs. 3.8, 5.5, 5.9).
 
-    min  sum_{i<N} ||x_i - r_i||_Q^2 + ||u_i||_R^2 [+ ||y(x_i, u_i)||_W^2] + ||x_N - r_N||_P^2
-    s.t. x_{i+1} = F(x_i, u_i),  x_0 = x0,
+    min  sum_{i<N} ||x_i - r_i||_Q^2 + ||u_i||_R^2 [+ ||y(x_i, u_i, p_i)||_W^2]
+         + ||x_N - r_N||_P^2 [+ ||y_N(x_N, p_N)||_{W_N}^2]                          (5.11)-(5.15)
+    s.t. x_{i+1} = F(x_i, u_i[, p_i]),  x_0 = x0,
          x_min + m_i <= x_i <= x_max - m_i  (i = 1..N),   u_min <= u_i <= u_max  (i = 0..N-1)
+         h_min <= h(x_i, u_i[, p_i]) <= h_max  (i = 0..N-1, optional, hard or soft (5.16)-(5.17))
 
 where the bound margins m_i (N+1, nx) >= 0 come from an optional hook evaluated on the linearisation
 trajectory (chance-constraint tightening, eq. 4.51); stage 0 is fixed by x0 and never bounded. The
 optional nonlinear least-squares residual y (e.g. the forward-dynamics acceleration of the NMPC
-(5.6a)) enters the QP through its Gauss-Newton approximation (eq. 3.15).
+(5.6a)) enters the QP through its Gauss-Newton approximation (eq. 3.15). p_i (n_p,) are per-stage
+parameters given to RTISolver.prepare (row i of an (N+1, n_p) array; row N is the terminal stage).
+Path constraints h apply at stages 0..N-1; a state-only constraint on stage 0 is fixed by x0 (make it
+soft), and x_N is not constrained by h (use the x box for the terminal state).
 """
 
 from __future__ import annotations
@@ -39,6 +44,13 @@ class OCP:
     linear and quadratic penalties of soft state bounds (eqs. 5.16-5.17): with either given, every
     x box row of stages 1..N gets a slack s >= 0, x_min + m - s <= x <= x_max - m + s, and the QP
     cost l1^T s + 0.5 s^T diag(l2) s (None, None = hard bounds).
+
+    n_p: parameters per stage (default 0). With n_p > 0, F and residual may take p (n_p,1) as 3rd input
+    (two-input functions ignore it). terminal_residual: optional casadi.Function (x (nx,1)[, p (n_p,1)])
+    -> y_N (nyN,1) with the PSD weight W_N (nyN, nyN). path_constraint: optional casadi.Function
+    (x, u[, p]) -> h (nh,1) of stages 0..N-1 with bounds h_min/h_max (nh,) (+-inf allowed; default -inf/
+    +inf); h_slack_l1, h_slack_l2: (nh,) >= 0 penalties making every row soft (one slack per row and
+    stage, h_min - s <= h <= h_max + s, cost l1^T s + 0.5 s^T diag(l2) s; None, None = hard).
     """
 
     N: int
@@ -59,6 +71,14 @@ class OCP:
     W: np.ndarray | None = None
     slack_l1: np.ndarray | None = None
     slack_l2: np.ndarray | None = None
+    n_p: int = 0
+    terminal_residual: ca.Function | None = None
+    W_N: np.ndarray | None = None
+    path_constraint: ca.Function | None = None
+    h_min: np.ndarray | None = None
+    h_max: np.ndarray | None = None
+    h_slack_l1: np.ndarray | None = None
+    h_slack_l2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         p = self.name
@@ -69,6 +89,9 @@ class OCP:
                     f"{p}.{attr}", f"must be an integer >= 1, got {v!r}", "give a positive integer"
                 )
             setattr(self, attr, int(v))
+        if isinstance(self.n_p, bool) or not isinstance(self.n_p, int | np.integer) or self.n_p < 0:
+            raise ConfigError(f"{p}.n_p", f"must be an integer >= 0, got {self.n_p!r}", "e.g. n_p: 0")
+        self.n_p = int(self.n_p)
         self._check_dynamics()
         self.Q = _weight(self.Q, self.nx, f"{p}.Q", definite=False)
         self.R = _weight(self.R, self.nu, f"{p}.R", definite=True)
@@ -82,32 +105,73 @@ class OCP:
         self.affine = bool(self.affine)
         self._check_margin_fn()
         self._check_residual()
+        self._check_terminal_residual()
         self._check_slacks()
+        self._check_path_constraint()
 
     @property
     def soft(self) -> bool:
         """True when the state bounds are soft (slack penalties given)."""
         return self.slack_l1 is not None or self.slack_l2 is not None
 
-    def _check_slacks(self) -> None:
-        if not self.soft:
+    def _check_slacks(self, attrs: tuple[str, str] = ("slack_l1", "slack_l2"), n: int | None = None) -> None:
+        n = self.nx if n is None else n
+        if all(getattr(self, a) is None for a in attrs):
             return
-        for attr in ("slack_l1", "slack_l2"):
+        for attr in attrs:
             v = getattr(self, attr)
-            a = np.zeros(self.nx) if v is None else np.asarray(v, dtype=float).reshape(-1)
+            a = np.zeros(n) if v is None else np.asarray(v, dtype=float).reshape(-1)
             if a.size == 1:
-                a = np.full(self.nx, float(a[0]))
-            if a.shape != (self.nx,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+                a = np.full(n, float(a[0]))
+            if a.shape != (n,) or not np.all(np.isfinite(a)) or np.any(a < 0):
                 raise ConfigError(
                     f"{self.name}.{attr}",
-                    f"needs {self.nx} finite non-negative penalties (or one scalar)",
+                    f"needs {n} finite non-negative penalties (or one scalar)",
                     "e.g. slack_l1: 1.0e3, slack_l2: 1.0e4",
                 )
             setattr(self, attr, a)
-        if not np.any(self.slack_l1 + self.slack_l2 > 0):
-            raise ConfigError(
-                f"{self.name}.slack_l1", "all slack penalties are zero", "give positive penalties"
-            )
+        if not np.any(getattr(self, attrs[0]) + getattr(self, attrs[1]) > 0):
+            raise ConfigError(f"{self.name}.{attrs[0]}", "all slack penalties are zero", "give positive penalties")
+
+    @property
+    def nh(self) -> int:
+        """Rows of the path constraint h (0 without one)."""
+        return 0 if self.path_constraint is None else int(self.path_constraint.size1_out(0))
+
+    @property
+    def h_soft(self) -> bool:
+        """True when the path constraints are soft (slack penalties given)."""
+        return self.h_slack_l1 is not None or self.h_slack_l2 is not None
+
+    def _check_path_constraint(self) -> None:
+        h = self.path_constraint
+        fld = f"{self.name}.path_constraint"
+        if h is None:
+            for a in ("h_min", "h_max", "h_slack_l1", "h_slack_l2"):
+                if getattr(self, a) is not None:
+                    raise ConfigError(f"{self.name}.{a}", "given without a path_constraint", f"drop {a}")
+            return
+        self._check_stage_fn(h, fld, ("x", "u"), "h")
+        nh = self.nh
+        lo = np.full(nh, -np.inf) if self.h_min is None else self.h_min
+        hi = np.full(nh, np.inf) if self.h_max is None else self.h_max
+        self.h_min, self.h_max = _bounds(lo, hi, nh, f"{self.name}.h_min", f"{self.name}.h_max")
+        self._check_slacks(("h_slack_l1", "h_slack_l2"), nh)
+
+    def _check_stage_fn(self, f, fld: str, names: tuple[str, ...], out: str) -> None:
+        """f must be a casadi.Function of (names...) or, with n_p > 0, (names..., p), one column output."""
+        sizes = {"x": self.nx, "u": self.nu}
+        k = len(names)
+        sig = ", ".join(names)
+        arities = (k, k + 1) if self.n_p else (k,)
+        if not isinstance(f, ca.Function) or f.n_in() not in arities or f.n_out() < 1:
+            extra = f" or ({sig}, p)" if self.n_p else ""
+            raise ConfigError(fld, f"must be a casadi.Function ({sig}){extra} -> {out}",
+                              f"e.g. casadi.Function('{out}', [{sig}], [expr])")
+        want = [(sizes[nm], 1) for nm in names] + ([(self.n_p, 1)] if f.n_in() > k else [])
+        got = [f.size_in(j) for j in range(f.n_in())]
+        if got != want or f.size2_out(0) != 1:
+            raise ConfigError(fld, f"input shapes {got}, expected {want}, output a column", "fix shapes")
 
     @property
     def ny(self) -> int:
@@ -121,15 +185,26 @@ class OCP:
             if self.W is not None:
                 raise ConfigError(f"{self.name}.W", "given without a residual", "drop W or add residual")
             return
-        if not isinstance(r, ca.Function) or r.n_in() != 2 or r.n_out() < 1:
-            raise ConfigError(
-                fld, "must be a casadi.Function (x, u) -> y", "e.g. casadi.Function('y', [x, u], [qdd])"
-            )
-        if (r.size_in(0), r.size_in(1)) != ((self.nx, 1), (self.nu, 1)) or r.size2_out(0) != 1:
-            raise ConfigError(fld, "inputs must be x (nx,1), u (nu,1), output a column", "fix shapes")
+        self._check_stage_fn(r, fld, ("x", "u"), "y")
         if self.W is None:
             raise ConfigError(f"{self.name}.W", "missing residual weight", "give W (ny, ny)")
         self.W = _weight(self.W, self.ny, f"{self.name}.W", definite=False)
+
+    @property
+    def ny_N(self) -> int:
+        """Size of the terminal residual (0 without one)."""
+        return 0 if self.terminal_residual is None else int(self.terminal_residual.size1_out(0))
+
+    def _check_terminal_residual(self) -> None:
+        r = self.terminal_residual
+        if r is None:
+            if self.W_N is not None:
+                raise ConfigError(f"{self.name}.W_N", "given without a terminal_residual", "drop W_N")
+            return
+        self._check_stage_fn(r, f"{self.name}.terminal_residual", ("x",), "y_N")
+        if self.W_N is None:
+            raise ConfigError(f"{self.name}.W_N", "missing terminal residual weight", "give W_N (nyN, nyN)")
+        self.W_N = _weight(self.W_N, self.ny_N, f"{self.name}.W_N", definite=False)
 
     def _check_dynamics(self) -> None:
         f = self.F
@@ -140,14 +215,18 @@ class OCP:
                 f"must be a casadi.Function, got {type(f).__name__}",
                 "wrap the dynamics as casadi.Function('F', [x, u], [x_next])",
             )
-        if f.n_in() != 2 or f.n_out() < 1:
+        arities = (2, 3) if self.n_p else (2,)
+        if f.n_in() not in arities or f.n_out() < 1:
             raise ConfigError(
                 fld,
-                f"needs inputs (x, u) and output x_next, has {f.n_in()} in/{f.n_out()} out",
-                "define F(x, u) -> x_next",
+                f"needs inputs (x, u[, p if n_p > 0]) and output x_next, has {f.n_in()} in/{f.n_out()} out",
+                "define F(x, u) -> x_next (or F(x, u, p) with n_p > 0)",
             )
-        got = (f.size_in(0), f.size_in(1), f.size_out(0))
-        want = ((self.nx, 1), (self.nu, 1), (self.nx, 1))
+        if f.n_out() >= 3 and (f.size_out(1), f.size_out(2)) != ((self.nx, self.nx), (self.nx, self.nu)):
+            raise ConfigError(fld, f"Jacobian outputs have shapes {f.size_out(1)}, {f.size_out(2)}",
+                              f"return (x_next, A ({self.nx}, {self.nx}), B ({self.nx}, {self.nu})) or x_next only")
+        got = tuple(f.size_in(j) for j in range(f.n_in())) + (f.size_out(0),)
+        want = ((self.nx, 1), (self.nu, 1)) + (((self.n_p, 1),) if f.n_in() == 3 else ()) + ((self.nx, 1),)
         if got != want:
             raise ConfigError(
                 fld,

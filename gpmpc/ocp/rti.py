@@ -23,6 +23,7 @@ and the step is reported as failed.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -32,10 +33,17 @@ import numpy as np
 import scipy.sparse as sp
 
 from gpmpc.control.base import StepResult
-from gpmpc.errors import ConfigError, NonFiniteDataError, SolverError
+from gpmpc.errors import NonFiniteDataError, SolverError
 from gpmpc.ocp.codegen import codegen_settings, compile_function
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
+from gpmpc.ocp.reference import reference_nlp
+from gpmpc.ocp.stagefns import (
+    constraint_function,
+    fused_function,
+    gauss_newton_function,
+    linearisation_function,
+)
 
 log = logging.getLogger(__name__)
 
@@ -63,57 +71,6 @@ class SQPResult:
     step_norm: float
 
 
-def _linearisation_function(F: ca.Function, nx: int, nu: int, N: int) -> ca.Function:
-    """One function over the horizon: (X (nx,N), U (nu,N)) -> (c (nx,N), -A (nx, nx N), -B (nx, nu
-    N)), dense.
-
-    SX-based (fully inlined) when F can be evaluated on SX symbols, MX with map(N) otherwise.
-    """
-    for sym in (ca.SX, ca.MX):
-        try:
-            x = sym.sym("x", nx)
-            u = sym.sym("u", nu)
-            f = F.call([x, u])[0]
-        except (RuntimeError, NotImplementedError, TypeError):
-            continue
-        jx = ca.jacobian(f, x)
-        ju = ca.jacobian(f, u)
-        c = f - ca.mtimes(jx, x) - ca.mtimes(ju, u)
-        stage = ca.Function("lin_stage", [x, u], [ca.densify(c), ca.densify(-jx), ca.densify(-ju)])
-        X = sym.sym("X", nx, N)
-        U = sym.sym("U", nu, N)
-        C, MA, MB = stage.map(N)(X, U)
-        return ca.Function("lin_horizon", [X, U], [ca.densify(C), ca.densify(MA), ca.densify(MB)])
-    raise SolverError(
-        "rti", "dynamics F cannot be evaluated symbolically", "build F from CasADi SX/MX operations"
-    )
-
-
-def _gauss_newton_function(res: ca.Function, W: np.ndarray, nx: int, nu: int, N: int) -> ca.Function:
-    """(X (nx,N), U (nu,N)) -> (H (nz, nz N), g (nz, N)), nz = nx + nu: the Gauss-Newton Hessian
-    H_i = J_i^T W J_i and gradient g_i = J_i^T W (y_i - J_i z_i) of 0.5 ||y(x_i, u_i)||_W^2 in
-    absolute variables z_i = [x_i; u_i] (eq. 3.15), dense, one stage block per column block."""
-    for sym in (ca.SX, ca.MX):
-        try:
-            x, u = sym.sym("x", nx), sym.sym("u", nu)
-            y = res.call([x, u])[0]
-        except (RuntimeError, NotImplementedError, TypeError):
-            continue
-        z = ca.vertcat(x, u)
-        J = ca.jacobian(y, z)
-        JW = ca.mtimes(J.T, ca.DM(W))
-        stage = ca.Function(
-            "gn_stage", [x, u],
-            [ca.densify(ca.mtimes(JW, J)), ca.densify(ca.mtimes(JW, y - ca.mtimes(J, z)))],
-        )
-        X, U = sym.sym("X", nx, N), sym.sym("U", nu, N)
-        H, g = stage.map(N)(X, U)
-        return ca.Function("gn_horizon", [X, U], [ca.densify(H), ca.densify(g)])
-    raise SolverError(
-        "rti", "residual cannot be evaluated symbolically", "build it from CasADi SX/MX operations"
-    )
-
-
 def _csc_positions(M: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Data-array positions of the entries (rows, cols) of the sorted CSC matrix M."""
     pos = np.empty(rows.size, dtype=np.int64)
@@ -121,21 +78,6 @@ def _csc_positions(M: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> np.n
         lo, hi = M.indptr[c], M.indptr[c + 1]
         pos[k] = lo + np.searchsorted(M.indices[lo:hi], r)
     return pos
-
-
-def _merged_function(
-    lin: ca.Function, margin_fn: ca.Function, nx: int, nu: int, N: int
-) -> ca.Function | None:
-    """(X (nx,N+1), U (nu,N)) -> (c, -A, -B, margins) as one SX function after common-subexpression
-    elimination (the GP kernel values shared by dynamics and covariance are evaluated once); None if
-    the functions cannot be evaluated on SX."""
-    X = ca.SX.sym("X", nx, N + 1)
-    U = ca.SX.sym("U", nu, N)
-    try:
-        outs = [*lin.call([X[:, :N], U]), margin_fn.call([X, U])[0]]
-    except (RuntimeError, NotImplementedError, TypeError):
-        return None
-    return ca.Function("lin_margins", [X, U], [ca.densify(o) for o in ca.cse(outs)])
 
 
 class _Buffered:
@@ -184,20 +126,24 @@ class RTISolver:
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
         settings = dict(qp_settings or {})
         backend = str(settings.pop("backend", "osqp"))
-        if backend == "hpipm" and ocp.soft:
-            raise ConfigError(
-                "qp_solver", "soft state bounds need general constraint rows", "use qp_solver: osqp"
-            )
-        if backend == "hpipm":  # HPIPM exploits the stage structure of the stage-stacked QP
-            settings.update(N=N, nx=nx, nu=nu)
+        if backend == "hpipm":  # HPIPM exploits the stage structure; slacks extend the stage inputs
+            slack_stage = np.concatenate([np.repeat(np.arange(1, N + 1), nx) if ocp.soft else [],
+                                          np.repeat(np.arange(N), ocp.nh) if ocp.h_soft else []])
+            settings.update(N=N, nx=nx, nu=nu, slack_stage=slack_stage.astype(np.int64))
         self.qp = make_qp_backend(backend, settings)
 
         nX, nU = (N + 1) * nx, N * nu
         nS = N * nx if ocp.soft else 0  # slacks of the soft x box rows (5.16)
-        self._nX, self._nU, self._nS = nX, nU, nS
-        self._n = nX + nU + nS
-        m = (2 * N + 1) * nx + N * nu + 2 * nS  # soft: + (x - s <= hi) rows and s >= 0 rows
-        self._m = m
+        nh = ocp.nh
+        nSh = N * nh if ocp.h_soft else 0  # slacks of the soft path constraints (5.16)
+        self._nX, self._nU, self._nS, self._nSh, self.nh = nX, nU, nS, nSh, nh
+        self._n = nX + nU + nS + nSh
+        m_box = (2 * N + 1) * nx + N * nu + 2 * nS  # soft: + (x - s <= hi) rows and s >= 0 rows
+        m = m_box + N * nh + 2 * nSh  # path rows (soft: h + s >= lo, h - s <= hi, s >= 0)
+        self._m, self._m_box = m, m_box
+        self.n_p = ocp.n_p
+        self._params = np.zeros((N + 1, ocp.n_p))  # stage parameters, row i = stage i (N: terminal)
+        self._pin = [self._params] if ocp.n_p else []  # extra input of the horizon functions
         r_xu = (2 * N + 1) * nx + N * nu  # first row of the soft upper-bound block
         r_xb, r_ub = (N + 1) * nx, (2 * N + 1) * nx  # first row of the x / u bound blocks
 
@@ -226,9 +172,9 @@ class RTISolver:
             self._u[r_xb:r_ub] = np.inf
             self._u_xb = self._u[r_xu : r_xu + nS].reshape(N, nx)
             self._l[r_xu : r_xu + nS] = -np.inf
-            self._l[r_xu + nS :] = 0.0
-            self._u[r_xu + nS :] = np.inf
-            self._q[nX + nU :] = np.tile(ocp.slack_l1, N)  # linear penalty (5.17)
+            self._l[r_xu + nS : m_box] = 0.0
+            self._u[r_xu + nS : m_box] = np.inf
+            self._q[nX + nU : nX + nU + nS] = np.tile(ocp.slack_l1, N)  # linear penalty (5.17)
         self._xmin = np.tile(ocp.x_min, (N, 1))
         self._xmax = np.tile(ocp.x_max, (N, 1))
         self._l[r_ub:r_xu] = np.tile(ocp.u_min, N)
@@ -237,40 +183,78 @@ class RTISolver:
         self._u_xb[:] = self._xmax
         self._l[:nx] = 0.0
         self._u[:nx] = 0.0
+        self._setup_path_vectors()
 
-        # ---- linearisation: one buffered CasADi call for all stages ----
+        # ---- preparation outputs: views into ONE array (one finiteness check per step) ----
+        nz = nx + nu
         n_c, n_a, n_b = N * nx, N * nx * nx, N * nx * nu
-        self._linbuf = np.zeros(n_c + n_a + n_b)
+        has_gn = ocp.residual is not None or ocp.terminal_residual is not None
+        cas_margin = isinstance(ocp.margin_fn, ca.Function)
+        n_gh = nz * nz * N + nx * nx  # Gauss-Newton Hessian outputs: stage blocks, then H_N
+        sizes = [n_c + n_a + n_b, (N + 1) * nx if cas_margin else 0, (n_gh + N * nz + nx) if has_gn else 0,
+                 N * nh * (1 + nz)]
+        self._prep = np.zeros(sum(sizes))
+        off = np.cumsum([0, *sizes])
+        self._linbuf = self._prep[off[0] : off[1]]
         self._lin_c = self._linbuf[:n_c]
         self._lin_jac = self._linbuf[n_c:]
-        lin_vm = _linearisation_function(ocp.F, nx, nu, N)
-        self._lin_fn = self._maybe_compile(lin_vm)
         lin_res = [self._lin_c, self._linbuf[n_c : n_c + n_a], self._linbuf[n_c + n_a :]]
-        self._lin = _Buffered(self._lin_fn, [self._xb[:N], self._ub], lin_res)
+        self._margins = self._prep[off[1] : off[2]].reshape(N + 1, nx) if cas_margin else np.zeros((N + 1, nx))
+        gbuf = self._prep[off[2] : off[3]] if has_gn else np.zeros(n_gh + N * nz + nx)
+        self._gn_Hall = gbuf[:n_gh]
+        self._gn_g = gbuf[n_gh : n_gh + N * nz].reshape(N, nz)
+        self._gn_gN = gbuf[n_gh + N * nz :]
+        self._hbuf = self._prep[off[3] : off[4]]
+        self._h_d = self._hbuf[: N * nh].reshape(N, nh)
+        self._h_J = self._hbuf[N * nh :]
+        gn_res = [self._gn_Hall[: nz * nz * N], self._gn_g, self._gn_Hall[nz * nz * N :], self._gn_gN]
+        h_res = [self._h_d, self._h_J]
 
-        # ---- margins (chance-constraint tightening) ----
-        self._margins = np.zeros((N + 1, nx))
-        self._margin_call = None
-        # linearisation + margins in one call (shared subexpressions computed once)
-        self._merged = None
-        if isinstance(ocp.margin_fn, ca.Function):
-            self._margin_call = _Buffered(ocp.margin_fn, [self._xb, self._ub], [self._margins])
-            merged = _merged_function(lin_vm, ocp.margin_fn, nx, nu, N)
-            if merged is not None and not ocp.affine:
-                merged = self._maybe_compile(merged)
-                self._merged = _Buffered(merged, [self._xb, self._ub], [*lin_res, self._margins])
+        # ---- CasADi functions: fused into one call (CSE across dynamics, margins, residuals and path
+        # constraints), compiled when enabled; the separate functions serve setup/reset (VM when fused) ----
+        lin_vm = linearisation_function(ocp.F, nx, nu, N, ocp.n_p)
+        gn_vm = gauss_newton_function(ocp, nx, nu, N) if has_gn else None
+        h_vm = constraint_function(ocp.path_constraint, nx, nu, N, ocp.n_p) if nh else None
+        parts, part_res = [], []
+        if not ocp.affine:
+            parts.append((lin_vm, "lin"))
+            part_res += lin_res
+        if cas_margin:
+            parts.append((ocp.margin_fn, "margin"))
+            part_res.append(self._margins)
+        if gn_vm is not None:
+            parts.append((gn_vm, "full"))
+            part_res += gn_res
+        if h_vm is not None:
+            parts.append((h_vm, "full"))
+            part_res += h_res
+        fused = fused_function(parts, nx, nu, N, ocp.n_p) if parts else None
+        self.functions = {"fused": fused, "lin": lin_vm, "gn": gn_vm, "h": h_vm}  # VM functions (inspection)
+        args = [self._xb, self._ub, *self._pin]
+        self._fused = None
+        if fused is not None:
+            self._fused = _Buffered(self._maybe_compile(fused), args, part_res)
+
+        def sep(f):
+            return f if fused is not None else self._maybe_compile(f)
+
+        self._lin = _Buffered(sep(lin_vm), [self._xb[:N], self._ub, *self._pin], lin_res)
+        self._margin_call = _Buffered(ocp.margin_fn, [self._xb, self._ub], [self._margins]) if cas_margin else None
+        self._gn = _Buffered(sep(gn_vm), args, gn_res) if gn_vm is not None else None
+        self._hcall = _Buffered(sep(h_vm), args, h_res) if h_vm is not None else None
 
         # ---- fixed sparsity: Hessian and constraint matrix ----
         blocks = [ocp.Q] * N + [ocp.P] + [ocp.R] * N
         if nS:
             blocks += [np.diag(ocp.slack_l2)] * N  # quadratic slack penalty (5.17)
+        if nSh:
+            blocks += [np.diag(ocp.h_slack_l2)] * N
         P_qp = sp.block_diag(blocks, format="csc")
         P_qp = sp.csc_matrix(sp.triu(P_qp, format="csc"))
         P_qp.sort_indices()
-        self._gn = None
-        if ocp.residual is not None:
+        if self._gn is not None:
             P_qp = self._setup_gauss_newton(P_qp)
-        A_qp, self._pos_jac = self._constraint_matrix()
+        A_qp, self._pos_jac, self._pos_h = self._constraint_matrix()
         self._Ax = A_qp.data  # CSC data array, written in place
         self._nonfinite = False
         self._prepared = False
@@ -287,23 +271,31 @@ class RTISolver:
         self._Ax[self._pos_jac] = self._lin_jac
         self._l_dyn[:] = self._lin_c
         self._u_dyn[:] = self._lin_c
+        if nh:
+            self._update_path(initial=True)
         self.setup_ms = self.qp.setup(P_qp, self._q, A_qp, self._l, self._u)
         self.reset(np.zeros(nx))
 
     # ------------------------------------------------------------------ structure
     def _setup_gauss_newton(self, P_base: sp.csc_matrix) -> sp.csc_matrix:
-        """Hessian pattern with dense (x_i, u_i) stage blocks for the residual; builds the
-        buffered Gauss-Newton call and the index maps used by prepare()."""
+        """Hessian pattern with dense (x_i, u_i) stage blocks for the stage residual and a dense x_N block
+        for the terminal residual; builds the buffered Gauss-Newton call and the index maps of prepare()."""
         N, nx, nu, nX = self.N, self.nx, self.nu, self._nX
         nz = nx + nu
-        r, c = np.triu_indices(nz)  # local upper triangle of a stage block
-        i = np.repeat(np.arange(N), r.size)
-        rr, cc = np.tile(r, N), np.tile(c, N)
-
-        def var(stage, k):
-            return np.where(k < nx, stage * nx + k, nX + stage * nu + (k - nx))
-
-        rows, cols = var(i, rr), var(i, cc)
+        rows_l, cols_l, src_l = [], [], []
+        if self.ocp.residual is not None:
+            r, c = np.triu_indices(nz)  # local upper triangle of a stage block
+            i = np.repeat(np.arange(N), r.size)
+            rr, cc = np.tile(r, N), np.tile(c, N)
+            rows_l.append(np.where(rr < nx, i * nx + rr, nX + i * nu + (rr - nx)))
+            cols_l.append(np.where(cc < nx, i * nx + cc, nX + i * nu + (cc - nx)))
+            src_l.append((i * nz + cc) * nz + rr)  # entry (rr, i nz + cc) of the dense H output
+        if self.ocp.terminal_residual is not None:
+            r, c = np.triu_indices(nx)
+            rows_l.append(N * nx + r)
+            cols_l.append(N * nx + c)
+            src_l.append(nz * nz * N + c * nx + r)  # entry (r, c) of H_N (column-major)
+        rows, cols = np.concatenate(rows_l), np.concatenate(cols_l)
         b = P_base.tocoo()
         # union pattern; duplicates summed, explicit zeros of the residual blocks kept
         P = sp.csc_matrix(
@@ -315,18 +307,49 @@ class RTISolver:
         P.sort_indices()
         self._gn_rows, self._gn_cols = rows, cols  # QP Hessian entries of the residual blocks
         self._gn_pos = _csc_positions(P, rows, cols)
-        self._gn_src = (i * nz + cc) * nz + rr  # entry (rr, i nz + cc) of the dense H output
+        self._gn_src = np.concatenate(src_l)
         self._Px = P.data  # written in place by prepare()
         self._gn_base = P.data[self._gn_pos].copy()
         self._gn_tmp = np.empty_like(self._gn_base)
-        self._gn_H = np.zeros(nz * nz * N)
-        self._gn_g = np.zeros((N, nz))
-        gn = self._maybe_compile(_gauss_newton_function(self.ocp.residual, self.ocp.W, nx, nu, N))
-        self._gn = _Buffered(gn, [self._xb[:N], self._ub], [self._gn_H, self._gn_g])
+        self._gn_H = self._gn_Hall  # (kept name) all Hessian outputs, stage blocks then H_N
         self._gn()
-        if np.isfinite(self._gn_H).all():
-            self._Px[self._gn_pos] = self._gn_base + self._gn_H[self._gn_src]
+        if np.isfinite(self._gn_Hall).all():
+            self._Px[self._gn_pos] = self._gn_base + self._gn_Hall[self._gn_src]
         return P
+
+    def _setup_path_vectors(self) -> None:
+        """Constant parts of the path-constraint rows and the soft-constraint slack cost (5.17)."""
+        nh, N = self.nh, self.N
+        if not nh:
+            return
+        r0, nSh = self._m_box, self._nSh
+        self._l_h = self._l[r0 : r0 + N * nh].reshape(N, nh)  # hard: both bounds; soft: h + s >= lo
+        self._u_h = self._u[r0 : r0 + N * nh].reshape(N, nh)
+        self._hlo, self._hhi = self.ocp.h_min, self.ocp.h_max
+        if nSh:
+            r1 = r0 + N * nh  # h - s <= hi rows, then s >= 0 rows
+            self._u_h[:] = np.inf
+            self._l[r1 : r1 + nSh] = -np.inf
+            self._u_h = self._u[r1 : r1 + nSh].reshape(N, nh)
+            self._l[r1 + nSh :] = 0.0
+            self._u[r1 + nSh :] = np.inf
+            self._q[self._n - nSh :] = np.tile(self.ocp.h_slack_l1, N)  # linear penalty (5.17)
+
+    def _update_path(self, initial: bool = False, evaluate: bool = True) -> bool:
+        """Linearise h at (xb, ub) (unless the fused call did) and write its Jacobian rows and bounds
+        h_lo - d <= J z <= h_hi - d; False when non-finite (nothing written)."""
+        if evaluate:
+            self._hcall()
+        if evaluate and not np.isfinite(self._hbuf).all():
+            if initial:
+                self._hbuf[:] = 0.0
+            else:
+                return False
+        for pos in self._pos_h:
+            self._Ax[pos] = self._h_J
+        np.subtract(self._hlo, self._h_d, out=self._l_h)
+        np.subtract(self._hhi, self._h_d, out=self._u_h)
+        return True
 
     def _maybe_compile(self, fn: ca.Function) -> ca.Function:
         """``fn`` as generated C when code generation is enabled (cached, see
@@ -349,15 +372,21 @@ class RTISolver:
         blk = (sb[:, None] * nx + np.arange(nx)).ravel()
         py_xb = r_xb + blk
         py_ub = r_ub + (su[:, None] * nu + np.arange(nu)).ravel()
-        perm_z = np.concatenate([px, pu, nX + self._nU + blk[: self._nS]])  # slacks like x bounds
-        perm_y = np.concatenate([px, py_xb, py_ub])  # state-definition blocks shift like the states
+        nh = self.nh
+        hblk = (su[:, None] * nh + np.arange(nh)).ravel()  # path rows / slacks of stage k <- k+1
+        perm_z = np.concatenate([px, pu, nX + self._nU + blk[: self._nS],  # slacks like x bounds
+                                 nX + self._nU + self._nS + hblk[: self._nSh]])
+        perm_y = [px, py_xb, py_ub]  # state-definition blocks shift like the states
         if self._nS:
             r_xu = r_ub + N * nu
-            perm_y = np.concatenate([perm_y, r_xu + blk, r_xu + self._nS + blk])
-        return perm_z, perm_y
+            perm_y += [r_xu + blk, r_xu + self._nS + blk]
+        for k in range(3 if self._nSh else (1 if nh else 0)):
+            perm_y.append(self._m_box + k * N * nh + hblk)
+        return perm_z, np.concatenate(perm_y)
 
-    def _constraint_matrix(self) -> tuple[sp.csc_matrix, np.ndarray]:
-        """CSC constraint matrix and the CSC-data positions of the Jacobian entries."""
+    def _constraint_matrix(self) -> tuple[sp.csc_matrix, np.ndarray, list[np.ndarray]]:
+        """CSC constraint matrix, the CSC-data positions of the dynamics Jacobian entries and those of the
+        path-constraint Jacobian entries (one array per copy: hard 1, soft 2)."""
         N, nx, nu, nX = self.N, self.nx, self.nu, self._nX
         i, c, r = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nx), indexing="ij")
         # -A_i[r, c] in buffer order (i, c, r)
@@ -380,9 +409,25 @@ class RTISolver:
             rows_l += [rows_x, r_xu + np.arange(nS), r_xu + np.arange(nS), r_xu + nS + np.arange(nS)]
             cols_l += [s_cols, cols_x, s_cols, s_cols]  # x + s >= lo; x - s <= hi; s >= 0
             vals_l += [np.ones(nS), np.ones(nS), -np.ones(nS), np.ones(nS)]
+        nh, nSh, nz = self.nh, self._nSh, nx + nu
+        h_rows, h_cols = [], np.empty(0, dtype=np.int64)
+        if nh:  # J_i (nh, nz) in buffer order (i, c, r): column-major (nh, nz N) output
+            i, c, r = np.meshgrid(np.arange(N), np.arange(nz), np.arange(nh), indexing="ij")
+            h_cols = np.where(c < nx, i * nx + c, nX + i * nu + (c - nx)).ravel()
+            h_rows = [self._m_box + k * N * nh + (i * nh + r).ravel() for k in range(2 if nSh else 1)]
+        if nSh:  # h + s >= lo; h - s <= hi; s >= 0 (5.16)
+            s_cols = nX + self._nU + nS + np.arange(nSh)
+            r_h = self._m_box + np.arange(nSh)
+            rows_l += [r_h, r_h + nSh, r_h + 2 * nSh]
+            cols_l += [s_cols, s_cols, s_cols]
+            vals_l += [np.ones(nSh), -np.ones(nSh), np.ones(nSh)]
+        for hr in h_rows:
+            rows_l.append(hr)
+            cols_l.append(h_cols)
         rows = np.concatenate(rows_l)
         cols = np.concatenate(cols_l)
         n_jac = rows_a.size + rows_b.size
+        n_h = sum(hr.size for hr in h_rows)
         ids = np.arange(rows.size, dtype=float) + 1.0  # unique non-zero markers
         A = sp.csc_matrix((ids, (rows, cols)), shape=(self._m, self._n))
         A.sort_indices()
@@ -393,8 +438,10 @@ class RTISolver:
         pos = np.empty(rows.size, dtype=np.int64)
         pos[A.data.astype(np.int64) - 1] = np.arange(A.nnz)
         A.data[:] = 0.0
-        A.data[pos[n_jac:]] = np.concatenate(vals_l)
-        return A, pos[:n_jac]
+        n_end = rows.size - n_h
+        A.data[pos[n_jac:n_end]] = np.concatenate(vals_l)
+        pos_h = [pos[n_end + k * h_cols.size : n_end + (k + 1) * h_cols.size] for k in range(len(h_rows))]
+        return A, pos[:n_jac], pos_h
 
     # ------------------------------------------------------------------ public API
     @property
@@ -428,12 +475,33 @@ class RTISolver:
         self._prepared = False
         self._compute_margins()
 
-    def prepare(self, ref: np.ndarray, shift: bool = True) -> float:
+    @property
+    def params(self) -> np.ndarray:
+        """(N+1, n_p) stage parameters of the last prepare() (copy; zeros until given)."""
+        return self._params.copy()
+
+    def set_params(self, params: np.ndarray) -> None:
+        """Store stage parameters (N+1, n_p): row i is p_i of stage i, row N the terminal one."""
+        p = np.asarray(params, dtype=float)
+        if p.ndim == 1 and p.size == self.n_p:
+            p = np.broadcast_to(p, (self.N + 1, self.n_p))
+        if p.shape != self._params.shape:
+            raise SolverError(
+                "rti", f"params have shape {p.shape}, expected {self._params.shape}",
+                "pass one parameter row per stage 0..N (OCP.n_p columns)",
+            )
+        if not np.isfinite(p).all():
+            raise NonFiniteDataError("params", tuple(np.argwhere(~np.isfinite(p))[0].tolist()))
+        np.copyto(self._params, p)
+
+    def prepare(self, ref: np.ndarray, shift: bool = True, params: np.ndarray | None = None) -> float:
         """Preparation phase (Algorithm 2): shift, linearise, margins, form the QP except x0.
 
         ref: (N+1, nx) reference states r_0..r_N. shift=False re-linearises at the current plan (SQP
-        mode). q and the Jacobians (incl. the KKT refactorisation) are sent to the solver here; the
-        bound vectors (c_i, margins) go with x0 in feedback()'s single vector update. Returns ms.
+        mode). params: (N+1, n_p) stage parameters (row i: stage i, row N: terminal; a (n_p,) vector is
+        used for every stage); None keeps the previous ones (zeros initially). q and the Jacobians (incl.
+        the KKT refactorisation) are sent to the solver here; the bound vectors (c_i, margins, path
+        bounds) go with x0 in feedback()'s single vector update. Returns ms.
         """
         t0 = time.perf_counter()
         ref = np.asarray(ref, dtype=float)
@@ -445,6 +513,8 @@ class RTISolver:
             )
         if not np.isfinite(ref).all():
             raise NonFiniteDataError("reference", tuple(np.argwhere(~np.isfinite(ref))[0].tolist()))
+        if params is not None:
+            self.set_params(params)
         if shift:
             np.take(self._z, self._perm_z, out=self._zb)
             np.take(self._y, self._perm_y, out=self._yb)
@@ -452,37 +522,43 @@ class RTISolver:
             np.copyto(self._zb, self._z)
             np.copyto(self._yb, self._y)
         self._nonfinite = False
-        if self._merged is not None:
-            self._merged()
-        elif not self.ocp.affine:
-            self._lin()
-        if not self.ocp.affine:
-            if np.isfinite(self._linbuf).all():
+        fused = self._fused is not None
+        if fused:  # one call for every CasADi output, one finiteness check (a non-finite sum flags it)
+            self._fused()
+            self._nonfinite = not math.isfinite(float(self._prep.sum()))
+        if not self.ocp.affine and not self._nonfinite:
+            if not fused:
+                self._lin()
+            if fused or np.isfinite(self._linbuf).all():
                 self._Ax[self._pos_jac] = self._lin_jac
                 np.copyto(self._l_dyn, self._lin_c)
                 np.copyto(self._u_dyn, self._lin_c)
             else:
                 self._nonfinite = True
-        if self.ocp.margin_fn is not None and not self._compute_margins(
-            evaluate=self._merged is None
+        if self.ocp.margin_fn is not None and not self._nonfinite and not self._compute_margins(
+            evaluate=not (fused and self._margin_call is not None)
         ):
             self._nonfinite = True
         # cost (3.14): gradient -Q r_i, -P r_N  (the Hessian is constant)
         np.matmul(ref[: self.N], self._negQ, out=self._qx)
         np.matmul(self._negP, ref[self.N], out=self._qN)
-        if self._gn is not None:  # Gauss-Newton terms of the residual (3.15)
-            self._gn()
-            if np.isfinite(self._gn_H).all() and np.isfinite(self._gn_g).all():
-                np.add(self._gn_base, self._gn_H[self._gn_src], out=self._gn_tmp)
+        if self._gn is not None and not self._nonfinite:  # Gauss-Newton terms of the residuals (3.15)
+            if not fused:
+                self._gn()
+            if fused or math.isfinite(float(self._gn_Hall.sum() + self._gn_g.sum() + self._gn_gN.sum())):
+                np.add(self._gn_base, self._gn_Hall.take(self._gn_src, mode="clip"), out=self._gn_tmp)
                 self._Px[self._gn_pos] = self._gn_tmp
                 self._qx += self._gn_g[:, : self.nx]
+                self._qN += self._gn_gN
                 np.copyto(self._qu, self._gn_g[:, self.nx :])  # R has no linear term
             else:
                 self._nonfinite = True
+        if self._hcall is not None and not self._nonfinite and not self._update_path(evaluate=not fused):
+            self._nonfinite = True  # linearised path constraints
         if not self._nonfinite:
             if self._gn is not None:
                 self.qp.update(q=self._q, Px=self._Px, Ax=self._Ax)
-            elif self.ocp.affine:
+            elif self.ocp.affine and self._hcall is None:
                 self.qp.update(q=self._q)
             else:
                 self.qp.update(q=self._q, Ax=self._Ax)
@@ -521,12 +597,15 @@ class RTISolver:
         return self._result(res.status, False, res.iterations, t0)
 
     def solve_sqp(
-        self, x0: np.ndarray, ref: np.ndarray, max_iter: int = 50, tol: float = 1e-9
+        self, x0: np.ndarray, ref: np.ndarray, max_iter: int = 50, tol: float = 1e-9,
+        params: np.ndarray | None = None,
     ) -> SQPResult:
         """Full SQP: RTI steps without shift until max|z_k+1 - z_k| < tol or max_iter (the "sqp"
-        mode)."""
+        mode); params as in :meth:`prepare`."""
         step_norm = np.inf
         res = None
+        if params is not None:
+            self.set_params(params)
         for k in range(int(max_iter)):
             z_old = self._z.copy()
             self.prepare(ref, shift=False)
@@ -538,9 +617,9 @@ class RTISolver:
                 return SQPResult(res, k + 1, True, step_norm)
         return SQPResult(res, int(max_iter), False, step_norm)
 
-    def solve_ipopt(self, x0: np.ndarray, ref: np.ndarray) -> StepResult:
+    def solve_ipopt(self, x0: np.ndarray, ref: np.ndarray, params: np.ndarray | None = None) -> StepResult:
         """Reference solve of the same OCP with IPOPT, margins fixed at the current linearisation's
-        values.
+        values; params (N+1, n_p) as in :meth:`prepare` (None: the stored ones; they are stored).
 
         Starts from the current plan and does not change the RTI state. ``t_feedback_ms`` is the
         IPOPT wall time.
@@ -550,6 +629,8 @@ class RTISolver:
         ref = np.asarray(ref, dtype=float)
         if ref.shape != (self.N + 1, self.nx):
             raise SolverError("ipopt", f"reference has shape {ref.shape}", "pass (N+1, nx)")
+        if params is not None:
+            self.set_params(params)
         solver = self._ipopt_solver()
         N, nx, nX = self.N, self.nx, self._nX
         lbx = np.empty(self._n)
@@ -557,17 +638,29 @@ class RTISolver:
         lo, hi = self._shrunk_bounds(self._margins[1:])
         lbx[:nx] = ubx[:nx] = x0
         nU, nS = self._nU, self._nS
-        lbg, ubg = np.zeros(N * nx + 2 * nS), np.zeros(N * nx + 2 * nS)
+        nh, nSh = self.nh, self._nSh
+        ng = N * nx + 2 * nS + N * nh + nSh
+        lbg, ubg = np.zeros(ng), np.zeros(ng)
         if nS:  # soft bounds as constraints x + s >= lo, x - s <= hi, s >= 0
             lbx[nx:nX], ubx[nx:nX] = -np.inf, np.inf
             lbg[N * nx :], ubg[N * nx :] = np.concatenate([lo.ravel(), np.full(nS, -np.inf)]), np.concatenate(
                 [np.full(nS, np.inf), hi.ravel()])
-            lbx[nX + nU :], ubx[nX + nU :] = 0.0, np.inf
+            lbx[nX + nU : nX + nU + nS], ubx[nX + nU : nX + nU + nS] = 0.0, np.inf
         else:
             lbx[nx:nX], ubx[nx:nX] = lo.ravel(), hi.ravel()
+        if nh:  # path constraints h_lo <= h <= h_hi, soft: h + s >= lo, h - s <= hi, s >= 0
+            r = N * nx + 2 * nS
+            hlo, hhi = np.tile(self.ocp.h_min, N), np.tile(self.ocp.h_max, N)
+            if nSh:
+                lbg[r:], ubg[r:] = np.concatenate([hlo, np.full(nSh, -np.inf)]), np.concatenate(
+                    [np.full(nSh, np.inf), hhi])
+                lbx[self._n - nSh :], ubx[self._n - nSh :] = 0.0, np.inf
+            else:
+                lbg[r:], ubg[r:] = hlo, hhi
         lbx[nX : nX + nU] = np.tile(self.ocp.u_min, N)
         ubx[nX : nX + nU] = np.tile(self.ocp.u_max, N)
-        sol = solver(x0=self._z, p=ref.ravel(), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        par = np.concatenate([ref.ravel(), self._params.ravel()])
+        sol = solver(x0=self._z, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         z = np.asarray(sol["x"]).ravel()
         x_plan = z[:nX].reshape(N + 1, nx)
@@ -661,35 +754,6 @@ class RTISolver:
         )
 
     def _ipopt_solver(self) -> ca.Function:
-        if self._ipopt is not None:
-            return self._ipopt
-        ocp, N, nx, nu = self.ocp, self.N, self.nx, self.nu
-        w = ca.MX.sym("w", self._n)
-        ref = ca.MX.sym("ref", nx * (N + 1))
-        X = ca.reshape(w[: self._nX], nx, N + 1)
-        U = ca.reshape(w[self._nX : self._nX + self._nU], nu, N)
-        Rf = ca.reshape(ref, nx, N + 1)
-        E = X - Rf
-        cost = 0
-        for i in range(N):
-            cost += ca.bilin(ocp.Q, E[:, i], E[:, i]) + ca.bilin(
-                ocp.R, U[:, i], U[:, i]
-            )  # (5.5a)/(4.46)
-        cost += ca.bilin(ocp.P, E[:, N], E[:, N])
-        if ocp.residual is not None:  # nonlinear least-squares term, e.g. (5.6a) ||qdd||_Ru^2
-            Y = ocp.residual.map(N).call([X[:, :N], U])[0]
-            for i in range(N):
-                cost += ca.bilin(ocp.W, Y[:, i], Y[:, i])
-        Fn = ocp.F.map(N).call([X[:, :N], U])[0]
-        g = ca.vec(X[:, 1:] - Fn)
-        if self._nS:  # soft state bounds (5.16) with the penalties (5.17), 2x the QP scaling as above
-            S = ca.reshape(w[self._nX + self._nU :], nx, N)
-            for i in range(N):
-                cost += 2 * ca.dot(ca.DM(ocp.slack_l1), S[:, i]) + ca.bilin(
-                    ca.DM(np.diag(ocp.slack_l2)), S[:, i], S[:, i]
-                )
-            g = ca.vertcat(g, ca.vec(X[:, 1:] + S), ca.vec(X[:, 1:] - S))
-        self._ipopt = ca.nlpsol(
-            "rti_reference", "ipopt", {"x": w, "p": ref, "f": cost, "g": g}, self.ipopt_options
-        )
+        if self._ipopt is None:
+            self._ipopt = reference_nlp(self.ocp, self._nS, self._nSh, self.ipopt_options)
         return self._ipopt

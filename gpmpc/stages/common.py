@@ -16,7 +16,15 @@ from gpmpc.robots.planar2 import Planar2Arm
 from gpmpc.sim.erk4 import ERK4Simulator
 from gpmpc.trajectories.planar import curve_from_config, joint_reference
 
-ROBOTS = {"planar2": Planar2Arm.from_config}
+
+def _ur10e(cfg: DictConfig) -> Any:
+    from gpmpc.robots.ur10e import UR10eArm  # pinocchio is imported only when a UR10e is used
+
+    return UR10eArm.from_config(cfg)
+
+
+ROBOTS = {"planar2": Planar2Arm.from_config, "ur10e": _ur10e}
+SIMULATORS = ("erk4", "pybullet")
 
 
 # ---- paths (deterministic, keyed by experiment / method / controller / variant) ------------------
@@ -43,25 +51,41 @@ def evaluation_log_path(cfg: DictConfig, experiment: str | None = None, controll
 
 
 # ---- construction ----------------------------------------------------------------------------
-def build_robot(cfg: DictConfig) -> Planar2Arm:
+def build_robot(cfg: DictConfig) -> Any:
+    """The configured robot: true model (simulated), prior model (controllers), limits."""
     name = cfg.robot.get("name")
     if name not in ROBOTS:
         raise ConfigError("robot.name", f"unknown robot '{name}'", f"choose one of {sorted(ROBOTS)}")
     return ROBOTS[name](cfg.robot)
 
 
-def build_simulator(cfg: DictConfig, robot: Planar2Arm) -> ERK4Simulator:
+def build_simulator(cfg: DictConfig, robot: Any) -> Any:
+    """The configured simulator of the robot's TRUE model (sim.name: erk4 | pybullet)."""
     s = cfg.sim
-    if s.get("name") != "erk4":
-        raise ConfigError("sim.name", f"unknown simulator '{s.get('name')}'", "use sim=erk4")
-    return ERK4Simulator(robot.true_model, dt=float(s.dt), control_period=float(s.control_period),
-                         velocity_noise_std=float(s.velocity_noise_std), seed=int(cfg.seed))
+    name = s.get("name")
+    common = {"dt": float(s.dt), "control_period": float(s.control_period),
+              "velocity_noise_std": float(s.velocity_noise_std), "seed": int(cfg.seed)}
+    if name == "erk4":
+        return ERK4Simulator(robot.true_model, **common)
+    if name == "pybullet":
+        from gpmpc.sim.pybullet_ import PyBulletSimulator
+
+        urdf = getattr(robot.true_model, "urdf_path", None)
+        if urdf is None:
+            raise ConfigError("sim.name", f"robot '{robot.name}' has no URDF for PyBullet", "use sim=erk4")
+        return PyBulletSimulator(urdf, **common, viscous_friction=robot.true_model.viscous_friction,
+                                 gravity=float(robot.true_model.gravity), joint_names=robot.true_model.joint_names)
+    raise ConfigError("sim.name", f"unknown simulator '{name}'", f"choose one of {list(SIMULATORS)}")
 
 
-def n_steps(cfg: DictConfig) -> int:
-    duration, ts = float(cfg.experiment.duration), float(cfg.sim.control_period)
+def n_steps(cfg: DictConfig, stage: str = "evaluate") -> int:
+    """Closed-loop steps of a run: experiment.duration / t_s, or experiment.collect_duration for `collect`."""
+    field = "experiment.duration"
+    if stage == "collect" and cfg.experiment.get("collect_duration") is not None:
+        field = "experiment.collect_duration"
+    duration, ts = float(OmegaConf.select(cfg, field)), float(cfg.sim.control_period)
     if duration <= 0:
-        raise ConfigError("experiment.duration", f"must be positive, got {duration}")
+        raise ConfigError(field, f"must be positive, got {duration}")
     return int(round(duration / ts))
 
 
@@ -69,14 +93,68 @@ def horizon(cfg: DictConfig) -> int:
     return int(cfg.controller.mpc.horizon)
 
 
-def state_reference(cfg: DictConfig, robot: Planar2Arm, steps: int) -> tuple[np.ndarray, np.ndarray]:
+def trajectory_kind(cfg: DictConfig) -> str:
+    """planar (task-space curve mapped to joints by IK), fourier (joint space) or trefoil3d (pose, task space)."""
+    return str(cfg.trajectory.get("kind", "planar"))
+
+
+def state_reference(cfg: DictConfig, robot: Any, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Times (steps+1,) and the joint-space state reference (steps+1, 2 nq) sampled at t_s."""
     t = np.arange(steps + 1) * float(cfg.sim.control_period)
-    curve = curve_from_config(cfg.trajectory)
-    return t, joint_reference(curve, robot.prior_model, t, elbow=robot.ik_elbow)
+    kind = trajectory_kind(cfg)
+    if kind == "planar":
+        curve = curve_from_config(cfg.trajectory)
+        return t, joint_reference(curve, robot.prior_model, t, elbow=robot.ik_elbow)
+    if kind == "fourier":
+        from gpmpc.trajectories.fourier import FourierTrajectory
+
+        q0, _ = initial_state(cfg, robot.limits.nq)
+        return t, FourierTrajectory.from_config(cfg.trajectory, q0=q0).joint_state_reference(t)
+    raise ConfigError("trajectory.kind", f"'{kind}' is not a joint-space reference",
+                      "joint-space controllers need trajectory kind planar or fourier")
+
+
+def controller_reference(cfg: DictConfig, robot: Any, ctrl: Any, steps: int) -> np.ndarray:
+    """Rows r_0..r_steps the controller tracks: [q, qd] for joint-space controllers, [p, quaternion] of the tool
+    frame for task-space ones (``ctrl.reference_kind == "pose"``)."""
+    if getattr(ctrl, "reference_kind", "joint") == "pose":
+        return pose_reference(cfg, robot, steps)
+    return state_reference(cfg, robot, steps)[1]
+
+
+def pose_reference(cfg: DictConfig, robot: Any, steps: int) -> np.ndarray:
+    """Tool-frame pose reference (steps+1, 7) = [p (3) [m], unit quaternion (4) [w, x, y, z]] sampled at t_s,
+    blended from the initial pose FK(q0) (5.18, SLERP 5.24)."""
+    kind = trajectory_kind(cfg)
+    if kind != "trefoil3d":
+        raise ConfigError("trajectory.kind", f"'{kind}' is not a pose reference",
+                          "task-space controllers need trajectory=trefoil3d (kind: trefoil3d)")
+    from gpmpc.trajectories.pose import PoseReference
+
+    t = np.arange(steps + 1) * float(cfg.sim.control_period)
+    q0, _ = initial_state(cfg, robot.limits.nq)
+    p0, quat0 = robot.kinematics.forward_kinematics(q0)
+    pos, quat, _ = PoseReference.from_config(cfg.trajectory).sample(t, np.asarray(p0), np.asarray(quat0))
+    return np.hstack([pos, quat])
+
+
+def quat_to_euler_deg(quat: np.ndarray) -> np.ndarray:
+    """Unit quaternions (T, 4) [w, x, y, z] -> Euler ZYX angles (T, 3) [roll, pitch, yaw] in degrees (A.1)."""
+    from gpmpc.geometry.rotations import quat_to_euler_zyx
+
+    return np.rad2deg(quat_to_euler_zyx(np.asarray(quat, float)))
+
+
+def tool_pose_euler_deg(robot: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame tool positions (T, 3) [m] and Euler ZYX angles (T, 3) [deg] of joint angles q (T, nq) (prior
+    kinematics = true kinematics: the models differ in the last link's inertia only)."""
+    poses = [robot.kinematics.forward_kinematics(qk) for qk in np.asarray(q, float)]
+    p = np.array([pk for pk, _ in poses])
+    return p, quat_to_euler_deg(np.array([ok for _, ok in poses]))
 
 
 def task_reference(cfg: DictConfig, t: np.ndarray) -> np.ndarray:
+    """End-effector position reference (len(t), 2) of a planar experiment."""
     return curve_from_config(cfg.trajectory).position(t)
 
 

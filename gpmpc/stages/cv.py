@@ -35,9 +35,20 @@ def time_block_folds(n: int, k: int) -> list[np.ndarray]:
     return np.array_split(np.arange(n), k)
 
 
+# gp/<method>.yaml keys passed to fit_gp only when the config sets them (absent -> fit_gp's documented default)
+OPTIONAL_GP_KEYS = ("optimizer", "tolerance", "grad_tolerance", "tolerance_window", "history_size", "jitter",
+                    "num_threads", "train_inducing", "init_lengthscale", "init_signal_var", "init_noise_var",
+                    "init_q", "q_update", "natgrad_step", "final_lr_fraction", "final_q")
+
+
+def optional_gp_args(g: DictConfig) -> dict[str, Any]:
+    """The OPTIONAL_GP_KEYS that ``g`` sets, as fit_gp keyword arguments."""
+    return {k: g[k] for k in OPTIONAL_GP_KEYS if k in g}
+
+
 def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel, float]:
     """Train the GP described by one gp/<method>.yaml config (as `gpmpc train` does); returns (model, seconds)."""
-    optional = {k: g[k] for k in ("optimizer", "tolerance", "jitter") if k in g}
+    optional = optional_gp_args(g)
     t0 = time.perf_counter()
     model, _ = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
                       learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
@@ -52,17 +63,20 @@ def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel,
     return model, time.perf_counter() - t0
 
 
+def cross_validate_fold(data: GPDataset, g: DictConfig, test: np.ndarray, seed: int) -> dict[str, Any]:
+    """Train on all samples but ``test`` (indices), evaluate on ``test``: n_train, n_test, rmse (P,), train_s."""
+    train = np.setdiff1d(np.arange(data.num_samples), test)
+    tr = GPDataset(data.Z[train], data.Y[train], data.input_names, data.output_names)
+    model, secs = fit_from_config(tr, g, seed)
+    mean, _ = model.predict(data.Z[test])
+    rmse = np.sqrt(np.mean((mean - data.Y[test]) ** 2, axis=0))
+    return {"n_train": int(train.size), "n_test": int(test.size), "rmse": rmse, "train_s": secs}
+
+
 def cross_validate(data: GPDataset, g: DictConfig, k: int, seed: int) -> list[dict[str, Any]]:
     """K-fold time-block CV of one gp config. One record per fold: fold, n_train, n_test, rmse (P,), train_s."""
-    rows = []
-    for i, test in enumerate(time_block_folds(data.num_samples, k)):
-        train = np.setdiff1d(np.arange(data.num_samples), test)
-        tr = GPDataset(data.Z[train], data.Y[train], data.input_names, data.output_names)
-        model, secs = fit_from_config(tr, g, seed)
-        mean, _ = model.predict(data.Z[test])
-        rmse = np.sqrt(np.mean((mean - data.Y[test]) ** 2, axis=0))
-        rows.append({"fold": i, "n_train": int(train.size), "n_test": int(test.size), "rmse": rmse, "train_s": secs})
-    return rows
+    return [{"fold": i, **cross_validate_fold(data, g, test, seed)}
+            for i, test in enumerate(time_block_folds(data.num_samples, k))]
 
 
 def summarise(label: dict[str, Any], folds: list[dict[str, Any]], outputs: list[str]) -> tuple[list, list]:

@@ -26,18 +26,37 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
+def _tracking_errors(log: LogData) -> tuple[np.ndarray, list[str]]:
+    """Per-channel tracking errors of a run: joint angles, or (task space) tool position [mm] and Euler ZYX [deg]."""
+    q = log.vector(ch.T_MEASURED, "q")
+    if not log.has_field(ch.T_REFERENCE, "p"):
+        return q - log.vector(ch.T_REFERENCE, "q"), [f"q{j + 1} - r{j + 1} [rad]" for j in range(q.shape[1])]
+    from omegaconf import OmegaConf
+
+    from gpmpc.metrics import wrap_deg
+
+    robot = common.build_robot(OmegaConf.create(log.meta_json("run", "config")))
+    p, euler = common.tool_pose_euler_deg(robot, q)
+    ep = 1e3 * (p - log.vector(ch.T_REFERENCE, "p"))
+    eo = wrap_deg(euler - common.quat_to_euler_deg(log.vector(ch.T_REFERENCE, "quat")))
+    names = [f"e_{a} [mm]" for a in "xyz"] + [f"e_{a} [deg]" for a in ("roll", "pitch", "yaw")]
+    return np.hstack([ep, eo]), names
+
+
 def tracking_error(exp: str, runs: dict[str, LogData], out: Path) -> Path:
-    nq = next(iter(runs.values())).vector(ch.T_MEASURED, "q").shape[1]
-    fig, axes = plt.subplots(nq, 1, sharex=True, figsize=(7, 2.2 * nq))
+    """Joint (Fig. 6.16/6.26) or pose (Fig. 6.39) tracking error of every controller run on ``exp``."""
+    errors = {ctrl: _tracking_errors(log) for ctrl, log in runs.items()}
+    n = len(next(iter(errors.values()))[1])
+    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(7, 1.8 * n))
     for ctrl, log in runs.items():
         t = log.topic(ch.T_MEASURED)["t"].to_numpy()
-        err = log.vector(ch.T_MEASURED, "q") - log.vector(ch.T_REFERENCE, "q")
+        err, names = errors[ctrl]
         for j, ax in enumerate(np.atleast_1d(axes)):
-            ax.plot(t, err[:, j], label=ctrl)
-            ax.set_ylabel(f"q{j + 1} - r{j + 1} [rad]")
+            ax.plot(t, err[:, j], lw=0.8, label=ctrl)
+            ax.set_ylabel(names[j], fontsize=8)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    np.atleast_1d(axes)[0].legend()
-    fig.suptitle(f"Joint tracking error, {exp}")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.suptitle(f"Tracking error, {exp}")
     return _save(fig, out / f"tracking_error_{exp}.png")
 
 
@@ -94,13 +113,13 @@ def training_curve(exp: str, log: LogData, out: Path) -> Path:
 
 def make_all(cfg: DictConfig, logs: dict[tuple[str, str], LogData], out: Path) -> list[Path]:
     paths: list[Path] = []
-    ts = float(cfg.sim.control_period)
     for exp in dict.fromkeys(e for e, _ in logs):
         runs = {c: log for (e, c), log in logs.items() if e == exp}
         paths.append(tracking_error(exp, runs, out))
         paths.append(solver_time(exp, runs, out))
         for log in runs.values():
             if ch.T_GP in log.topics:
+                ts = float(log.meta_json("run", "config")["sim"]["control_period"])  # the run's own t_s
                 paths.append(gp_disturbance(exp, log, ts, out))
         train_log = common.gp_training_log_path(cfg, exp)
         if train_log.exists():  # optional input; a corrupt one is an error like any other log

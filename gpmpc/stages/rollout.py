@@ -25,8 +25,13 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
         raise ConfigError("controller.mpc._target_", "missing", "see conf/controller/*.yaml")
     # _partial_: objects (limits, CasADi functions) are passed to the constructor as they are, not via OmegaConf
     make = instantiate(cfg.controller.mpc, _partial_=True)
+    model_kwargs = {"limits": robot.limits, "field_prefix": "controller.mpc"}
+    if cfg.controller.get("needs_model", False):  # plans with the prior dynamics object (NMPC)
+        model_kwargs["prior_model"] = robot.prior_model
+    if cfg.controller.mpc.get("task_space") is not None:  # pose-error cost (5.11-5.15): prior kinematics
+        model_kwargs["kinematics"] = robot.kinematics
     if not cfg.controller.get("needs_gp", False):
-        return make(limits=robot.limits, field_prefix="controller.mpc"), None
+        return make(**model_kwargs), None
     source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
     path = common.gp_artifact_path(cfg, source)
     nq = robot.limits.nq
@@ -40,7 +45,7 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
                           f"the {gp.method} GP in {path} predicts from {support} points (limit {limit}); its CasADi "
                           "expression inside the OCP would be too large to build and evaluate in real time",
                           "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support")
-    ctrl = make(limits=robot.limits, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance, field_prefix="controller.mpc")
+    ctrl = make(**model_kwargs, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
     return ctrl, gp
 
 
@@ -58,11 +63,11 @@ def rollout(cfg: DictConfig, out_path: Path, stage: str,
             excitation: Callable[[int], np.ndarray] | None = None) -> dict[str, Any]:
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
-    steps = common.n_steps(cfg)
+    steps = common.n_steps(cfg, stage)
     N = common.horizon(cfg)
-    _, ref = common.state_reference(cfg, robot, steps + N)
     q0, qd0 = common.initial_state(cfg, robot.limits.nq)
     ctrl, gp = build_controller(cfg, robot)
+    ref = common.controller_reference(cfg, robot, ctrl, steps + N)
     gp_eval = getattr(ctrl, "gp_eval", None) if gp is not None else None
     label = f"[{stage} {cfg.experiment.name} {cfg.controller.name}]"
     every = max(1, int(round(float(cfg.get("progress_every", 0.25)) * steps))) if cfg.get("progress_every") else 0

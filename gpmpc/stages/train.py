@@ -101,5 +101,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _optional_gp_args(g: DictConfig) -> dict[str, Any]:
-    """Keys only some gp/*.yaml files set (fitc, vfe: optimizer, tolerance, jitter); absent -> fit_gp defaults."""
-    return {k: g[k] for k in ("optimizer", "tolerance", "jitter") if k in g}
+    """Keys only some gp/*.yaml files set (e.g. optimizer, tolerance, num_threads); absent -> fit_gp defaults."""
+    from gpmpc.stages.cv import optional_gp_args
+
+    return optional_gp_args(g)

@@ -128,3 +128,21 @@ def test_soft_state_knob():
     assert c.solver.ocp.soft and np.all(c.solver.ocp.slack_l2 == 0)
     with pytest.raises(ConfigError, match="controller.mpc.soft_state"):
         NMPC(**KW, horizon=4, soft_state={"rho": 1.0}, field_prefix="controller.mpc")
+
+
+def test_erk4_linearised_matches_automatic_differentiation():
+    """Chain-rule ERK4 sensitivities (used for large models) equal AD of the ERK4 map."""
+    from gpmpc.control.nmpc import erk4, erk4_linearised
+
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+    f = ca.Function("f", [x, u], [ca.vertcat(x[2], x[3], ca.sin(x[0]) * u[0] - x[3] ** 2, ca.cos(x[1]) + u[1] * x[2])])
+    for steps in (1, 3):
+        F, FL = erk4(f, 0.05, steps), erk4_linearised(f, 0.05, steps)
+        xs, us = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+        y = F(xs, us)
+        jac = ca.Function("j", [xs, us], [y, ca.jacobian(y, xs), ca.jacobian(y, us)])
+        rng = np.random.default_rng(steps)
+        for _ in range(3):
+            xv, uv = rng.normal(size=4), rng.normal(size=2)
+            for a, b in zip(jac(xv, uv), FL(xv, uv), strict=True):
+                np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-12)

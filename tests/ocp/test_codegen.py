@@ -35,7 +35,7 @@ def test_generated_equals_vm(tmp_path, margins):
         outs = []
         for s in (vm, gen):
             s._xb[:], s._ub[:] = xb, ub
-            (s._merged or s._lin)()
+            (s._fused or s._lin)()
             outs.append((s._linbuf.copy(), s._margins.copy()))
         np.testing.assert_allclose(outs[1][0], outs[0][0], rtol=1e-13, atol=1e-13)
         np.testing.assert_allclose(outs[1][1], outs[0][1], rtol=1e-13, atol=1e-13)

@@ -77,11 +77,11 @@ def test_bad_knobs_and_structure():
         hpipm_settings({"eps_abs": 1e-3})
     with pytest.raises(ConfigError, match="structure"):
         make_qp_backend("hpipm", {})
-    # a general (non-box, non-dynamics) row is rejected with a typed error
+    # a row coupling stages that is not a dynamics row is rejected with a typed error
     be = make_qp_backend("hpipm", {"N": 1, "nx": 1, "nu": 1})
     P = sp.csc_matrix(np.eye(3))
-    A = sp.csc_matrix(np.array([[1.0, 0, 0], [-1.0, 1.0, -1.0], [1.0, 0.0, 1.0]]))
-    with pytest.raises(SolverError, match="neither a box nor a dynamics row"):
+    A = sp.csc_matrix(np.array([[1.0, 0, 0], [-1.0, 1.0, -1.0], [0.0, 1.0, 1.0]]))
+    with pytest.raises(SolverError, match="dynamics row"):
         be.setup(P, np.zeros(3), A, -np.ones(3), np.ones(3))
 
 
@@ -94,3 +94,26 @@ def test_infeasible_qp_falls_back():
     r = s.feedback(x0)
     assert r.failed and r.status != SOLVED
     np.testing.assert_array_equal(r.x_plan, zb[0])
+
+
+@pytest.mark.parametrize(("mode", "atol"), [("speed", 1e-6), ("speed_abs", 1e-4)])  # speed_abs: looser stop
+def test_primal_warm_start_matches_the_default(mode, atol):
+    """HPIPM warm_start 1 (primal guess mapped into its layout): same RTI iterates, fewer iterations."""
+    from tests.ocp.test_residual import W, residual
+
+    fast = {"backend": "hpipm", "inf": 1e4, "hpipm": {"mode": mode, "warm_start": 1}}
+    a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": "hpipm", "inf": 1e4})
+    b = RTISolver(make_ocp(residual=residual(), W=W), fast)
+    assert b.qp._use_guess and not a.qp._use_guess
+    xa = xb = X0
+    for s in (a, b):
+        s.reset(X0)
+    iters = []
+    for _ in range(10):
+        ra = (a.prepare(REF), a.feedback(xa))[1]
+        rb = (b.prepare(REF), b.feedback(xb))[1]
+        assert not ra.failed and not rb.failed
+        np.testing.assert_allclose(rb.u_plan, ra.u_plan, atol=atol)
+        iters.append((ra.qp_iter, rb.qp_iter))
+        xa, xb = ra.x_plan[1], rb.x_plan[1]
+    assert sum(i[1] for i in iters) < sum(i[0] for i in iters)  # the guess saves iterations

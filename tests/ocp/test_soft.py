@@ -16,10 +16,12 @@ SOFT = {"slack_l1": 300.0, "slack_l2": 10.0}  # exact penalty: l1 above every bo
 # ADMM needs many iterations on the slack-augmented QP at 1e-12; 1e-9 is plenty for these comparisons
 TIGHT = {**_TIGHT, "eps_abs": 1e-9, "eps_rel": 1e-9}
 NARROW = {"x_min": [-np.inf, -0.1], "x_max": [np.inf, 0.1]}
+HP = {"backend": "hpipm", "inf": 1e4}
 
 
-def test_inactive_when_feasible():
-    hard, soft = RTISolver(make_ocp(), TIGHT), RTISolver(make_ocp(**SOFT), TIGHT)
+@pytest.mark.parametrize("qp", [TIGHT, HP])
+def test_inactive_when_feasible(qp):
+    hard, soft = RTISolver(make_ocp(), qp), RTISolver(make_ocp(**SOFT), qp)
     for s in (hard, soft):
         s.reset(X0)
         out = s.solve_sqp(X0, REF, max_iter=50, tol=1e-7)
@@ -30,13 +32,14 @@ def test_inactive_when_feasible():
     assert np.abs(hard.solution[0][1:, 1]).max() == pytest.approx(0.8, abs=1e-6)  # the qd bound is active
 
 
-def test_feasible_from_infeasible_start_and_matches_ipopt():
+@pytest.mark.parametrize("qp", [TIGHT, HP])
+def test_feasible_from_infeasible_start_and_matches_ipopt(qp):
     x0 = np.array([0.0, 0.8])  # |omega_1| <= 0.1 unreachable in one step with |u| <= 1.5
-    hard = RTISolver(make_ocp(**NARROW), TIGHT)
+    hard = RTISolver(make_ocp(**NARROW), qp)
     hard.reset(x0)
     hard.prepare(REF)
     assert hard.feedback(x0).failed
-    soft = RTISolver(make_ocp(**NARROW, **SOFT), TIGHT)
+    soft = RTISolver(make_ocp(**NARROW, **SOFT), qp)
     soft.reset(x0)
     soft.prepare(REF)
     r = soft.feedback(x0)
@@ -51,8 +54,9 @@ def test_feasible_from_infeasible_start_and_matches_ipopt():
     np.testing.assert_allclose(soft.solution[0], ip.x_plan, atol=1e-5)
 
 
-def test_rti_steps_shift_slacks():
-    s = RTISolver(make_ocp(**NARROW, **SOFT), TIGHT)
+@pytest.mark.parametrize("qp", [TIGHT, HP])
+def test_rti_steps_shift_slacks(qp):
+    s = RTISolver(make_ocp(**NARROW, **SOFT), qp)
     x = np.array([0.0, 0.8])
     s.reset(x)
     for _ in range(30):
@@ -69,5 +73,18 @@ def test_soft_config_errors():
         make_ocp(slack_l1=[-1.0, 1.0])
     with pytest.raises(ConfigError, match="slack"):
         make_ocp(slack_l1=0.0, slack_l2=0.0)
-    with pytest.raises(ConfigError, match="qp_solver"):
-        RTISolver(make_ocp(**SOFT), {"backend": "hpipm"})
+
+
+def test_hpipm_equals_osqp_with_soft_state_bounds():
+    x0 = np.array([0.0, 0.8])  # slacks of stages 1..N active, incl. the terminal ones (HPIPM: sigma states)
+    out = []
+    for qp in (TIGHT, HP):
+        s = RTISolver(make_ocp(**NARROW, **SOFT), qp)
+        s.reset(x0)
+        s.prepare(REF)
+        r = s.feedback(x0)
+        assert not r.failed
+        out.append((r.u_plan, s._z[s._nX + s._nU :]))
+    np.testing.assert_allclose(out[1][0], out[0][0], atol=1e-6)
+    np.testing.assert_allclose(out[1][1], out[0][1], atol=1e-6)
+    assert out[0][1].reshape(-1, 2)[:, 1].max() > 0.1

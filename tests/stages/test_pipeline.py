@@ -16,6 +16,7 @@ from gpmpc.stages import bench, common, rollout, tabulate, train
 from tests.conftest import compose_cfg
 
 TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0"]
+PLANAR_ONLY = ["~tabulate.experiments.ur10e_joint", "~tabulate.experiments.ur10e_task"]
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +29,7 @@ def pipeline_dir(tmp_path_factory):
     for exp in ("planar2_train", "planar2_test"):
         for ctrl in ("linear_mpc", "gp_mpc"):
             rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *TINY], tmp))
-    out = tabulate.run(compose_cfg(TINY, tmp))
+    out = tabulate.run(compose_cfg([*TINY, *PLANAR_ONLY], tmp))
     return tmp, out
 
 

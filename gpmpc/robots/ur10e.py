@@ -1,0 +1,101 @@
+"""UR10e 6-DOF arm of thesis §6.2: true model (simulated) and prior model (controllers) from committed URDFs.
+
+The true model is data/robots/ur10e.urdf plus the viscous friction F_v of §6.2; the prior model is
+data/robots/ur10e_prior.urdf (last link's mass and inertia of Table 6.8, about doubled) without friction.
+Limits: Table 6.7 (q, qd, tau) and Table 6.10 (qdd). Same shape as :class:`gpmpc.robots.planar2.Planar2Arm`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gpmpc
+from gpmpc.errors import ConfigError, MissingInputError
+from gpmpc.robots.limits import JointLimits
+from gpmpc.robots.rigid_body import RigidBodyModel
+from gpmpc.robots.world_frame import WorldFrameKinematics
+
+URDF_PRODUCER = "python tools/write_ur10e_urdf.py <ur10e_parameters.yaml> --out data/robots"
+
+
+def repo_root() -> Path:
+    """Repository root: the parent of the ``gpmpc`` package folder."""
+    return Path(gpmpc.__file__).resolve().parent.parent
+
+
+def _resolve_urdf(cfg: Any, key: str) -> Path:
+    raw = cfg.get(key)
+    if raw is None or str(raw).strip() == "":
+        raise ConfigError(f"robot.{key}", "missing", "give a URDF path relative to the repository root, "
+                          "e.g. data/robots/ur10e.urdf")
+    path = Path(str(raw))
+    path = path if path.is_absolute() else repo_root() / path
+    if not path.is_file():
+        raise MissingInputError(path, URDF_PRODUCER)
+    return path
+
+
+def _vector(cfg: Any, key: str, n: int, positive: bool) -> np.ndarray:
+    raw = cfg.get(key)
+    if raw is None:
+        raise ConfigError(f"robot.{key}", "missing", f"give {n} values, one per joint")
+    v = np.asarray(list(raw), dtype=float).reshape(-1)
+    ok = np.all(v > 0) if positive else np.all(v >= 0)
+    if v.shape != (n,) or not ok:
+        kind = "positive" if positive else "non-negative"
+        raise ConfigError(f"robot.{key}", f"need {n} {kind} values, got {v.tolist()}", "give one value per joint")
+    return v
+
+
+@dataclass(frozen=True)
+class UR10eArm:
+    """The robot as an experiment sees it: true model (simulated), prior model (controllers), limits, torque bounds.
+
+    Attributes:
+        name: robot name from the config.
+        true_model: URDF true model with viscous friction F_v [N m s/rad].
+        prior_model: URDF prior model (Table 6.8), no friction.
+        limits: symmetric joint limits q [rad], qd [rad/s], qdd [rad/s^2].
+        tau_max: (6,) symmetric torque bounds [N m] (Table 6.7).
+        kinematics: the prior tool kinematics in the world frame of the task-space references (base_in_world).
+    """
+
+    name: str
+    true_model: RigidBodyModel
+    prior_model: RigidBodyModel
+    limits: JointLimits
+    tau_max: np.ndarray
+    kinematics: WorldFrameKinematics | None = None
+
+    @property
+    def nq(self) -> int:
+        return self.true_model.nq
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> UR10eArm:
+        """Build from a ``robot`` config node (conf/robot/ur10e.yaml)."""
+        tool = str(cfg.get("tool_frame", "tool0"))
+        gravity = float(cfg.get("gravity", 9.81))
+        prune = float(cfg.get("sx_prune_tol", 0.0))
+        true_urdf, prior_urdf = _resolve_urdf(cfg, "urdf_true"), _resolve_urdf(cfg, "urdf_prior")
+        prior = RigidBodyModel(prior_urdf, tool_frame=tool, gravity=gravity, sx_prune_tol=prune)
+        n = prior.nq
+        fv = _vector(cfg, "viscous_friction", n, positive=False)
+        true = RigidBodyModel(true_urdf, tool_frame=tool, gravity=gravity, viscous_friction=fv, sx_prune_tol=prune)
+        if true.joint_names != prior.joint_names:
+            raise ConfigError("robot.urdf_prior", f"joints {prior.joint_names} differ from the true model's "
+                              f"{true.joint_names}", "both URDFs must describe the same kinematic chain")
+        lim = cfg.get("limits")
+        if lim is None:
+            raise ConfigError("robot.limits", "missing", "give q_max, qd_max and qdd_max, one value per joint")
+        limits = JointLimits.symmetric(lim.get("q_max"), lim.get("qd_max"), lim.get("qdd_max"))
+        if limits.nq != n:
+            raise ConfigError("robot.limits", f"{limits.nq} joints, the URDF has {n}", "give one value per joint")
+        base = cfg.get("base_in_world") or {}
+        kin = WorldFrameKinematics(prior, base.get("position", [0.0, 0.0, 0.0]), base.get("rpy_deg", [0.0, 0.0, 0.0]))
+        return cls(name=str(cfg.get("name", "ur10e")), true_model=true, prior_model=prior, limits=limits,
+                   tau_max=_vector(cfg, "tau_max", n, positive=True), kinematics=kin)

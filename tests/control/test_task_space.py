@@ -1,0 +1,88 @@
+"""Task-space pose-error cost (5.11-5.14) on the UR10e prior kinematics in the world frame."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gpmpc.control.task_space import TaskSpaceCost, pose_error_function, task_space_residuals
+from gpmpc.errors import ConfigError
+from gpmpc.stages import common, rollout
+from tests.conftest import compose_cfg
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return common.build_robot(compose_cfg(["experiment=ur10e_task"]))
+
+
+def _pose(robot, q):
+    p, quat = robot.kinematics.forward_kinematics(q)
+    return np.concatenate([p, quat])
+
+
+def test_error_is_zero_on_the_reference_and_sign_invariant(robot):
+    err = pose_error_function(robot.kinematics)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.uniform(-2, 2, 6)
+        ref = _pose(robot, q)
+        np.testing.assert_allclose(np.asarray(err(q, ref)).ravel(), 0.0, atol=1e-12)
+        flipped = ref.copy()
+        flipped[3:] *= -1.0  # the same orientation
+        q2 = q + rng.normal(0, 0.05, 6)
+        np.testing.assert_allclose(np.asarray(err(q2, ref)), np.asarray(err(q2, flipped)), atol=1e-12)
+
+
+def test_position_error_and_jacobian(robot):
+    err = pose_error_function(robot.kinematics)
+    q = np.deg2rad([80.0, -120.0, -100.0, -50.0, 70.0, 0.0])
+    ref = _pose(robot, q)
+    ref[:3] += [0.01, -0.02, 0.03]
+    np.testing.assert_allclose(np.asarray(err(q, ref)).ravel()[:3], [0.01, -0.02, 0.03], atol=1e-12)
+    qs, rs = ca.SX.sym("q", 6), ca.SX.sym("r", 7)
+    J = ca.Function("J", [qs, rs], [ca.jacobian(err(qs, rs), qs)])
+    h = 1e-6
+    fd = np.column_stack([(np.asarray(err(q + h * e, ref)) - np.asarray(err(q - h * e, ref))).ravel() / (2 * h)
+                          for e in np.eye(6)])
+    np.testing.assert_allclose(np.asarray(J(q, ref)), fd, atol=1e-7)
+
+
+def test_residuals_append_the_extra_term(robot):
+    err = pose_error_function(robot.kinematics)
+    x, u = ca.SX.sym("x", 12), ca.SX.sym("u", 6)
+    extra = ca.Function("qdd", [x, u], [2.0 * u])
+    stage, terminal = task_space_residuals(err, 12, 6, extra=extra)
+    q = np.zeros(6)
+    ref = _pose(robot, q)
+    y = np.asarray(stage(np.zeros(12), np.ones(6), ref)).ravel()
+    np.testing.assert_allclose(y, np.r_[np.zeros(6), 2.0 * np.ones(6)], atol=1e-12)
+    assert terminal.n_in() == 2 and terminal.size1_out(0) == 6
+
+
+def test_cost_config_is_validated():
+    assert TaskSpaceCost.from_config(None, "f") is None
+    c = TaskSpaceCost.from_config({"pose_weight": [1.0] * 6, "terminal_scale": 20.0}, "f")
+    np.testing.assert_allclose(c.P, 20.0 * np.eye(6))
+    with pytest.raises(ConfigError, match="pose_weight"):
+        TaskSpaceCost.from_config({"pose_weight": [1.0] * 5}, "f")
+    with pytest.raises(ConfigError, match="terminal_scale"):
+        TaskSpaceCost.from_config({"pose_weight": [1.0] * 6, "terminal_scale": -1}, "f")
+
+
+@pytest.mark.parametrize(("controller", "tol"), [("linear_mpc", 1e-6), ("nmpc", 3e-2)])
+def test_task_space_controller_holds_a_reached_pose(robot, controller, tol):
+    """At rest on the reference pose the planned tool positions stay there [m] (linear MPC: zero cost; NMPC: its
+    torque penalty trades a small sag against the holding torque)."""
+    cfg = compose_cfg(["experiment=ur10e_task", f"controller={controller}", "controller.mpc.codegen.enabled=false"])
+    ctrl, _ = rollout.build_controller(cfg, robot)
+    assert ctrl.reference_kind == "pose"
+    q0, qd0 = common.initial_state(cfg, 6)
+    x0 = np.concatenate([q0, qd0])
+    ref = np.tile(_pose(robot, q0), (ctrl.horizon + 1, 1))
+    ctrl.reset(x0)
+    for _ in range(3):
+        ctrl.prepare(ref)
+        res = ctrl.feedback(x0)
+    assert not res.failed
+    p_plan = np.array([robot.kinematics.forward_kinematics(x[:6])[0] for x in res.x_plan])
+    np.testing.assert_allclose(p_plan, np.tile(ref[0, :3], (ctrl.horizon + 1, 1)), atol=tol)

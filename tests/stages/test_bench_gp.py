@@ -1,0 +1,60 @@
+"""`gpmpc bench gp` with tiny settings: record keys, the Adam baseline, and baseline parts split over invocations."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gpmpc.errors import ConfigError
+from gpmpc.stages import bench
+from tests.conftest import compose_cfg
+
+TINY = ["bench=gp", "bench.datasets=[ur10e_synthetic]", "bench.compare=[vfe,svgp]", "bench.synthetic.n=48",
+        "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=12", "bench.baseline_log_every=6",
+        "bench.methods.vfe.iterations=15", "bench.methods.svgp.iterations=15", "bench.methods.vfe.num_threads=1"]
+KEYS = ("dataset", "method", "optimizer", "n_train", "n_inputs", "n_outputs", "num_inducing", "train_s", "cv_rmse",
+        "baseline_train_s", "baseline_cv_rmse")
+
+
+def _records(tmp):
+    return json.loads((tmp / "results" / "bench" / "gp_training.json").read_text())
+
+
+def test_bench_gp_writes_records_with_baseline(tmp_path):
+    bench.run(compose_cfg(TINY, tmp_path))
+    recs = _records(tmp_path)
+    assert [(r["dataset"], r["method"]) for r in recs] == [("ur10e_synthetic", "vfe"), ("ur10e_synthetic", "svgp")]
+    for r in recs:
+        assert all(k in r for k in KEYS)
+        assert (r["n_train"], r["n_inputs"], r["n_outputs"], r["num_inducing"]) == (48, 18, 6, 4)
+        assert len(r["cv_rmse"]) == 6 and len(r["baseline_cv_rmse"]) == 6
+        assert np.all(np.isfinite(r["cv_rmse"])) and r["train_s"] > 0 and r["baseline_train_s"] > 0
+        assert r["baseline_iterations"] == 12 and r["baseline_parts_done"] == ["full", "0", "1"]
+    assert recs[0]["optimizer"] == "lbfgs" and recs[0]["stop_reason"] in ("tolerance", "grad_tolerance", "iterations")
+    assert (tmp_path / "results" / "bench" / "gp_training.csv").exists()
+
+
+def test_baseline_parts_split_over_invocations_merge_to_the_same_result(tmp_path):
+    one = tmp_path / "one"
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]"], one))
+    whole = _records(one)[0]
+    two = tmp_path / "two"
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[full,1]"], two))
+    first = _records(two)[0]
+    assert first["baseline_cv_rmse"] is None and first["baseline_train_s"] is not None  # fold 0 still missing
+    assert first["baseline_parts_done"] == ["full", "1"]
+    cache = two / "results" / "bench" / "gp_baseline_cache"
+    assert len(list(cache.glob("ur10e_synthetic_vfe_*.json"))) == 2
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[0]", "bench.baseline_only=true"],
+                          two))
+    merged = _records(two)[0]
+    np.testing.assert_allclose(merged["baseline_cv_rmse"], whole["baseline_cv_rmse"], rtol=1e-9)
+    assert merged["train_s"] == first["train_s"]  # main figures kept from the first invocation
+    np.testing.assert_allclose(merged["cv_rmse"], whole["cv_rmse"], rtol=1e-9)
+
+
+def test_unknown_baseline_part_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="baseline_parts"):
+        bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[7]"], tmp_path))
