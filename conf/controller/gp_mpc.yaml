@@ -24,7 +24,7 @@ mpc:
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.
   task_space: ${oc.select:tuning.task_space,null}
-  soft_state: null            # null: hard state bounds; {l1: 1.0e3, l2: 10.0}: soft (5.16-5.17), osqp only
+  soft_state: ${tuning.soft_state}  # null: hard state bounds; {l1, l2}: soft q/qd bounds, slack penalties (5.16-5.17)
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
     enabled: false            # true: gcc -O2 shared library loaded with casadi.external; false: CasADi VM
     cache_dir: .cache/gpmpc/codegen  # libraries keyed by a hash of the function + compiler flags

@@ -26,7 +26,8 @@ mpc:
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.
   task_space: ${oc.select:tuning.task_space,null}
-  soft_state: null            # null: hard state bounds; {l1: 1.0e3, l2: 10.0}: soft (5.16-5.17), osqp and hpipm
+  soft_qdd: ${oc.select:tuning.nmpc.soft_qdd,null}  # null: qdd not bounded; {l1, l2}: soft |qdd| <= qdd_max (5.6e)
+  soft_state: ${oc.select:tuning.nmpc.soft_state,null}  # null: hard q/qd bounds (HPIPM soft state bounds cost ~2.7 ms/step on the UR10e)
   codegen:
     enabled: true             # generated C linearisation: 0.68 vs 0.99 ms per step; ~12 s gcc once, then cached
     cache_dir: .cache/gpmpc/codegen

@@ -6,6 +6,7 @@ qd_weight: [10.0, 10.0]     # Q block for joint velocities
 r_weight: [1.0, 1.0]        # R on the acceleration input (linear MPC, GP-MPC)
 jerk_weight: null           # S on the input rate (u_i - u_{i-1}) / t_s (§5.1.2); null = no jerk cost
 epsilon: 0.0456             # GP-MPC constraint-violation probability of each two-sided bound (2 sigma)
+soft_state: null            # hard state bounds
 nmpc:
   r_qdd_weight: [1.0, 1.0]        # R_u on the forward-dynamics acceleration (= R of linear_mpc)
   r_tau_weight: [1.0e-6, 1.0e-6]  # R_tau on the torque (small: it also penalises the gravity-holding torque)

@@ -15,8 +15,10 @@ epsilon: 0.0456
 task_space:
   pose_weight: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4]  # Q = 1e4 I_6: position [1/m^2] and quaternion-vector part
   terminal_scale: 20.0                                     # P = 20 Q
+soft_state: {l1: 1.0e3, l2: 1.0e4}  # soft q/qd limits: slack penalties z (linear) and W (quadratic), 5.16-5.17
 nmpc:
   r_qdd_weight: [1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2]  # R_NMPC = blkdiag(1e-2 I_6 (qdd), ...
   r_tau_weight: [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]  # ... 1e-3 I_6 (tau))
   tau_max: [330.0, 330.0, 150.0, 56.0, 56.0, 56.0]                # Table 6.7 [N m]
   terminal_scale: 20.0
+  soft_qdd: {l1: 1.0e2, l2: 1.0e3}  # soft |qdd| <= qdd_max on the forward-dynamics acceleration (5.6e, 5.16)

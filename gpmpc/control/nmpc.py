@@ -22,6 +22,7 @@ from gpmpc.control.linear_mpc import (
     backend_settings,
     init_joint_space,
     per_joint,
+    soft_penalties,
 )
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.problem import OCP
@@ -103,7 +104,9 @@ class NMPC(RTIController):
     acceleration; r_tau_weight: R_tau on the torque (> 0); tau_max: (nq,) torque bound [N m]
     (|tau| <= tau_max); terminal_scale: P = terminal_scale Q (default 20, as §6.2 for the UR10e);
     rk4_steps: ERK4 sub-steps per sampling period (default 1); qp, qp_solver, hpipm, codegen,
-    soft_state, jerk_weight, task_space, kinematics, field_prefix: as in
+    soft_qdd: None (acceleration not bounded) or {l1, l2} slack penalties of the soft bound |qdd| <= qdd_max on
+    the forward-dynamics acceleration (5.6e, 5.16-5.17); soft_state, jerk_weight, task_space, kinematics,
+    field_prefix: as in
     :class:`gpmpc.control.linear_mpc.LinearMPC` (task space: the pose error replaces the state tracking, 5.15).
 
     ``feedback(x0).u`` is a TORQUE (``input_kind = "torque"``): the closed loop applies it directly.
@@ -131,6 +134,7 @@ class NMPC(RTIController):
         hpipm: Mapping | None = None,
         codegen: Mapping | None = None,
         soft_state: Mapping | None = None,
+        soft_qdd: Mapping | None = None,
         jerk_weight=None,
         task_space: Mapping | None = None,
         kinematics=None,
@@ -166,10 +170,20 @@ class NMPC(RTIController):
         # large), cheaper than AD through an MX call
         x, tau = ca.SX.sym("x", self.nx), ca.SX.sym("tau", self.nu)
         qdd = ca.Function("qdd", [x, tau], [fd(x, tau)[nq:]])  # residual of ||qdd||_Ru^2 (5.6a)
+        # |qdd| <= qdd_max (5.6e) as a path constraint on the forward-dynamics acceleration, soft with the slack
+        # penalties of soft_qdd (5.16)-(5.17); None: not imposed
+        h_l1, h_l2 = soft_penalties(soft_qdd, _fld(field_prefix, "soft_qdd"))
+        for v in (h_l1, h_l2):
+            if v is not None and (not np.all(np.isfinite(v)) or np.any(v < 0) or v.size not in (1, nq)):
+                raise ConfigError(_fld(field_prefix, "soft_qdd"), f"penalties must be {nq} (or 1) finite values >= 0",
+                                  "e.g. soft_qdd: {l1: 1.0e2, l2: 1.0e3}")
+        path = {} if soft_qdd is None else {
+            "path_constraint": qdd, "h_min": limits.qdd_min, "h_max": limits.qdd_max,
+            "h_slack_l1": h_l1, "h_slack_l2": h_l2}
         ocp = OCP(N=self.horizon, nx=self.nx, nu=self.nu, F=self.dynamics, Q=self.Q, R=self.R, P=self.P,
                   x_min=limits.x_min, x_max=limits.x_max, u_min=-self.tau_max, u_max=self.tau_max,
                   affine=False, residual=qdd, W=self.R_u, slack_l1=self.slack_l1, slack_l2=self.slack_l2,
-                  name=_fld(field_prefix, "ocp") if field_prefix else "ocp")
+                  name=_fld(field_prefix, "ocp") if field_prefix else "ocp", **path)
         ocp = apply_cost_options(self, ocp, field_prefix)  # task space (5.15) and/or jerk cost
         self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 

@@ -146,3 +146,25 @@ def test_erk4_linearised_matches_automatic_differentiation():
             xv, uv = rng.normal(size=4), rng.normal(size=2)
             for a, b in zip(jac(xv, uv), FL(xv, uv), strict=True):
                 np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-12)
+
+
+def test_soft_qdd_bounds_the_planned_acceleration():
+    """soft_qdd (5.6e with 5.16-5.17): an aggressive reference makes the unbounded NMPC plan accelerations above
+    qdd_max; with the soft bound the SQP solution keeps them at the bound (slacks only for violations)."""
+    lim = JointLimits.symmetric([np.pi] * 2, [5.0] * 2, [2.0] * 2)
+    kw = {**KW, "limits": lim, "q_weight": [1e4, 1e4], "qp_solver": "hpipm", "hpipm": {"inf": 1e4}}
+    qdd_max = []
+    for soft in (None, {"l1": 1e4, "l2": 1e4}):
+        c = NMPC(**kw, horizon=8, soft_qdd=soft)
+        c.reset(X0)
+        c.solver.solve_sqp(X0, _ref(8), max_iter=100, tol=1e-9)
+        x, tau = c.solver.solution
+        qdd = np.array([np.asarray(c.forward_dynamics(xk, uk)).ravel()[2:] for xk, uk in zip(x[:-1], tau, strict=True)])
+        qdd_max.append(np.abs(qdd).max())
+    assert qdd_max[0] > 3.0  # unbounded: well above the 2 rad/s^2 limit
+    assert qdd_max[1] <= 2.0 + 1e-3
+
+
+def test_soft_qdd_is_validated():
+    with pytest.raises(ConfigError, match="soft_qdd"):
+        NMPC(**KW, horizon=4, soft_qdd={"l1": -1.0})
