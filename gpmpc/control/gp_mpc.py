@@ -14,7 +14,6 @@ import numpy as np
 
 from gpmpc.control.base import RTIController
 from gpmpc.control.chance import _check_gp, margin_function, tightening_factor
-from gpmpc.control.cost_options import configure_cost_options
 from gpmpc.control.double_integrator import disturbance_matrix, double_integrator
 from gpmpc.control.linear_mpc import (
     _fld,
@@ -68,9 +67,8 @@ class GPMPC(RTIController):
         kinematics=None,
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
-        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
-                               field_prefix=field_prefix)
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
+                         jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics)
         limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)

@@ -191,9 +191,8 @@ class LinearMPC(RTIController):
         kinematics=None,
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
-        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
-                               field_prefix=field_prefix)
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
+                         jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics)
         limits, nq = self.limits, self.nq
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
@@ -210,15 +209,17 @@ class LinearMPC(RTIController):
         )
 
 
-def init_joint_space(ctrl, limits, ts, horizon, qp_solver, soft_state, field_prefix: str) -> None:
+def init_joint_space(ctrl, limits, ts, horizon, qp_solver, soft_state, field_prefix: str, **cost_options) -> None:
     """Validate and set what every joint-space controller holds: limits, t_s, N, QP back end, slack penalties,
-    and the sizes nq, nx = 2 nq (x = [q, qd]), nu = nq."""
+    the sizes nq, nx = 2 nq (x = [q, qd]), nu = nq, and the optional cost terms (``cost_options``: jerk_weight,
+    task_space, kinematics; see :func:`gpmpc.control.cost_options.configure_cost_options`)."""
     ctrl.limits = check_limits(limits, field_prefix)
     ctrl.qp_solver = check_qp_solver(qp_solver, field_prefix)
     ctrl.slack_l1, ctrl.slack_l2 = soft_penalties(soft_state, field_prefix)
     ctrl.horizon, ctrl.ts = check_horizon_ts(horizon, ts, field_prefix)
     nq = ctrl.limits.nq
     ctrl.nq, ctrl.nx, ctrl.nu = nq, 2 * nq, nq
+    configure_cost_options(ctrl, field_prefix=field_prefix, **cost_options)
 
 
 def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_prefix: str = "") -> OCP:

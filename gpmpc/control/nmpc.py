@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.control.base import RTIController
-from gpmpc.control.cost_options import apply_cost_options, configure_cost_options
+from gpmpc.control.cost_options import apply_cost_options
 from gpmpc.control.linear_mpc import (
     _fld,
     backend_settings,
@@ -140,9 +140,8 @@ class NMPC(RTIController):
         kinematics=None,
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix)
-        configure_cost_options(self, jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics,
-                               field_prefix=field_prefix)
+        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
+                         jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics)
         limits, nq = self.limits, self.nq
         if isinstance(rk4_steps, bool) or not isinstance(rk4_steps, int | np.integer) or rk4_steps < 1:
             raise ConfigError(_fld(field_prefix, "rk4_steps"), f"must be an integer >= 1, got {rk4_steps!r}",
