@@ -35,6 +35,9 @@ baseline_only: false        # true: skip the (fast) main fits and CV, only run/m
 methods:
   svgp:
     hyperparameters: elbo   # benchmark the SVGP's own objective
+    # 6000 natural-gradient/Adam steps (~20-28 s for all outputs here): with the default 2000 (~10 s) the 5-fold CV
+    # RMSE was worse than the Adam-40 000 baseline on some outputs (planar2_train output 2 +2.6 %, measured)
+    iterations: 6000
 # Documented synthetic stand-in for the UR10e data set until its real collect log exists: N samples of
 # z = [q, qd, u] (6 + 6 + 6 = 18 inputs, seeded normal with per-group scales) and 6 smooth nonlinear targets
 # d_j = sum_i a_ji sin(w_ji^T z + b_ji) + noise (seeded), i.e. the shape of the thesis' 2667-sample, 18-input set.
