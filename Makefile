@@ -9,7 +9,7 @@ GPMPC  := $(BIN)/gpmpc
 # Extra Hydra overrides for every stage, e.g. `make reproduce-tables ARGS="seed=1"`.
 ARGS   ?=
 
-.PHONY: all venv test test-all lint bench bench-gp reproduce-tables clean-results
+.PHONY: all venv test test-all lint bench bench-gp cv reproduce-tables clean-results
 
 all: reproduce-tables
 
@@ -34,6 +34,7 @@ reproduce-tables: $(STAMP)
 	$(GPMPC) collect experiment=planar2_train $(ARGS)
 	$(GPMPC) collect experiment=planar2_test $(ARGS)
 	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
+	$(GPMPC) cv experiment=planar2_train $(ARGS)
 	$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(ARGS)
 	$(GPMPC) collect experiment=ur10e_joint $(ARGS)
 	$(GPMPC) train experiment=ur10e_joint $(ARGS)
@@ -63,6 +64,12 @@ bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 bench-gp: $(STAMP) data/planar2_train/gp_svgp.npz
 	$(GPMPC) bench gp $(ARGS)
 	@echo "benchmark: results/bench/gp_training.json"
+
+# GP cross-validation (Fig. 6.14 M~ sweep and Fig. 6.31 method comparison): planar2_train (also part of
+# reproduce-tables) and the method comparison on the UR10e joint-space data set, as in the thesis (several minutes).
+cv: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
+	$(GPMPC) cv experiment=planar2_train $(ARGS)
+	$(GPMPC) cv experiment=ur10e_joint 'cv.studies=[methods]' $(ARGS)
 
 clean-results:
 	rm -rf results/planar2_* results/ur10e_* results/figures results/bench results/.multirun
