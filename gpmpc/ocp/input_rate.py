@@ -12,7 +12,6 @@ the previous sampling instant (see :class:`InputRateState`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import replace
 
 import casadi as ca
@@ -43,10 +42,11 @@ def _pad_margins(h, nx: int, nu: int, N: int):
     if h is None:
         return None
     if isinstance(h, ca.Function):
-        X = ca.SX.sym("X", nx + nu, N + 1)
-        U = ca.SX.sym("U", nu, N)
+        sym = symbol_order(h)[0]  # an MX hook (mapped GP stages) must not be inlined into SX
+        X = sym.sym("X", nx + nu, N + 1)
+        U = sym.sym("U", nu, N)
         m = h.call([X[:nx, :], U])[0]
-        return ca.Function("margins_rate", [X, U], [ca.vertcat(m, ca.SX.zeros(nu, N + 1))])
+        return ca.Function("margins_rate", [X, U], [ca.vertcat(m, sym.zeros(nu, N + 1))])
 
     def padded(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         m = np.asarray(h(x[:, :nx], u), dtype=float)
@@ -126,5 +126,3 @@ class InputRateState:
         """(N+1, nx) state reference -> (N+1, nx+nu), zero reference on the (unweighted) u_prev block."""
         return np.hstack([ref, np.zeros((ref.shape[0], self.nu))])
 
-
-InputRateHook = Callable[[np.ndarray], np.ndarray]
