@@ -48,7 +48,7 @@ from gpmpc.gp.kernels import (
     DTYPE,
     constrained_hyperparameters,
     inv_positive_np,
-    torch_threads,
+    with_torch_threads,
 )
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.optimise import maximise_full_batch
@@ -224,6 +224,7 @@ class VFE(CollapsedSparseGP):
 
 
 # ---- training -------------------------------------------------------------------------------------
+@with_torch_threads
 def train_collapsed(
     model: CollapsedSparseGP,
     *,
@@ -257,14 +258,6 @@ def train_collapsed(
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}",
                           "use 'lbfgs' or 'adam'")
-    with torch_threads(num_threads):
-        return _train(model, iterations, optimizer, learning_rate, (tolerance, grad_tolerance, tolerance_window),
-                      train_inducing, history_size, max_line_search, cache_size, log_every, device, on_log)
-
-
-def _train(model, iterations, optimizer, learning_rate, stops, train_inducing, history_size, max_line_search,
-           cache_size, log_every, device, on_log) -> CollapsedSparseGP:
-    tolerance, grad_tolerance, tolerance_window = stops
     xs, ys = model.standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation

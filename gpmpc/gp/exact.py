@@ -18,7 +18,7 @@ import torch
 from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel, PredictiveTerms, raw_from_original, register_method
 from gpmpc.gp.dataset import GPDataset, Standardisation
-from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, with_torch_threads
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.optimise import maximise_full_batch
 
@@ -223,6 +223,7 @@ class ExactGP(GPModel):
         return cls(arrays["train_Z"], arrays["train_Y"], **common)
 
 
+@with_torch_threads
 def train_exact(
     model: ExactGP,
     *,
@@ -252,39 +253,6 @@ def train_exact(
     """
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for exact GP", "use 'lbfgs' or 'adam'")
-    with torch_threads(num_threads):
-        return _train_exact(
-            model,
-            iterations,
-            optimizer,
-            learning_rate,
-            tolerance,
-            grad_tolerance,
-            tolerance_window,
-            history_size,
-            max_line_search,
-            cache_size,
-            log_every,
-            device,
-            on_log,
-        )
-
-
-def _train_exact(
-    model,
-    iterations,
-    optimizer,
-    learning_rate,
-    tolerance,
-    grad_tolerance,
-    tolerance_window,
-    history_size,
-    max_line_search,
-    cache_size,
-    log_every,
-    device,
-    on_log,
-) -> ExactGP:
     xs, ys = model._standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation

@@ -8,6 +8,8 @@ batch dimension of every hyperparameter tensor is the output index ``p in 0..P-1
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import os
 from collections.abc import Iterator
 
@@ -39,6 +41,19 @@ def torch_threads(num_threads: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(old)
+
+
+def with_torch_threads(fn):
+    """Decorator: run ``fn`` under :func:`torch_threads` with the value of its ``num_threads`` argument."""
+    sig = inspect.signature(fn)
+    default = sig.parameters["num_threads"].default
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with torch_threads(sig.bind(*args, **kwargs).arguments.get("num_threads", default)):
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def positive_np(x: np.ndarray) -> np.ndarray:

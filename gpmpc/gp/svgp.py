@@ -35,7 +35,7 @@ from gpmpc.gp.base import (
     register_method,
 )
 from gpmpc.gp.dataset import GPDataset, Standardisation
-from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, torch_threads
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, with_torch_threads
 from gpmpc.gp.linalg import robust_cholesky
 
 log = logging.getLogger(__name__)
@@ -441,6 +441,7 @@ def natgrad_q(
     return q_mu_new, robust_cholesky(0.5 * (S + S.transpose(-1, -2)), "S of output {index}")
 
 
+@with_torch_threads
 def train_svgp(
     model: SVGP,
     dataset: GPDataset,
@@ -488,45 +489,6 @@ def train_svgp(
         )
     if not 0.0 < natgrad_step <= 1.0:
         raise ConfigError("gp.natgrad_step", f"must be in (0, 1], got {natgrad_step}", "use e.g. 0.1")
-    with torch_threads(num_threads):
-        return _train_svgp(
-            model,
-            dataset,
-            iterations,
-            learning_rate,
-            final_lr_fraction,
-            batch_size,
-            q_update,
-            natgrad_step,
-            final_q,
-            seed,
-            log_every,
-            device,
-            train_inducing,
-            train_hyperparameters,
-            train_variational,
-            on_log,
-        )
-
-
-def _train_svgp(
-    model,
-    dataset,
-    iterations,
-    learning_rate,
-    final_lr_fraction,
-    batch_size,
-    q_update,
-    natgrad_step,
-    final_q,
-    seed,
-    log_every,
-    device,
-    train_inducing,
-    train_hyperparameters,
-    train_variational,
-    on_log,
-) -> SVGP:
     xs, ys = model._standardised(dataset, device)
     N = xs.shape[0]
     s = model.standardisation
