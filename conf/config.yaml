@@ -12,6 +12,7 @@ defaults:
   - cv: default             # what `gpmpc cv` cross-validates (methods compared, M~ sweep, folds)
   - tuning: planar2         # controller weights/horizon of the scenario (set by the experiment file)
   - experiment: planar2_train  # global override file selecting the scenario
+  - override hydra/job_logging: stdout  # log to the console only: no <stage>.log files in the working directory
   - _self_
 
 # Seed of every stochastic step (measurement noise, GP minibatches and inducing-point init).

@@ -13,7 +13,7 @@ mpc:
   hpipm:                      # HPIPM settings, used when qp_solver: hpipm (see gpmpc/ocp/qp/hpipm_.py)
     inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
     hpipm: {mode: speed, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
-  jerk_weight: null           # jerk cost S (input-rate augmentation, §5.1.2): the thesis used it for GP-MPC only
+  jerk_weight: ${oc.select:tuning.linear_mpc_jerk_weight,null}  # jerk cost S (input-rate augmentation, §5.1.2); the thesis used it for GP-MPC only, except on the space manipulator (conf/tuning/space_*.yaml)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.
   task_space: ${oc.select:tuning.task_space,null}
@@ -23,6 +23,10 @@ mpc:
     cache_dir: .cache/gpmpc/codegen  # libraries keyed by a hash of the function + compiler flags
     compiler: gcc
     flags: [-O2]
+  # Solve the equality-constrained QP (one sparse LU solve of a KKT system factorised once) and skip the QP solver
+  # when its minimiser violates no bound: exact (it is then the QP solution). Joint space only (task space changes
+  # the Hessian each step, where it is ignored).
+  unconstrained_first: true
   qp:                         # OSQP settings (names of osqp 1.x; see gpmpc/ocp/qp/osqp_.py for defaults)
     eps_abs: 1.0e-5           # thesis: KKT tolerance 1e-5
     eps_rel: 1.0e-5

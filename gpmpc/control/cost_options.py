@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.linalg as sla
 
-from gpmpc.control.task_space import POSE_PARAMS, TaskSpaceCost, pose_error_function, task_space_residuals
+from gpmpc.control.task_space import TaskSpaceCost, base_params, pose_error_function, task_space_residuals
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.input_rate import InputRateState, augment_input_rate
 from gpmpc.ocp.problem import OCP
@@ -34,6 +34,8 @@ def configure_cost_options(ctrl, *, jerk_weight=None, task_space: Mapping | None
                           "build the controller with kinematics=robot.prior_model (gpmpc.stages.rollout does)")
     ctrl.kinematics = kinematics
     ctrl.reference_kind = "pose" if ctrl.task is not None else "joint"
+    # floating base (5.46): the closed loop appends the measured base pose (7) to every pose reference row
+    ctrl.base_params = base_params(kinematics) if ctrl.task is not None else 0
     ctrl.jerk_weight = None
     if jerk_weight is not None:
         S = np.asarray(list(np.atleast_1d(jerk_weight)), dtype=float).reshape(-1)
@@ -51,7 +53,7 @@ def apply_cost_options(ctrl, ocp: OCP, field_prefix: str = "") -> OCP:
         err = pose_error_function(ctrl.kinematics)
         stage, terminal = task_space_residuals(err, ocp.nx, ocp.nu, extra=ocp.residual)
         W = ctrl.task.Q if ocp.residual is None else sla.block_diag(ctrl.task.Q, ocp.W)
-        ocp = replace(ocp, residual=stage, W=W, terminal_residual=terminal, W_N=ctrl.task.P, n_p=POSE_PARAMS)
+        ocp = replace(ocp, residual=stage, W=W, terminal_residual=terminal, W_N=ctrl.task.P, n_p=err.size1_in(1))
     ctrl.rate = None
     if getattr(ctrl, "jerk_weight", None) is not None:
         ocp = augment_input_rate(ocp, ctrl.jerk_weight, ctrl.ts, _fld(field_prefix, "jerk_weight"))

@@ -162,8 +162,10 @@ class LinearMPC(RTIController):
     None = CasADi VM); soft_state: None (hard state bounds, default) or {l1, l2} slack penalties
     (5.16)-(5.17) of soft state bounds; jerk_weight: None or (nu,) S of the jerk cost by input-rate
     augmentation (§5.1.2); task_space: None (joint-space tracking) or {pose_weight (6,), terminal_scale} of the
-    pose-error cost (5.14) with the prior ``kinematics`` (see gpmpc/control/cost_options.py); field_prefix:
-    prefix of the config field names in errors (e.g. "controller.mpc").
+    pose-error cost (5.14) with the prior ``kinematics`` (see gpmpc/control/cost_options.py);
+    unconstrained_first: solve the equality-constrained problem first and skip the QP solver when no bound is
+    active (exact; joint space only, see :mod:`gpmpc.ocp.eq_presolve`); field_prefix: prefix of the config field
+    names in errors (e.g. "controller.mpc").
 
     The dynamics are constant, so one warm-started QP solve per step changes only q (reference) and
     l/u (x0).
@@ -189,11 +191,15 @@ class LinearMPC(RTIController):
         jerk_weight=None,
         task_space: Mapping | None = None,
         kinematics=None,
+        unconstrained_first: bool = True,
         field_prefix: str = "",
     ) -> None:
         init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
                          jerk_weight=jerk_weight, task_space=task_space, kinematics=kinematics)
         limits, nq = self.limits, self.nq
+        if not isinstance(unconstrained_first, bool):
+            raise ConfigError(_fld(field_prefix, "unconstrained_first"), f"must be true or false, got "
+                              f"{unconstrained_first!r}", "true: skip the QP solver when no bound is active")
         self.Q, self.R = tracking_weights(q_weight, qd_weight, r_weight, nq, field_prefix)
         self.A, self.B = double_integrator(nq, self.ts)  # (5.3)-(5.4)
         self.P, self.K = terminal_weight(terminal, self.A, self.B, self.Q, self.R, field_prefix)
@@ -206,6 +212,7 @@ class LinearMPC(RTIController):
             tracking_ocp(self, F, affine=True, field_prefix=field_prefix),
             backend_settings(self.qp_solver, qp, hpipm, field_prefix),
             codegen=codegen,
+            unconstrained_first=unconstrained_first,
         )
 
 

@@ -54,28 +54,36 @@ class TaskSpaceCost:
         return self.terminal_scale * np.diag(self.pose_weight)
 
 
-def pose_error_expr(fk: ca.Function, q: ca.SX, pose_ref: ca.SX) -> ca.SX:
-    """e (6,1) = [r^p - h^p(q); e^o] (5.11, 5.13) for the reference pose_ref (7,1)."""
-    p, quat = fk(q)
-    return ca.vertcat(pose_ref[:3] - p, ca_quat_error_vector(quat, pose_ref[3:7]))
+def base_params(kinematics) -> int:
+    """Size of the base-pose stage parameter of ``kinematics`` (7 for a floating base, eq. 5.46; else 0)."""
+    return int(getattr(kinematics, "base_params", 0) or 0)
 
 
 def pose_error_function(kinematics, name: str = "pose_error") -> ca.Function:
-    """casadi.Function (q (nq,1), pose_ref (7,1)) -> e (6,1) from a model with ``casadi_forward_kinematics()``."""
-    if not hasattr(kinematics, "casadi_forward_kinematics"):
+    """casadi.Function (q (nq,1), p) -> e (6,1) from a model with ``casadi_forward_kinematics()``.
+
+    p = pose_ref (7,1) for a fixed base. For a floating base (``kinematics.base_params`` = 7, with
+    ``casadi_forward_kinematics_param()``: (q, base pose) -> inertial tool pose) p = [pose_ref (7); base pose (7)]:
+    the base pose [r_s (3); Q_s (4)] is a stage parameter, held constant over the horizon (5.46).
+    """
+    nb = base_params(kinematics)
+    attr = "casadi_forward_kinematics_param" if nb else "casadi_forward_kinematics"
+    if not hasattr(kinematics, attr):
         raise ConfigError("controller.mpc.task_space", f"{type(kinematics).__name__} has no 3-D tool kinematics",
-                          "task-space control needs a URDF robot (robot=ur10e)")
-    fk = kinematics.casadi_forward_kinematics()
+                          "task-space control needs a URDF robot (robot=ur10e or robot=space3)")
+    fk = getattr(kinematics, attr)()
     q = ca.SX.sym("q", fk.size1_in(0))
-    r = ca.SX.sym("pose_ref", POSE_PARAMS)
-    return ca.Function(name, [q, r], [pose_error_expr(fk, q, r)], ["q", "pose_ref"], ["e"])
+    r = ca.SX.sym("pose_ref", POSE_PARAMS + nb)
+    p, quat = fk(q, r[POSE_PARAMS:]) if nb else fk(q)
+    e = ca.vertcat(r[:3] - p, ca_quat_error_vector(quat, r[3:7]))  # (5.11, 5.13)
+    return ca.Function(name, [q, r], [e], ["q", "pose_ref"], ["e"])
 
 
 def task_space_residuals(err: ca.Function, nx: int, nu: int, extra: ca.Function | None = None):
     """Stage residual (x, u, p) -> [e(q; p); extra(x, u)] and terminal residual (x, p) -> e(q; p) for x = [q, qd]."""
     nq = err.size1_in(0)
     sym = ca.MX if extra is not None and extra.is_a("MXFunction") else ca.SX  # keep large extras as calls
-    x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", POSE_PARAMS)
+    x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", err.size1_in(1))
     e = err(x[:nq], p)
     y = e if extra is None else ca.vertcat(e, extra(x, u))
     stage = ca.Function("y_task", [x, u, p], [y])

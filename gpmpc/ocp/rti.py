@@ -35,10 +35,12 @@ import scipy.sparse as sp
 from gpmpc.control.base import StepResult
 from gpmpc.errors import NonFiniteDataError, SolverError
 from gpmpc.ocp.codegen import codegen_settings, compile_function
+from gpmpc.ocp.eq_presolve import EqualityPresolve
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
 from gpmpc.ocp.reference import reference_nlp
 from gpmpc.ocp.stagefns import (
+    constant_jacobian,
     constraint_function,
     fused_function,
     gauss_newton_function,
@@ -105,6 +107,10 @@ class RTISolver:
     tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.
     codegen: code generation of the linearisation (bool or mapping, see
     :func:`gpmpc.ocp.codegen.codegen_settings`; default None = CasADi VM).
+    unconstrained_first: try the equality-constrained minimiser before the QP solver in every feedback and skip
+    the solver when it satisfies all inequalities (exact; :mod:`gpmpc.ocp.eq_presolve`). Applies only to QPs that
+    do not change between steps apart from vectors (affine dynamics, constant Hessian, no path constraints or
+    margins: linear MPC); elsewhere it is ignored and ``presolve`` is None.
     """
 
     def __init__(
@@ -115,6 +121,7 @@ class RTISolver:
         accept_inaccurate: bool = True,
         ipopt_options: Mapping | None = None,
         codegen: bool | Mapping | None = None,
+        unconstrained_first: bool = False,
     ) -> None:
         self.ocp = ocp
         self.codegen = codegen_settings(codegen)
@@ -274,9 +281,19 @@ class RTISolver:
         if nh:
             self._update_path(initial=True)
         self.setup_ms = self.qp.setup(P_qp, self._q, A_qp, self._l, self._u)
+        self.presolve: EqualityPresolve | None = None
+        if unconstrained_first and self._fixed_qp_matrices():
+            self.presolve = EqualityPresolve(P_qp, A_qp, nX + nU, (N + 1) * nx)
         self.reset(np.zeros(nx))
 
     # ------------------------------------------------------------------ structure
+    def _fixed_qp_matrices(self) -> bool:
+        """True when P and A of the QP are the same at every step (only q, l, u change)."""
+        ocp = self.ocp
+        if not ocp.affine or self.nh or ocp.margin_fn is not None:
+            return False
+        return all(fn is None or constant_jacobian(fn) for fn in (ocp.residual, ocp.terminal_residual))
+
     def _setup_gauss_newton(self, P_base: sp.csc_matrix) -> sp.csc_matrix:
         """Hessian pattern with dense (x_i, u_i) stage blocks for the stage residual and a dense x_N block
         for the terminal residual; builds the buffered Gauss-Newton call and the index maps of prepare()."""
@@ -584,6 +601,8 @@ class RTISolver:
             return self._fallback(NON_FINITE_LINEARISATION, 0, t0)
         self._l[:nx] = x0
         self._u[:nx] = x0
+        if self.presolve is not None and self.presolve.solve(self._q, self._l, self._u, self._z, self._y):
+            return self._result(SOLVED, False, 0, t0)  # no inequality active: the QP solution, no solver call
         self.qp.update(l=self._l, u=self._u)
         self.qp.warm_start(x=self._zb, y=self._yb)
         res = self.qp.solve()

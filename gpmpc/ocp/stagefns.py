@@ -152,3 +152,14 @@ def fused_function(parts, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function
     except _SYMBOLIC_ERRORS:
         return None
     return ca.Function("prep_fused", ins, [ca.densify(o) for o in (outs if mapped else ca.cse(outs))])
+
+
+def constant_jacobian(fn: ca.Function) -> bool:
+    """True when every output of ``fn`` is affine in all its inputs (its Jacobian depends on no input)."""
+    args = [ca.SX.sym(f"a{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
+    try:
+        outs = fn.call(args)
+    except RuntimeError:  # an MX-only function: treat it as non-constant (no presolve)
+        return False
+    allin = ca.vertcat(*[ca.vec(a) for a in args])
+    return not any(ca.depends_on(ca.jacobian(ca.vec(o), allin), allin) for o in outs)

@@ -64,3 +64,36 @@ def test_without_blend_sample_is_target_and_bad_inputs_raise():
         PoseReference.from_config(OmegaConf.merge(CFG, {"kind": "fourier"}))
     with pytest.raises(ConfigError):
         Trefoil3D(0.1, 0.25, [0, 0])
+
+
+def _lissajous_cfg(**over):
+    cfg = OmegaConf.load(conf_dir() / "trajectory" / "lissajous3d.yaml")
+    for k, v in over.items():
+        cfg[k] = v
+    return cfg
+
+
+def test_lissajous3d_eq_d1_and_velocity_by_finite_differences():
+    ref = PoseReference.from_config(_lissajous_cfg(centre=[0.5, -1.0, 1.2], blending=None))
+    t = np.linspace(0.0, 40.0, 81)
+    s = ref.sample(t, np.zeros(3), np.array([1.0, 0, 0, 0]))
+    w = 0.1 * t
+    expect = 0.1 * np.stack([np.sin(w), np.sin(w + np.pi / 2), np.sin(0.5 * w + np.pi)], -1) + [0.5, -1.0, 1.2]
+    np.testing.assert_allclose(s.position, expect, atol=1e-12)
+    h = 1e-6
+    fd = (ref.curve.position(t + h) - ref.curve.position(t - h)) / (2 * h)
+    np.testing.assert_allclose(s.velocity, fd, atol=1e-8)
+
+
+def test_lissajous3d_null_centre_and_orientation_anchor_to_the_initial_pose():
+    ref = PoseReference.from_config(_lissajous_cfg())  # centre: null, orientation: null, T_b = 15 s
+    p0, quat0 = np.array([0.7, -1.1, 1.0]), rotvec_to_quat(np.array([0.3, -0.2, 0.1]))
+    t = np.array([0.0, 20.0, 30.0])
+    s = ref.sample(t, p0, quat0)
+    np.testing.assert_allclose(s.position[0], p0, atol=1e-12)  # blended from the start
+    w = 0.1 * t[1:]
+    after = 0.1 * np.stack([np.sin(w), np.sin(w + np.pi / 2), np.sin(0.5 * w + np.pi)], -1) + p0
+    np.testing.assert_allclose(s.position[1:], after, atol=1e-9)  # centred on p0 after T_b
+    np.testing.assert_allclose(np.abs(quat_error_vector(s.quaternion[2], quat0)), 0.0, atol=1e-12)
+    with pytest.raises(ConfigError, match="trajectory.centre"):
+        ref.curve.position(t)  # an unanchored null centre is an error, not a silent origin
