@@ -36,7 +36,7 @@ def _tracking_errors(log: LogData) -> tuple[np.ndarray, list[str]]:
     from gpmpc.metrics import wrap_deg
 
     robot = common.build_robot(OmegaConf.create(log.meta_json("run", "config")))
-    p, euler = common.tool_pose_euler_deg(robot, q)
+    p, euler = common.logged_tool_pose(robot, log)
     ep = 1e3 * (p - log.vector(ch.T_REFERENCE, "p"))
     eo = wrap_deg(euler - common.quat_to_euler_deg(log.vector(ch.T_REFERENCE, "quat")))
     names = [f"e_{a} [mm]" for a in "xyz"] + [f"e_{a} [deg]" for a in ("roll", "pitch", "yaw")]
@@ -111,12 +111,58 @@ def training_curve(exp: str, log: LogData, out: Path) -> Path:
     return _save(fig, out / f"gp_training_{exp}.png")
 
 
+def base_motion(exp: str, runs: dict[str, LogData], out: Path) -> Path:
+    """Fig. 6.54-6.55 / D.11-D.12: position, Euler ZYX attitude, linear and angular velocity of a floating base."""
+    fig, axes = plt.subplots(2, 2, sharex=True, figsize=(10, 5.5))
+    panels = [("p", "position [m]"), ("quat", "attitude, Euler ZYX [deg]"), ("v", "linear velocity [m/s]"),
+              ("w", "angular velocity [rad/s]")]
+    for ax, (field, label) in zip(axes.ravel(), panels, strict=True):
+        for i, (ctrl, log) in enumerate(runs.items()):
+            t = log.topic(ch.T_BASE)["t"].to_numpy()
+            y = log.vector(ch.T_BASE, field)
+            y = common.quat_to_euler_deg(y) if field == "quat" else y
+            axis = ("roll", "pitch", "yaw") if field == "quat" else ("x", "y", "z")
+            for j, style in enumerate(("-", "--", ":")):
+                ax.plot(t, y[:, j], style, color=f"C{i}", lw=0.8, label=f"{ctrl} {axis[j]}")
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(fontsize=6, ncol=len(runs))
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"Floating base motion (inertial frame), {exp}")
+    return _save(fig, out / f"base_motion_{exp}.png")
+
+
+def tool_path(exp: str, runs: dict[str, LogData], out: Path) -> Path:
+    """Fig. D.9: reference and actual end-effector paths in Cartesian space (task-space runs)."""
+    from omegaconf import OmegaConf
+
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    first = next(iter(runs.values()))
+    ref = first.vector(ch.T_REFERENCE, "p")
+    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference")
+    for ctrl, log in runs.items():
+        robot = common.build_robot(OmegaConf.create(log.meta_json("run", "config")))
+        p, _ = common.logged_tool_pose(robot, log)
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=0.8, label=ctrl)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7)
+    fig.suptitle(f"End-effector path, {exp}")
+    return _save(fig, out / f"tool_path_{exp}.png")
+
+
 def make_all(cfg: DictConfig, logs: dict[tuple[str, str], LogData], out: Path) -> list[Path]:
     paths: list[Path] = []
     for exp in dict.fromkeys(e for e, _ in logs):
         runs = {c: log for (e, c), log in logs.items() if e == exp}
         paths.append(tracking_error(exp, runs, out))
         paths.append(solver_time(exp, runs, out))
+        if all(ch.T_BASE in log.topics for log in runs.values()):  # floating base
+            paths.append(base_motion(exp, runs, out))
+            if all(log.has_field(ch.T_REFERENCE, "p") for log in runs.values()):
+                paths.append(tool_path(exp, runs, out))
         for log in runs.values():
             if ch.T_GP in log.topics:
                 ts = float(log.meta_json("run", "config")["sim"]["control_period"])  # the run's own t_s

@@ -31,7 +31,7 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     x = np.hstack([q, log.vector(ch.T_MEASURED, "qd")])
     out = {"rmse_q": np.nan, "rmse_p": np.nan, "rmse_o_deg": np.nan}
     if log.has_field(ch.T_REFERENCE, "p"):  # task space
-        p, euler = common.tool_pose_euler_deg(robot, q)
+        p, euler = common.logged_tool_pose(robot, log)
         rp, rquat = log.vector(ch.T_REFERENCE, "p"), log.vector(ch.T_REFERENCE, "quat")
         out["rmse_p"] = rmse_rows(p, rp)
         out["rmse_o_deg"] = rmse_orientation_deg(euler, common.quat_to_euler_deg(rquat))
