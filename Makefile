@@ -42,6 +42,18 @@ reproduce-tables: $(STAMP)
 	$(GPMPC) collect experiment=ur10e_task $(ARGS)
 	$(GPMPC) train experiment=ur10e_task $(ARGS)
 	$(GPMPC) evaluate -m experiment=ur10e_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(GPMPC) collect experiment=ur10e_lab_joint $(ARGS)
+	$(GPMPC) train experiment=ur10e_lab_joint $(ARGS)
+	$(GPMPC) evaluate -m experiment=ur10e_lab_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(GPMPC) collect experiment=ur10e_lab_task $(ARGS)
+	$(GPMPC) train experiment=ur10e_lab_task $(ARGS)
+	$(GPMPC) evaluate -m experiment=ur10e_lab_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(GPMPC) collect experiment=space_joint $(ARGS)
+	$(GPMPC) train experiment=space_joint $(ARGS)
+	$(GPMPC) evaluate -m experiment=space_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(GPMPC) collect experiment=space_task $(ARGS)
+	$(GPMPC) train experiment=space_task $(ARGS)
+	$(GPMPC) evaluate -m experiment=space_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
 	$(GPMPC) tabulate $(ARGS)
 	@echo "tables: results/tables.md (and results/tables.csv); figures: results/figures/"
 
@@ -53,10 +65,16 @@ data/ur10e_joint/gp_vfe.npz: | $(STAMP)
 	$(GPMPC) collect experiment=ur10e_joint $(ARGS)
 	$(GPMPC) train experiment=ur10e_joint $(ARGS)
 
-# Solver timing of linear MPC, GP-MPC and NMPC on the planar arm (N = 24) and the UR10e (N = 20), one JSON file.
-bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
+data/space_joint/gp_svgp.npz: | $(STAMP)
+	$(GPMPC) collect experiment=space_joint $(ARGS)
+	$(GPMPC) train experiment=space_joint $(ARGS)
+
+# Solver timing of linear MPC, GP-MPC and NMPC on the planar arm (N = 24), the UR10e and the space manipulator
+# (N = 20), one JSON file.
+bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/space_joint/gp_svgp.npz
 	$(GPMPC) bench solver experiment=planar2_train $(ARGS)
 	$(GPMPC) bench solver experiment=ur10e_joint bench.experiment=ur10e_joint bench.system=ur10e $(ARGS)
+	$(GPMPC) bench solver experiment=space_joint bench.experiment=space_joint bench.system=space3 $(ARGS)
 	@echo "benchmark: results/bench/solver.json"
 
 # GP training benchmark (issue: sparse GP suite). Its Adam baseline (bench.baseline_iterations, 40 000 by default)
@@ -72,4 +90,4 @@ cv: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 	$(GPMPC) cv experiment=ur10e_joint 'cv.studies=[methods]' $(ARGS)
 
 clean-results:
-	rm -rf results/planar2_* results/ur10e_* results/figures results/bench results/.multirun
+	rm -rf results/planar2_* results/ur10e_* results/space_* results/figures results/bench results/.multirun

@@ -2,6 +2,13 @@
 
 Per sampling instant k (t_k = k t_s), following the RTI split of Algorithm 2:
 prepare(r_k..r_{k+N}) -> measure x_k -> feedback(x_k) -> tau_k = prior inverse dynamics (5.1) -> simulate.
+
+Robot interfaces: a back end's ``command_kind`` (missing = "torque") says what ``step`` takes. "torque"
+(PyBulletSimulator, ERK4Simulator) gets tau_k. "velocity" (a UR robot through RTDE ``speedJ``, or its emulation
+PyBulletVelocitySimulator, thesis §6.3) gets the OCP's predicted next joint velocity qd_1* = x_plan[1][nq:] for
+every controller; the torque the controller computed is then not applied. Such a back end reports the torque it
+did apply (``last_applied_torque``, mean over the period), which is what /control/tau logs; /control/qd_command
+logs the set-point and /control/tau {tau_computed} the controller's unapplied torque.
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpmpc.control.base import Controller
+from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.writer import LogWriter
 from gpmpc.sim.base import Simulator
 
@@ -22,6 +30,8 @@ T_REFERENCE = "/reference"
 T_U = "/control/u"
 T_U_MPC = "/control/u_mpc"
 T_TAU = "/control/tau"
+T_QD_COMMAND = "/control/qd_command"
+T_BASE = "/base/state"
 T_PRED = "/prediction/one_step"
 T_GP = "/gp/prediction"
 T_SOLVER = "/solver/stats"
@@ -59,6 +69,12 @@ def run_closed_loop(
     end effector, logged as /reference {p, quat}; otherwise rows are [q, qd], logged as /reference {q, qd}.
     A controller with ``input_kind == "torque"`` (NMPC) is applied without the inverse dynamics: its u, and so
     /control/u and /control/u_mpc, is then the joint torque [N m] (equal to /control/tau).
+    With a velocity back end (``sim.command_kind == "velocity"``) the command is qd_1* = x_plan[1][nq:] (§6.3),
+    plus t_s times the excitation (its effect on qd_1 in the double integrator (5.3)); excitation then needs an
+    acceleration-input controller.
+    A floating-base simulator (``sim.fixed_base`` False, with ``base_state()``) logs /base/state {p, quat, v, w}
+    (inertial frame) every step; a controller with ``base_params`` = 7 (task space on a floating base) gets the base
+    pose measured at t_k appended to every reference row, held constant over the horizon (5.46).
     """
     nq = q0.shape[0]
     N = controller.horizon
@@ -67,20 +83,35 @@ def run_closed_loop(
     if reference.shape[0] < need:
         reference = np.vstack([reference, np.repeat(reference[-1:], need - reference.shape[0], axis=0)])
     torque_input = getattr(controller, "input_kind", "acceleration") == "torque"
+    velocity_cmd = _command_kind(sim) == "velocity"
+    if velocity_cmd and torque_input and excitation is not None:
+        raise GpmpcError("excitation with a velocity back end needs an acceleration-input controller",
+                         "collect with controller=linear_mpc or set collect.excitation_std=0")
     ref_msg = _pose_message if getattr(controller, "reference_kind", "joint") == "pose" else _joint_message(nq)
+    floating = not getattr(sim, "fixed_base", True) and hasattr(sim, "base_state")
+    base_params = int(getattr(controller, "base_params", 0) or 0)
+    if base_params and not floating:
+        raise ConfigError("sim.name", f"the controller needs the base pose ({base_params} stage parameters) but "
+                          f"{type(sim).__name__} has a fixed base", "simulate the floating-base robot in PyBullet")
     sim.reset(q0, qd0)
     controller.reset(np.concatenate([q0, qd0]))
     times = np.zeros(steps)
     failures = 0
     for k in range(steps):
         t = k * ts
-        controller.prepare(reference[k : k + N + 1])
+        base = sim.base_state() if floating else None
+        rows = reference[k : k + N + 1]
+        if base_params:  # (5.46): the current base pose, constant over the horizon
+            rows = np.hstack([rows, np.tile(base.pose, (N + 1, 1))])
+        controller.prepare(rows)
         meas = sim.measure()
         x = meas.x
         res = controller.feedback(x)
         u = res.u if excitation is None else res.u + excitation(k)
         # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque
         tau = u if torque_input else prior_inverse_dynamics(meas.q, meas.qd, u)
+        # velocity interface (§6.3): send the predicted next joint velocity qd_1*; tau is computed, not applied
+        qd_cmd = res.x_plan[1][nq:] + ts * (u - res.u) if velocity_cmd else None
         times[k] = res.t_prep_ms + res.t_feedback_ms
         failures += int(res.failed)
         if writer is not None:
@@ -88,10 +119,13 @@ def run_closed_loop(
             writer.write(T_MEASURED, t, {"k": k, "q": meas.q, "qd": meas.qd})
             writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
             writer.write(T_REFERENCE, t, ref_msg(reference[k]))
+            if base is not None:
+                writer.write(T_BASE, t, _base_message(base))
             writer.write(T_U, t, {"u": u})
             if excitation is not None:
                 writer.write(T_U_MPC, t, {"u": res.u})
-            writer.write(T_TAU, t, {"tau": tau})
+            if not velocity_cmd:
+                writer.write(T_TAU, t, {"tau": tau})
             writer.write(T_PRED, t, {"x": res.x_plan[1]})
             writer.write(T_SOLVER, t, {
                 "t_prep_ms": res.t_prep_ms, "t_feedback_ms": res.t_feedback_ms,
@@ -103,7 +137,13 @@ def run_closed_loop(
             if gp_eval is not None:
                 mean, var = gp_eval(x, u)
                 writer.write(T_GP, t, {"mean": mean, "var": var})
-        sim.step(tau)
+        if velocity_cmd:
+            sim.step(qd_cmd)
+            if writer is not None:
+                writer.write(T_QD_COMMAND, t, {"qd": qd_cmd})
+                writer.write(T_TAU, t, {"tau": np.asarray(sim.last_applied_torque, float), "tau_computed": tau})
+        else:
+            sim.step(tau)
         if progress is not None:
             progress(k + 1, steps)
     if writer is not None:
@@ -113,7 +153,21 @@ def run_closed_loop(
         writer.write(T_MEASURED, t, {"k": steps, "q": meas.q, "qd": meas.qd})
         writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
         writer.write(T_REFERENCE, t, ref_msg(reference[steps]))
+        if floating:
+            writer.write(T_BASE, t, _base_message(sim.base_state()))
     return ClosedLoopSummary(steps=steps, failures=failures, t_total_ms=times)
+
+
+def _base_message(base) -> dict:
+    return {"p": base.position, "quat": base.quat, "v": base.velocity, "w": base.angular_velocity}
+
+
+def _command_kind(sim: Simulator) -> str:
+    kind = getattr(sim, "command_kind", "torque")
+    if kind not in ("torque", "velocity"):
+        raise ConfigError("sim.name", f"back end {type(sim).__name__} has command_kind '{kind}'",
+                          "a back end takes 'torque' or 'velocity' commands")
+    return kind
 
 
 def _joint_message(nq: int) -> Callable[[np.ndarray], dict]:

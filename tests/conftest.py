@@ -14,6 +14,14 @@ CONF = conf_dir()
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
 
 
+def tabulate_only(*experiments: str) -> list[str]:
+    """Overrides removing every other experiment from the default ``tabulate.experiments`` mapping."""
+    from omegaconf import OmegaConf
+
+    listed = OmegaConf.load(CONF / "tabulate" / "default.yaml").experiments
+    return [f"~tabulate.experiments.{e}" for e in listed if e not in experiments]
+
+
 def compose_cfg(overrides: list[str], tmp: Path | None = None):
     GlobalHydra.instance().clear()
     extra = [f"paths.data_dir={tmp / 'data'}", f"paths.results_dir={tmp / 'results'}"] if tmp else []

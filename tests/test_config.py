@@ -27,11 +27,14 @@ def test_experiment_composes_and_dry_runs(experiment, tmp_path):
         assert np.all(np.abs(ref[:, robot.limits.nq:]) <= robot.limits.qd_max), "reference violates velocity limits"
     else:  # task space: [p, unit quaternion], starting at the initial tool pose
         assert ref.shape[1] == 7 and np.allclose(np.linalg.norm(ref[:, 3:], axis=1), 1.0)
-        p0, _ = robot.kinematics.forward_kinematics(q0)
+        p0, _ = common.initial_tool_pose(robot, q0)
         assert np.allclose(ref[0, :3], p0)
     sim.reset(q0, qd0)
     ctrl.reset(np.concatenate([q0, qd0]))
-    ctrl.prepare(ref[: N + 1])
+    rows = ref[: N + 1]
+    if getattr(ctrl, "base_params", 0):  # floating base: the measured base pose is a stage parameter (5.46)
+        rows = np.hstack([rows, np.tile(sim.base_state().pose, (N + 1, 1))])
+    ctrl.prepare(rows)
     res = ctrl.feedback(sim.measure().x)
     assert res.u.shape == (robot.limits.nq,) and not res.failed
     assert res.x_plan.shape == (N + 1, 2 * robot.limits.nq)

@@ -11,9 +11,16 @@ defaults:
 
 sim:
   control_period: 0.01    # t_s = 10 ms (Table D.3)
+  # Noise-free velocity measurements. Thesis Table 6.21 reports GP-MPC RMSE_pred = 4.7e-5 (D.4: 3.3e-5), below the
+  # floor that the sigma_n = 2e-4 rad/s of §6.1 would impose on a one-step prediction from a noisy state (about
+  # 5e-4 in this metric), so §6.4 was simulated without it. Measured with 2e-4 (seed 0): GP-MPC reaches that floor
+  # (RMSE_pred 4.9e-4 vs linear MPC 1.2e-3); without it 1.3e-5 vs 1.1e-3.
+  velocity_noise_std: 0.0
 
 gp:
   num_inducing: 25        # M~ = 25 (§D.2.2)
+  hyperparameters: elbo   # ELBO hyperparameters (the thesis' SVGP); exact ML on N = 10 000 is too slow
+
 
 experiment:
   name: space_task

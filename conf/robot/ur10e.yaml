@@ -7,6 +7,9 @@ tool_frame: tool0                          # frame whose pose/Jacobian the kinem
 # Viscous friction F_v [N m s/rad] per joint (§6.2), in the TRUE model only; the prior model has none.
 viscous_friction: [8.0, 6.0, 0.5, 0.005, 0.01, 0.0]
 gravity: 9.81                              # [m/s^2] along -z of base_link, both models; 0 disables gravity
+# Gravity of the PRIOR model only [m/s^2]; null = same as gravity. The lab experiments (§6.3, ur10e_lab_*) set 0:
+# the UR controller compensates gravity itself, so the MPC prior is gravity-free (the true model keeps `gravity`).
+prior_gravity: null
 # CasADi functions only: zero constant placement/inertia entries below this magnitude (0 = exact). 1e-9 removes
 # the ~1e-10 residues of the URDF's rpy=1.570796327 and shrinks the ABA from ~2500 to ~1700 SX instructions at a
 # ~1e-9 relative change; the numpy (Pinocchio) path is always exact.

@@ -573,7 +573,7 @@ class RTISolver:
         if self._hcall is not None and not self._nonfinite and not self._update_path(evaluate=not fused):
             self._nonfinite = True  # linearised path constraints
         if not self._nonfinite:
-            if self._gn is not None:
+            if self._gn is not None and self.presolve is None:  # fixed QP matrices: the Hessian is unchanged
                 self.qp.update(q=self._q, Px=self._Px, Ax=self._Ax)
             elif self.ocp.affine and self._hcall is None:
                 self.qp.update(q=self._q)

@@ -58,7 +58,8 @@ class UR10eArm:
     Attributes:
         name: robot name from the config.
         true_model: URDF true model with viscous friction F_v [N m s/rad].
-        prior_model: URDF prior model (Table 6.8), no friction.
+        prior_model: URDF prior model (Table 6.8), no friction; gravity ``robot.prior_gravity`` (default
+            ``robot.gravity``; 0 for the lab robot, whose controller compensates gravity, §6.3).
         limits: symmetric joint limits q [rad], qd [rad/s], qdd [rad/s^2].
         tau_max: (6,) symmetric torque bounds [N m] (Table 6.7).
         kinematics: the prior tool kinematics in the world frame of the task-space references (base_in_world).
@@ -80,9 +81,14 @@ class UR10eArm:
         """Build from a ``robot`` config node (conf/robot/ur10e.yaml)."""
         tool = str(cfg.get("tool_frame", "tool0"))
         gravity = float(cfg.get("gravity", 9.81))
+        prior_gravity = cfg.get("prior_gravity")  # §6.3: g = 0 in the prior when the robot compensates gravity
+        prior_gravity = gravity if prior_gravity is None else float(prior_gravity)
+        if not (np.isfinite(prior_gravity) and prior_gravity >= 0):
+            raise ConfigError("robot.prior_gravity", f"must be a finite magnitude >= 0, got {prior_gravity}",
+                              "use 0 (the robot compensates gravity), or null for robot.gravity")
         prune = float(cfg.get("sx_prune_tol", 0.0))
         true_urdf, prior_urdf = _resolve_urdf(cfg, "urdf_true"), _resolve_urdf(cfg, "urdf_prior")
-        prior = RigidBodyModel(prior_urdf, tool_frame=tool, gravity=gravity, sx_prune_tol=prune)
+        prior = RigidBodyModel(prior_urdf, tool_frame=tool, gravity=prior_gravity, sx_prune_tol=prune)
         n = prior.nq
         fv = _vector(cfg, "viscous_friction", n, positive=False)
         true = RigidBodyModel(true_urdf, tool_frame=tool, gravity=gravity, viscous_friction=fv, sx_prune_tol=prune)

@@ -9,16 +9,53 @@ off so that this term is the only dissipation. PyBullet integrates with semi-imp
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
 
 from gpmpc.errors import ConfigError, GpmpcError, MissingInputError, NonFiniteDataError
+from gpmpc.geometry.rotations import euler_zyx_to_quat, quat_to_rotation_matrix
 from gpmpc.sim.base import Measurement
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class BaseState:
+    """Base pose and twist in the inertial frame: position (3,) [m], unit quaternion (4,) [w, x, y, z], linear
+    velocity of the base frame origin (3,) [m/s] and angular velocity (3,) [rad/s], both in inertial axes."""
+
+    position: np.ndarray
+    quat: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+    @property
+    def pose(self) -> np.ndarray:
+        """[position (3); quaternion (4)] (7,), the stage parameter of eq. 5.46."""
+        return np.concatenate([self.position, self.quat])
+
+    def body_twist(self) -> np.ndarray:
+        """[v; w] (6,) in the BASE frame (the coordinates of eq. 5.42)."""
+        R = quat_to_rotation_matrix(self.quat)
+        return np.concatenate([R.T @ self.velocity, R.T @ self.angular_velocity])
+
+
+def _base_placement(position, rpy_deg, fixed_base: bool) -> tuple[list[float], list[float]] | None:
+    """PyBullet (position, quaternion [x, y, z, w]) of the configured initial base pose, or None (URDF pose)."""
+    if position is None and rpy_deg is None:
+        return None
+    pos = np.zeros(3) if position is None else np.asarray(list(position), dtype=float).reshape(-1)
+    rpy = np.zeros(3) if rpy_deg is None else np.asarray(list(rpy_deg), dtype=float).reshape(-1)
+    if pos.shape != (3,) or rpy.shape != (3,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(rpy))):
+        raise ConfigError("robot.base_initial", f"needs position (3,) [m] and rpy_deg (3,) [deg], got "
+                          f"{pos.tolist()} / {rpy.tolist()}",
+                          "e.g. base_initial: {position: [0, 0, 1], rpy_deg: [90, 0, 0]}")
+    w, x, y, z = euler_zyx_to_quat(np.deg2rad(rpy))
+    return pos.tolist(), [float(x), float(y), float(z), float(w)]
 
 
 def _check_timing(dt: float, control_period: float) -> int:
@@ -50,6 +87,13 @@ class PyBulletSimulator:
             ``true_state``; ``reset`` restores the base to its load pose at rest).
         joint_names: revolute joints to actuate, in this order; None means all revolute joints in URDF order.
             Revolute joints left out are passive (free, motors off, no friction) and not in the state.
+        base_position: free base only: initial base position p0 (3,) [m] in the inertial frame (§6.4: [0, 0, 1]);
+            None keeps the URDF load pose.
+        base_rpy_deg: free base only: initial base attitude Theta_0 as Euler ZYX [roll, pitch, yaw] (3,) [deg]
+            (Table 6.20: [90, 0, 0]); None keeps the URDF load attitude.
+        base_twist: free base only: callable (q, qd) -> base twist [v; w] (6,) in the BASE frame that gives zero
+            total momentum (5.42); ``reset`` uses it so that a run starting with qd0 != 0 has zero momentum. None: the
+            base starts at rest (zero momentum only when qd0 = 0).
 
     PyBullet clamps every joint speed to 100 rad/s (its built-in default, far above any manipulator limit; changing
     it through ``changeDynamics(maxJointVelocity=...)`` in pybullet 3.2.7 makes joints brake, so it is left alone).
@@ -60,7 +104,9 @@ class PyBulletSimulator:
 
     def __init__(self, urdf_path: str | Path, *, dt: float, control_period: float, velocity_noise_std: float,
                  seed: int, viscous_friction: Sequence[float] | np.ndarray, gravity: float,
-                 fixed_base: bool = True, joint_names: Sequence[str] | None = None) -> None:
+                 fixed_base: bool = True, joint_names: Sequence[str] | None = None,
+                 base_position: Sequence[float] | None = None, base_rpy_deg: Sequence[float] | None = None,
+                 base_twist: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
         self.substeps = _check_timing(dt, control_period)
         if not velocity_noise_std >= 0:
             raise ConfigError("sim.velocity_noise_std", f"must be >= 0, got {velocity_noise_std}")
@@ -75,9 +121,14 @@ class PyBulletSimulator:
         self.gravity = float(gravity)
         self.fixed_base = bool(fixed_base)
         self._rng = np.random.default_rng(seed)
+        self._base_twist_fn = base_twist
+        placement = _base_placement(base_position, base_rpy_deg, self.fixed_base)
         self._client: int | None = p.connect(p.DIRECT)  # own headless server: no GUI, no shared global state
         try:
             self._setup(path, joint_names, viscous_friction)
+            if placement is not None:
+                self._base_pose = placement
+                p.resetBasePositionAndOrientation(self._body, *placement, physicsClientId=self._client)
         except BaseException:
             self.close()
             raise
@@ -142,19 +193,27 @@ class PyBulletSimulator:
             p.resetBaseVelocity(self._body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
         for j, q, qd in zip(self._joints, q0, qd0, strict=True):
             p.resetJointState(self._body, j, targetValue=float(q), targetVelocity=float(qd), physicsClientId=cid)
+        if not self.fixed_base and self._base_twist_fn is not None and np.any(qd0 != 0):
+            twist = np.asarray(self._base_twist_fn(q0, qd0), dtype=float).reshape(6)  # zero momentum (5.42)
+            R = np.asarray(p.getMatrixFromQuaternion(self._base_pose[1]), dtype=float).reshape(3, 3)
+            p.resetBaseVelocity(self._body, (R @ twist[:3]).tolist(), (R @ twist[3:]).tolist(), physicsClientId=cid)
         self.last_damping_torque = np.zeros(self.nq)
 
     def step(self, tau: np.ndarray) -> None:
         """Advance one control period with joint torque ``tau`` (nq,) [N m] held; friction re-evaluated per dt."""
         tau = self._vector(tau, "tau")
-        cid = self._require_client()
         for _ in range(self.substeps):
-            qd = self._joint_states()[1]
-            damping = -self.viscous_friction * qd  # explicit viscous friction, tau_applied = tau - F_v qd
-            p.setJointMotorControlArray(self._body, self._joints, p.TORQUE_CONTROL, forces=(tau + damping).tolist(),
-                                        physicsClientId=cid)
-            p.stepSimulation(physicsClientId=cid)
-            self.last_damping_torque = damping
+            self._physics_step(tau)
+
+    def _physics_step(self, tau: np.ndarray) -> None:
+        """One physics step of ``dt`` with motor torque ``tau`` (nq,) [N m]; friction -F_v qd read at this step."""
+        cid = self._require_client()
+        qd = self._joint_states()[1]
+        damping = -self.viscous_friction * qd  # explicit viscous friction, tau_applied = tau - F_v qd
+        p.setJointMotorControlArray(self._body, self._joints, p.TORQUE_CONTROL, forces=(tau + damping).tolist(),
+                                    physicsClientId=cid)
+        p.stepSimulation(physicsClientId=cid)
+        self.last_damping_torque = damping
 
     def measure(self) -> Measurement:
         """Noise-free q (nq,) and qd (nq,) plus N(0, velocity_noise_std^2) noise; the noise never feeds back."""
@@ -167,6 +226,15 @@ class PyBulletSimulator:
     def true_state(self) -> np.ndarray:
         """Noise-free joint state [q, qd], shape (2 nq,)."""
         return np.concatenate(self._joint_states())
+
+    def base_state(self) -> BaseState:
+        """Pose and velocity of the base (noise-free; constant for a fixed base)."""
+        cid = self._require_client()
+        pos, quat_xyzw = p.getBasePositionAndOrientation(self._body, physicsClientId=cid)
+        v, w = p.getBaseVelocity(self._body, physicsClientId=cid)
+        x, y, z, qw = quat_xyzw
+        return BaseState(position=np.asarray(pos, float), quat=np.array([qw, x, y, z]),
+                         velocity=np.asarray(v, float), angular_velocity=np.asarray(w, float))
 
     # -- lifetime ----------------------------------------------------------------------------------------------
     def close(self) -> None:

@@ -23,8 +23,14 @@ def _ur10e(cfg: DictConfig) -> Any:
     return UR10eArm.from_config(cfg)
 
 
-ROBOTS = {"planar2": Planar2Arm.from_config, "ur10e": _ur10e}
-SIMULATORS = ("erk4", "pybullet")
+def _space3(cfg: DictConfig) -> Any:
+    from gpmpc.robots.space3 import SpaceArm
+
+    return SpaceArm.from_config(cfg)
+
+
+ROBOTS = {"planar2": Planar2Arm.from_config, "ur10e": _ur10e, "space3": _space3}
+SIMULATORS = ("erk4", "pybullet", "pybullet_velocity", "ur_rtde")
 
 
 # ---- paths (deterministic, keyed by experiment / method / controller / variant) ------------------
@@ -60,21 +66,34 @@ def build_robot(cfg: DictConfig) -> Any:
 
 
 def build_simulator(cfg: DictConfig, robot: Any) -> Any:
-    """The configured simulator of the robot's TRUE model (sim.name: erk4 | pybullet)."""
+    """The configured simulator of the robot's TRUE model (sim.name: erk4 | pybullet | pybullet_velocity), or the
+    real robot (sim.name: ur_rtde)."""
     s = cfg.sim
     name = s.get("name")
     common = {"dt": float(s.dt), "control_period": float(s.control_period),
               "velocity_noise_std": float(s.velocity_noise_std), "seed": int(cfg.seed)}
     if name == "erk4":
         return ERK4Simulator(robot.true_model, **common)
+    if name == "ur_rtde":
+        from gpmpc.sim.ur_rtde_ import URRTDEInterface
+
+        return URRTDEInterface.from_config(s, nq=robot.limits.nq)
+    if name == "pybullet_velocity":
+        from gpmpc.sim.pybullet_velocity import build_from_config
+
+        return build_from_config(s, robot, common)
     if name == "pybullet":
         from gpmpc.sim.pybullet_ import PyBulletSimulator
 
         urdf = getattr(robot.true_model, "urdf_path", None)
         if urdf is None:
             raise ConfigError("sim.name", f"robot '{robot.name}' has no URDF for PyBullet", "use sim=erk4")
+        floating = getattr(robot, "base_initial_pose", None) is not None  # free-floating base (§6.4)
+        base = {"fixed_base": False, "base_position": robot.base_position, "base_rpy_deg": robot.base_rpy_deg,
+                "base_twist": robot.true_model.base_twist} if floating else {}
         return PyBulletSimulator(urdf, **common, viscous_friction=robot.true_model.viscous_friction,
-                                 gravity=float(robot.true_model.gravity), joint_names=robot.true_model.joint_names)
+                                 gravity=float(robot.true_model.gravity), joint_names=robot.true_model.joint_names,
+                                 **base)
     raise ConfigError("sim.name", f"unknown simulator '{name}'", f"choose one of {list(SIMULATORS)}")
 
 
@@ -125,17 +144,26 @@ def controller_reference(cfg: DictConfig, robot: Any, ctrl: Any, steps: int) -> 
 def pose_reference(cfg: DictConfig, robot: Any, steps: int) -> np.ndarray:
     """Tool-frame pose reference (steps+1, 7) = [p (3) [m], unit quaternion (4) [w, x, y, z]] sampled at t_s,
     blended from the initial pose FK(q0) (5.18, SLERP 5.24)."""
-    kind = trajectory_kind(cfg)
-    if kind != "trefoil3d":
-        raise ConfigError("trajectory.kind", f"'{kind}' is not a pose reference",
-                          "task-space controllers need trajectory=trefoil3d (kind: trefoil3d)")
-    from gpmpc.trajectories.pose import PoseReference
+    from gpmpc.trajectories.pose import POSE_KINDS, PoseReference
 
+    kind = trajectory_kind(cfg)
+    if kind not in POSE_KINDS:
+        raise ConfigError("trajectory.kind", f"'{kind}' is not a pose reference",
+                          f"task-space controllers need a pose trajectory (kind: one of {POSE_KINDS})")
     t = np.arange(steps + 1) * float(cfg.sim.control_period)
     q0, _ = initial_state(cfg, robot.limits.nq)
-    p0, quat0 = robot.kinematics.forward_kinematics(q0)
+    p0, quat0 = initial_tool_pose(robot, q0)
     pos, quat, _ = PoseReference.from_config(cfg.trajectory).sample(t, np.asarray(p0), np.asarray(quat0))
     return np.hstack([pos, quat])
+
+
+def initial_tool_pose(robot: Any, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool position (3,) and quaternion (4,) at q0 in the frame of the pose references (a floating base at its
+    initial pose ``robot.base_initial_pose``, eq. 5.46)."""
+    kin = robot.kinematics
+    if getattr(kin, "base_params", 0):
+        return kin.forward_kinematics(q0, robot.base_initial_pose)
+    return kin.forward_kinematics(q0)
 
 
 def quat_to_euler_deg(quat: np.ndarray) -> np.ndarray:
@@ -145,10 +173,30 @@ def quat_to_euler_deg(quat: np.ndarray) -> np.ndarray:
     return np.rad2deg(quat_to_euler_zyx(np.asarray(quat, float)))
 
 
-def tool_pose_euler_deg(robot: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def logged_tool_pose(robot: Any, log: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Tool positions (T, 3) [m] and Euler ZYX angles (T, 3) [deg] at the measured joint angles of a run log (with
+    the logged base pose /base/state of a floating base)."""
+    from gpmpc import closed_loop as ch
+
+    base = None
+    if ch.T_BASE in log.topics:
+        base = np.hstack([log.vector(ch.T_BASE, "p"), log.vector(ch.T_BASE, "quat")])
+    return tool_pose_euler_deg(robot, log.vector(ch.T_MEASURED, "q"), base)
+
+
+def tool_pose_euler_deg(robot: Any, q: np.ndarray, base_pose: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """World-frame tool positions (T, 3) [m] and Euler ZYX angles (T, 3) [deg] of joint angles q (T, nq) (prior
-    kinematics = true kinematics: the models differ in the last link's inertia only)."""
-    poses = [robot.kinematics.forward_kinematics(qk) for qk in np.asarray(q, float)]
+    kinematics = true kinematics: the models differ in inertia and friction only). A floating base needs its
+    logged pose base_pose (T, 7) = [r_s, Q_s] at the same instants (5.46)."""
+    q = np.asarray(q, float)
+    if getattr(robot.kinematics, "base_params", 0):
+        if base_pose is None or np.shape(base_pose)[0] != q.shape[0]:
+            raise ConfigError("robot.name", f"'{robot.name}' has a floating base: its tool pose needs the logged "
+                              "base pose at every sample", "evaluate with a simulator that logs /base/state")
+        poses = [robot.kinematics.forward_kinematics(qk, bk) for qk, bk in zip(q, np.asarray(base_pose), strict=True)]
+    else:
+        poses = [robot.kinematics.forward_kinematics(qk) for qk in q]
     p = np.array([pk for pk, _ in poses])
     return p, quat_to_euler_deg(np.array([ok for _, ok in poses]))
 

@@ -13,10 +13,10 @@ import pytest
 from gpmpc.errors import ArtifactError, ConfigError, LogError, MissingInputError, NonFiniteDataError
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import bench, common, rollout, tabulate, train
-from tests.conftest import compose_cfg
+from tests.conftest import compose_cfg, tabulate_only
 
 TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0"]
-PLANAR_ONLY = ["~tabulate.experiments.ur10e_joint", "~tabulate.experiments.ur10e_task"]
+PLANAR_ONLY = tabulate_only("planar2_train", "planar2_test")
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import rollout, tabulate, train
-from tests.conftest import compose_cfg
+from tests.conftest import compose_cfg, tabulate_only
 
 TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.5", "gp.num_inducing=5", "gp.iterations=15",
         "progress_every=0", "controller.mpc.codegen.enabled=false"]  # no gcc in tests: the VM runs the few steps
@@ -23,7 +23,7 @@ def ur10e_dir(tmp_path_factory):
         train.run(compose_cfg([f"experiment={exp}", *TINY], tmp))
         for ctrl in ("linear_mpc", "gp_mpc", "nmpc"):
             rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *TINY], tmp))
-    only = ["~tabulate.experiments.planar2_train", "~tabulate.experiments.planar2_test"]
+    only = tabulate_only("ur10e_joint", "ur10e_task")
     out = tabulate.run(compose_cfg([*TINY, *only], tmp))
     return tmp, out
 

@@ -1,0 +1,21 @@
+# Controller tuning of the UR10e task-space LAB experiment (thesis Table 6.14, §6.3: velocity interface, g = 0 prior).
+horizon: 20                                   # N
+q_weight: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]      # no joint-space tracking: the pose error (5.11-5.13) is the cost
+qd_weight: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+r_weight: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]      # R = I_6 on the acceleration input
+# S = 1e-2 I_6 (input-rate augmentation, GP-MPC only), Table 6.14. Stable here (unlike conf/tuning/ur10e_task.yaml's
+# torque-controlled loop), but measured (seed 0) it triples our GP-MPC's error: RMSE_p 1.32e-2 m / RMSE_o 1.41 deg
+# with it, 4.58e-3 m / 0.555 deg with tuning.jerk_weight=null (linear MPC 4.61e-3 m / 0.651 deg). Kept as the thesis.
+jerk_weight: [1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2, 1.0e-2]
+epsilon: 0.0456
+# Task-space cost (5.14): ||e(x_i)||_Q^2, terminal ||e(x_N)||_P^2 with P = terminal_scale Q.
+task_space:
+  pose_weight: [1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3, 1.0e3]  # Q = 1e3 I_6: position [1/m^2] and quaternion-vector part
+  terminal_scale: 20.0                                     # P = 20 Q (as the simulation experiment)
+soft_state: {l1: 1.0e3, l2: 1.0e4}  # soft q/qd limits: slack penalties z (linear) and W (quadratic), 5.16-5.17
+nmpc:
+  r_qdd_weight: [2.0e-6, 2.0e-6, 2.0e-6, 2.0e-6, 2.0e-6, 2.0e-6]  # R_NMPC = blkdiag(2e-6 I_6 (qdd), ...
+  r_tau_weight: [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]  # ... 1e-3 I_6 (tau)) (Table 6.14)
+  tau_max: [330.0, 330.0, 150.0, 56.0, 56.0, 56.0]                # Table 6.7 [N m]
+  terminal_scale: 20.0
+  soft_qdd: {l1: 1.0e2, l2: 1.0e3}  # soft |qdd| <= qdd_max on the forward-dynamics acceleration (5.6e, 5.16)

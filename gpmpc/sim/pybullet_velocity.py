@@ -1,0 +1,148 @@
+"""Velocity-commanded UR-style robot in PyBullet (thesis §6.3): the lab interface, emulated.
+
+The UR controller offers no torque interface; the MPC sends a joint-velocity set-point (``speedJ``) once per
+control period and the robot's own 500 Hz loop tracks it. This back end reproduces that structure on top of
+:class:`gpmpc.sim.pybullet_.PyBulletSimulator` (same physics, same explicit viscous friction -F_v qd per physics
+step, same measurement noise). At every loop tick (every ``loop_period``, counted by a global physics sub-step
+counter, so control periods that are not multiples of the loop period work) the motor torque is
+
+    tau = g_own(q) + M_own(q) (k_v e + k_i integral(e) dt),   e = qd_cmd - qd,   clipped to |tau| <= tau_max,
+
+held until the next tick. g_own and M_own come from the robot's OWN model (the URDF without any payload: the real
+controller does not know the adapter), so a payload on the simulated robot leaves a gravity error that only the
+integral term removes. Scaling by M_own gives every joint the same loop dynamics s^2 + k_v s + k_i (with the true
+inertia equal to M_own): bandwidth about k_v [rad/s], damping k_v / (2 sqrt(k_i)). The integral is frozen while the
+torque saturates (conditional integration anti-windup).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from gpmpc.errors import ConfigError
+from gpmpc.sim.pybullet_ import PyBulletSimulator
+
+
+class OwnModel(Protocol):
+    """The robot controller's internal model (e.g. :class:`gpmpc.robots.rigid_body.RigidBodyModel`)."""
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray: ...
+
+
+def _gain(value: float | Sequence[float], nq: int, field: str, allow_zero: bool) -> np.ndarray:
+    v = np.broadcast_to(np.asarray(value, dtype=float), (nq,)).copy() if np.ndim(value) == 0 \
+        else np.asarray(list(value), dtype=float)
+    ok = v.shape == (nq,) and np.all(np.isfinite(v)) and (np.all(v >= 0) if allow_zero else np.all(v > 0))
+    if not ok:
+        raise ConfigError(field, f"needs a scalar or {nq} finite {'>= 0' if allow_zero else '> 0'} values, got "
+                          f"{np.asarray(value).tolist()}", "see conf/sim/pybullet_velocity.yaml")
+    return v
+
+
+class PyBulletVelocitySimulator(PyBulletSimulator):
+    """PyBullet robot driven by joint-velocity commands through an internal gravity-compensated PI velocity loop.
+
+    Args (besides those of :class:`PyBulletSimulator`, which get the same meaning; ``urdf_path`` is the TRUE
+    robot, possibly with a payload, see :func:`gpmpc.robots.payload.urdf_with_payload`):
+        own_model: the robot controller's model, joints in the simulator's order (gravity torque g_own(q) =
+            inverse_dynamics(q, 0, 0) [N m] and M_own(q) [kg m^2]); normally the true URDF WITHOUT the payload.
+        tau_max: (nq,) motor torque limits [N m] (UR10e Table 6.7).
+        loop_period: internal velocity-loop period [s] (UR: 2 ms = 500 Hz); a multiple of ``dt``.
+        kv: proportional velocity gain(s) [1/s], scalar or (nq,); the loop bandwidth is about kv [rad/s].
+        ki: integral gain(s) [1/s^2], scalar or (nq,); 0 gives a pure P loop (+ gravity compensation).
+
+    ``step(qd_command)`` holds the set-point qd_command (nq,) [rad/s] for one control period.
+    After a step, ``last_applied_torque`` (nq,) is the mean motor torque over that period [N m] (without the
+    friction -F_v qd, which is in ``last_damping_torque`` of the last physics step).
+    """
+
+    command_kind = "velocity"
+
+    def __init__(self, urdf_path: str | Path, *, own_model: OwnModel, dt: float, control_period: float,
+                 velocity_noise_std: float, seed: int, viscous_friction: Sequence[float] | np.ndarray, gravity: float,
+                 tau_max: Sequence[float] | np.ndarray, loop_period: float = 0.002,
+                 kv: float | Sequence[float] = 300.0, ki: float | Sequence[float] = 22500.0,
+                 joint_names: Sequence[str] | None = None) -> None:
+        if not (np.isfinite(loop_period) and loop_period > 0):
+            raise ConfigError("sim.loop_period", f"must be positive, got {loop_period}", "UR controllers: 0.002")
+        ratio = loop_period / dt if dt > 0 else np.nan
+        if not (np.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+            raise ConfigError("sim.loop_period", f"{loop_period} s is not a multiple of sim.dt={dt} s",
+                              "choose dt dividing the loop period, e.g. dt=0.001 for loop_period=0.002")
+        super().__init__(urdf_path, dt=dt, control_period=control_period, velocity_noise_std=velocity_noise_std,
+                         seed=seed, viscous_friction=viscous_friction, gravity=gravity, fixed_base=True,
+                         joint_names=joint_names)
+        self.loop_period = float(loop_period)
+        self.loop_substeps = int(round(ratio))
+        self.kv = _gain(kv, self.nq, "sim.kv", allow_zero=False)
+        self.ki = _gain(ki, self.nq, "sim.ki", allow_zero=True)
+        self.tau_max = _gain(tau_max, self.nq, "robot.tau_max", allow_zero=False)
+        self.own_model = own_model
+        self._zero = np.zeros(self.nq)
+        self._reset_loop()
+
+    def _reset_loop(self) -> None:
+        self._tick = 0                       # global physics sub-step counter (loop runs when tick % n == 0)
+        self._integral = np.zeros(self.nq)   # integral of the velocity error [rad]
+        self._tau_loop = np.zeros(self.nq)   # motor torque held since the last loop tick [N m]
+        self.last_applied_torque = np.zeros(self.nq)
+
+    def reset(self, q0: np.ndarray, qd0: np.ndarray) -> None:
+        """Set q0, qd0 (nq,) and clear the loop state (integral, held torque, tick counter)."""
+        super().reset(q0, qd0)
+        self._reset_loop()
+
+    def loop_torque(self, q: np.ndarray, qd: np.ndarray, qd_command: np.ndarray) -> np.ndarray:
+        """One loop tick: update the integral (frozen under saturation) and return the clipped motor torque (nq,)."""
+        e = qd_command - qd
+        integral = self._integral + e * self.loop_period
+        M = self.own_model.mass_matrix(q)
+        g = self.own_model.inverse_dynamics(q, self._zero, self._zero)  # gravity of the OWN model (no payload)
+        tau = g + M @ (self.kv * e + self.ki * integral)
+        saturated = np.abs(tau) > self.tau_max
+        if not np.any(saturated):
+            self._integral = integral  # conditional integration: no wind-up while the motors saturate
+        return np.clip(tau, -self.tau_max, self.tau_max)
+
+    def step(self, qd_command: np.ndarray) -> None:
+        """Advance one control period tracking the velocity set-point ``qd_command`` (nq,) [rad/s]."""
+        qd_command = self._vector(qd_command, "qd_command")
+        total = np.zeros(self.nq)
+        for _ in range(self.substeps):
+            if self._tick % self.loop_substeps == 0:
+                q, qd = self._joint_states()
+                self._tau_loop = self.loop_torque(q, qd, qd_command)
+            self._physics_step(self._tau_loop)
+            total += self._tau_loop
+            self._tick += 1
+        self.last_applied_torque = total / self.substeps
+
+
+def build_from_config(s: Any, robot: Any, common: dict[str, Any]) -> PyBulletVelocitySimulator:
+    """The back end of ``sim.name: pybullet_velocity`` (conf/sim/pybullet_velocity.yaml) for ``robot``: its true
+    URDF plus the ``sim.adapter`` payload is simulated, its true model WITHOUT the payload is the own model."""
+    from gpmpc.robots.payload import urdf_with_payload
+
+    true = robot.true_model
+    urdf = getattr(true, "urdf_path", None)
+    tau_max = getattr(robot, "tau_max", None)
+    if urdf is None or tau_max is None:
+        raise ConfigError("sim.name", f"robot '{robot.name}' has no URDF / tau_max for pybullet_velocity",
+                          "use a URDF robot with torque limits (robot=ur10e)")
+    adapter = s.get("adapter") or {}
+    path = urdf_with_payload(urdf, mass=float(adapter.get("mass", 0.0)),
+                             offset=list(adapter.get("offset", [0.0, 0.0, 0.05])),
+                             parent_link=str(adapter.get("parent_link", "tool0")),
+                             radius=float(adapter.get("radius", 0.03)), cache_dir=adapter.get("cache_dir"))
+    kv, ki = s.get("kv", 300.0), s.get("ki", 22500.0)
+    return PyBulletVelocitySimulator(
+        path, own_model=true, **common, viscous_friction=true.viscous_friction, gravity=float(true.gravity),
+        tau_max=tau_max, loop_period=float(s.get("loop_period", 0.002)),
+        kv=list(kv) if hasattr(kv, "__len__") else float(kv), ki=list(ki) if hasattr(ki, "__len__") else float(ki),
+        joint_names=true.joint_names)
