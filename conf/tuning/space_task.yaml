@@ -4,8 +4,11 @@ horizon: 20                          # N
 q_weight: [0.0, 0.0, 0.0]            # no joint-space tracking: the position error is the cost
 qd_weight: [0.0, 0.0, 0.0]
 r_weight: [1.0, 1.0, 1.0]            # R = I_3
-jerk_weight: [0.1, 0.1, 0.1]         # S = 1e-1 I_3 (GP-MPC)
-linear_mpc_jerk_weight: [0.1, 0.1, 0.1]  # as space_joint: the thesis used S for the linear MPC too (§6.4.1)
+# No jerk cost. Table D.3's S = 1e-1 I_3 (with our ||(u_i - u_{i-1}) / t_s||_S^2) drives both feedback-linearised
+# loops into a growing ~0.5 Hz q2/q3 oscillation: linear MPC RMSE_p 3.8e-2 m with it, 5.0e-3 m without (seed 0,
+# measured); with S = 1e-3 I_3 GP-MPC still reaches only 1.3e-2 m against 5.2e-3 m without.
+jerk_weight: null
+linear_mpc_jerk_weight: null
 epsilon: 0.0456
 task_space:
   pose_weight: [1.0e3, 1.0e3, 1.0e3, 0.0, 0.0, 0.0]  # Q = 1e3 I_3 on position; orientation unweighted (position only)

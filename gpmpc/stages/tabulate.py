@@ -24,7 +24,8 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     """Table 6.5 / 6.11 / 6.13 metrics of one run, from the log and the run's own logged robot/trajectory config.
 
     Joint-space runs (/reference has q, qd): RMSE_q (6.3), and RMSE_p of the planar arm's end effector. Task-space
-    runs (/reference has p, quat): RMSE_p (6.7) and RMSE_o (6.8, Euler ZYX, deg) of the tool frame."""
+    runs (/reference has p, quat): RMSE_p (6.7) and RMSE_o (6.8, Euler ZYX, deg) of the tool frame; RMSE_o is left
+    empty when the run's task-space cost weights orientation with 0 (position-only references, Table D.4)."""
     run_cfg = OmegaConf.create(log.meta_json("run", "config"))
     robot = common.build_robot(run_cfg)
     q = log.vector(ch.T_MEASURED, "q")
@@ -34,7 +35,9 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
         p, euler = common.logged_tool_pose(robot, log)
         rp, rquat = log.vector(ch.T_REFERENCE, "p"), log.vector(ch.T_REFERENCE, "quat")
         out["rmse_p"] = rmse_rows(p, rp)
-        out["rmse_o_deg"] = rmse_orientation_deg(euler, common.quat_to_euler_deg(rquat))
+        w = OmegaConf.select(run_cfg, "controller.mpc.task_space.pose_weight")
+        if w is None or any(float(v) > 0 for v in list(w)[3:]):  # position-only tracking (D.1): no RMSE_o
+            out["rmse_o_deg"] = rmse_orientation_deg(euler, common.quat_to_euler_deg(rquat))
     else:
         out["rmse_q"] = rmse_rows(q, log.vector(ch.T_REFERENCE, "q"))
         if common.trajectory_kind(run_cfg) == "planar":

@@ -35,6 +35,7 @@ def test_tables_6_21_and_d4_rows_and_figures(space_dir):
     joint, task = ours.loc["space_joint"], ours.loc["space_task"]
     assert np.all(np.isfinite(joint[["rmse_q", "rmse_pred"]].to_numpy())) and joint.rmse_p.isna().all()
     assert np.all(np.isfinite(task[["rmse_p", "rmse_pred"]].to_numpy())) and task.rmse_q.isna().all()
+    assert task.rmse_o_deg.isna().all()  # position-only tracking (orientation weight 0): no RMSE_o, as Table D.4
     names = {p.name for p in out["figures"]}
     assert {"base_motion_space_joint.png", "base_motion_space_task.png", "tool_path_space_task.png"} <= names
 
