@@ -33,6 +33,9 @@ mpc:
     cache_dir: .cache/gpmpc/codegen
     compiler: gcc
     flags: [-O2]
+    # stages whose N inlined copies exceed this many SX instructions are looped over (one copy in the C file):
+    # space manipulator NMPC gcc 142 s -> 6 s and 1.28 -> 0.92 ms per step (gpmpc bench solver, measured)
+    inline_limit: 20000
   qp:                         # OSQP settings
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

@@ -29,8 +29,10 @@ from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.rti import RTISolver
 from gpmpc.robots.limits import JointLimits
 
-#: instructions of the continuous dynamics above which ERK4 calls it (MX graph) instead of inlining it (SX)
-ERK4_INLINE_LIMIT = 1000
+#: instructions of the continuous dynamics above which ERK4 calls it (MX graph, chain-rule sensitivities) instead of
+#: inlining it (SX). The space manipulator's reduced dynamics (930): 500 gives gcc 6 s and 0.92 ms per NMPC step,
+#: 1000 (inlined) 45 s and 1.03 ms (gpmpc bench solver, measured); the planar arm's (~100) stays inlined.
+ERK4_INLINE_LIMIT = 500
 
 
 def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4",

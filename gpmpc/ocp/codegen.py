@@ -36,6 +36,10 @@ DEFAULT_CODEGEN_SETTINGS: dict = {
     "compiler": "gcc",
     "flags": ["-O2"],
     "timeout_s": 600.0,
+    # Generated code maps (loops over one copy of) every stage function whose N inlined copies would exceed this
+    # many instructions; the VM path inlines up to gpmpc.ocp.stagefns.INLINE_LIMIT. Inlined C of the space
+    # manipulator's NMPC (2 x 20 copies of its forward-dynamics Jacobian) took gcc 142 s.
+    "inline_limit": 20_000,
 }
 
 

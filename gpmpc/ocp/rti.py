@@ -40,6 +40,7 @@ from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
 from gpmpc.ocp.reference import reference_nlp
 from gpmpc.ocp.stagefns import (
+    INLINE_LIMIT,
     constant_jacobian,
     constraint_function,
     fused_function,
@@ -219,9 +220,10 @@ class RTISolver:
 
         # ---- CasADi functions: fused into one call (CSE across dynamics, margins, residuals and path
         # constraints), compiled when enabled; the separate functions serve setup/reset (VM when fused) ----
-        lin_vm = linearisation_function(ocp.F, nx, nu, N, ocp.n_p)
-        gn_vm = gauss_newton_function(ocp, nx, nu, N) if has_gn else None
-        h_vm = constraint_function(ocp.path_constraint, nx, nu, N, ocp.n_p) if nh else None
+        limit = int(self.codegen["inline_limit"]) if self.codegen["enabled"] else INLINE_LIMIT
+        lin_vm = linearisation_function(ocp.F, nx, nu, N, ocp.n_p, limit)
+        gn_vm = gauss_newton_function(ocp, nx, nu, N, limit) if has_gn else None
+        h_vm = constraint_function(ocp.path_constraint, nx, nu, N, ocp.n_p, limit) if nh else None
         parts, part_res = [], []
         if not ocp.affine:
             parts.append((lin_vm, "lin"))

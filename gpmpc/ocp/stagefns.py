@@ -6,7 +6,8 @@ parameters (n_p > 0), PM (n_p, N+1) with column i the parameter of stage i (colu
 Stage functions with two inputs (x, u) ignore the parameter (see :func:`stage_call`).
 
 Small stage functions are inlined into one SX expression over the horizon (fastest on the CasADi VM, and common
-subexpressions can be shared across functions); when N copies of a stage would exceed ``INLINE_LIMIT``
+subexpressions can be shared across functions); when N copies of a stage would exceed ``inline_limit``
+(``INLINE_LIMIT`` on the VM, the smaller ``codegen.inline_limit`` for generated code)
 instructions (e.g. the UR10e's ERK4 forward dynamics and its Jacobian), the horizon function is an MX graph that
 calls the SX stage function through ``map`` instead, so the generated C holds one copy of it (gcc seconds, not
 minutes) and the VM graph stays small.
@@ -54,7 +55,8 @@ def _pcol(PM, i: int, n_p: int, sym):
     return PM[:, i] if n_p else sym(0, 1)
 
 
-def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function:
+def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
+                           inline_limit: int = INLINE_LIMIT) -> ca.Function:
     """(X (nx,N), U (nu,N)[, PM]) -> (c (nx,N), -A (nx, nx N), -B (nx, nu N)), dense, with
     c_i = F(xb_i, ub_i, p_i) - A_i xb_i - B_i ub_i (3.13). SX (inlined) when F evaluates on SX, else MX.
     An F with three outputs (x_next, A, B) supplies its own Jacobians (e.g. ERK4 sensitivities by the chain rule),
@@ -69,7 +71,7 @@ def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 
         jx, ju = (outs[1], outs[2]) if F.n_out() >= 3 else (ca.jacobian(f, x), ca.jacobian(f, u))
         c = f - ca.mtimes(jx, x) - ca.mtimes(ju, u)
         stage = ca.Function("lin_stage", [x, u, p], [ca.densify(c), ca.densify(-jx), ca.densify(-ju)])
-        sym = outer_symbol(stage, N, sym)
+        sym = outer_symbol(stage, N, sym, inline_limit)
         X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N)
         Pm = PM[:, :N] if n_p else sym(0, N)
         C, MA, MB = stage.map(N)(X, U, Pm)
@@ -84,7 +86,7 @@ def _gn_terms(y, z, W: np.ndarray):
     return ca.densify(ca.mtimes(JW, J)), ca.densify(ca.mtimes(JW, y - ca.mtimes(J, z)))
 
 
-def gauss_newton_function(ocp, nx: int, nu: int, N: int) -> ca.Function:
+def gauss_newton_function(ocp, nx: int, nu: int, N: int, inline_limit: int = INLINE_LIMIT) -> ca.Function:
     """(X (nx,N+1), U (nu,N)[, PM]) -> (H (nz, nz N), g (nz, N), H_N (nx, nx), g_N (nx, 1)), nz = nx + nu:
     Gauss-Newton terms of the stage residual y(x_i, u_i[, p_i]) (weight W, stages 0..N-1) in
     z_i = [x_i; u_i] and of the terminal residual y_N(x_N[, p_N]) (weight W_N) in x_N (eq. 3.15); the
@@ -106,7 +108,7 @@ def gauss_newton_function(ocp, nx: int, nu: int, N: int) -> ca.Function:
             continue
         stage = ca.Function("gn_stage", [x, u, p], [ca.densify(H), ca.densify(g)])
         term = ca.Function("gn_terminal", [x, p], [ca.densify(HN), ca.densify(gN)])
-        sym = outer_symbol(stage, N, sym)
+        sym = outer_symbol(stage, N, sym, inline_limit)
         X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
         Pm = PM[:, :N] if n_p else sym(0, N)
         Hs, gs = stage.map(N)(X[:, :N], U, Pm)
@@ -115,7 +117,8 @@ def gauss_newton_function(ocp, nx: int, nu: int, N: int) -> ca.Function:
     raise SolverError("rti", "residual cannot be evaluated symbolically", "build it from CasADi SX/MX operations")
 
 
-def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function:
+def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
+                        inline_limit: int = INLINE_LIMIT) -> ca.Function:
     """(X (nx,N+1), U (nu,N)[, PM]) -> (d (nh, N), J (nh, nz N)): linearised path constraint
     h(x_i, u_i[, p_i]) ~ J_i z_i + d_i with d_i = h(zb_i) - J_i zb_i, z_i = [x_i; u_i], stages 0..N-1."""
     for sym in symbol_order(h):
@@ -127,7 +130,7 @@ def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0) 
             continue
         J = ca.jacobian(hv, z)
         stage = ca.Function("h_stage", [x, u, p], [ca.densify(hv - ca.mtimes(J, z)), ca.densify(J)])
-        sym = outer_symbol(stage, N, sym)
+        sym = outer_symbol(stage, N, sym, inline_limit)
         X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
         Pm = PM[:, :N] if n_p else sym(0, N)
         d, J = stage.map(N)(X[:, :N], U, Pm)

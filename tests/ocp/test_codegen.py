@@ -87,3 +87,17 @@ def test_settings_validation():
         codegen_settings({"optimise": 3})
     with pytest.raises(ConfigError, match="codegen"):
         codegen_settings("yes")
+
+
+def test_generated_code_maps_stages_above_its_inline_limit():
+    """Above codegen.inline_limit the horizon functions call one copy of the stage (MX map) instead of N inlined
+    copies, so gcc compiles one stage; the linearisation is the same."""
+    from gpmpc.ocp.stagefns import INLINE_LIMIT, linearisation_function
+
+    F = pendulum()
+    inline, mapped = linearisation_function(F, 2, 1, 10), linearisation_function(F, 2, 1, 10, inline_limit=10)
+    assert inline.is_a("SXFunction") and mapped.is_a("MXFunction") and INLINE_LIMIT > 10
+    X, U = np.random.default_rng(0).normal(size=(2, 10)), np.random.default_rng(1).normal(size=(1, 10))
+    for a, b in zip(inline(X, U), mapped(X, U), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-12)
+    assert codegen_settings({"inline_limit": 5000})["inline_limit"] == 5000
