@@ -21,6 +21,8 @@ batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
+restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
+                        # one with the highest objective is kept (costs restarts x the training time)
 log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many
                         # iterations (and at the stop); the RMSE needs an extra pass, so not every iteration
 num_threads: 1          # torch intra-op threads (null = all cores). 1: on a shared 2-core machine 2 threads ran 26x slower (spinning)

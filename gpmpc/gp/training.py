@@ -139,6 +139,25 @@ def _positive(field: str, value, integer: bool = False, allow_zero: bool = False
         )
 
 
+def best_per_output(fits: list) -> GPModel:
+    """One collapsed model taking, for each output, the parameters of the fit in ``fits`` with the highest
+    objective (outputs are independent GPs). The choice and every fit's objective go into the metadata."""
+    if len(fits) == 1:
+        return fits[0]
+    obj = np.stack([f.objective() for f in fits])  # (R, P)
+    pick = np.argmax(obj, axis=0)
+    rows = np.arange(obj.shape[1])
+
+    def take(name: str) -> np.ndarray:
+        return np.stack([getattr(f, name) for f in fits])[pick, rows]
+
+    best = fits[0].replace(inducing=take("inducing"), raw_lengthscale=take("raw_lengthscale"),
+                           raw_signal_var=take("raw_signal_var"), raw_noise_std=take("raw_noise_std"),
+                           metadata={**fits[0].metadata, "restart_objectives": obj.tolist(),
+                                     "restart_chosen": pick.tolist()})
+    return best
+
+
 def fit_gp(
     dataset: GPDataset,
     method: str,
@@ -171,6 +190,7 @@ def fit_gp(
     jitter: float = 1e-6,
     num_threads: int | None = None,
     train_inducing: bool = True,
+    restarts: int = 1,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -187,7 +207,9 @@ def fit_gp(
     the per-sample loss; 0 = off); see :mod:`gpmpc.gp.optimise`. With adam exactly ``iterations`` steps run.
     FITC / VFE (see :mod:`gpmpc.gp.collapsed`): iterations None -> 300 L-BFGS iterations (2000 with
     adam), learning_rate None -> 1.0 (0.05 with adam), log_every None -> 1 (50 with adam); num_inducing,
-    init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too).
+    init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too); ``restarts``: fits
+    from ``init_inducing`` and from restarts - 1 further seeded random subsets (seeds seed+1, ...), keeping per
+    output the fit with the highest objective (log marginal likelihood / bound); the history is the first fit's.
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -273,14 +295,23 @@ def fit_gp(
                             tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"))
         elif method in COLLAPSED_METHODS:
             _positive("gp.num_inducing", num_inducing, integer=True)
-            init = collapsed_class(method).initial(dataset, int(num_inducing), init_inducing=init_inducing,
-                                                   seed=seed, jitter=jitter, **inits)
-            model = train_collapsed(init, iterations=int(iterations), optimizer=optimizer,
-                                    learning_rate=float(learning_rate), tolerance=tolerance,
-                                    grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
-                                    history_size=int(history_size), train_inducing=bool(train_inducing),
-                                    log_every=int(log_every), device=dev,
-                                    num_threads=num_threads, on_log=rec)
+            _positive("gp.restarts", restarts, integer=True)
+            fits = []
+            for r in range(int(restarts)):
+                init = collapsed_class(method).initial(dataset, int(num_inducing),
+                                                       init_inducing=init_inducing if r == 0 else "random",
+                                                       seed=seed + r, jitter=jitter, **inits)
+                fits.append(train_collapsed(init, iterations=int(iterations), optimizer=optimizer,
+                                            learning_rate=float(learning_rate), tolerance=tolerance,
+                                            grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
+                                            history_size=int(history_size), train_inducing=bool(train_inducing),
+                                            log_every=int(log_every), device=dev,
+                                            num_threads=num_threads, on_log=rec if r == 0 else None))
+            model = best_per_output(fits)
+            settings.update(restarts=int(restarts))
+            if restarts > 1:
+                settings.update(restart_objectives=model.metadata["restart_objectives"],
+                                restart_chosen=model.metadata["restart_chosen"])
             settings.update(num_inducing=int(model.num_inducing), optimizer=optimizer, tolerance=tolerance,
                             grad_tolerance=grad_tolerance,
                 tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"),

@@ -104,3 +104,22 @@ def test_zero_iterations_returns_initial_model(ds):
     model, hist = fit_gp(ds, "svgp", iterations=0, num_inducing=5)
     np.testing.assert_array_equal(hist.iteration, [0])
     np.testing.assert_allclose(model.lengthscales, 3.0 * ds.Z.std(0)[None].repeat(2, 0))
+
+
+@pytest.mark.parametrize("method", ["vfe", "fitc"])
+def test_restarts_keep_the_best_objective_per_output(method):
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-3, 3, size=(150, 2))
+    Y = np.column_stack([np.sin(2 * Z[:, 0]) * np.cos(Z[:, 1]), np.tanh(Z[:, 1] * Z[:, 0])])
+    Y += 0.05 * rng.standard_normal(Y.shape)
+    data = GPDataset(Z, Y)
+    kw = dict(num_inducing=4, iterations=60, seed=0)
+    one, _ = fit_gp(data, method, **kw)
+    three, _ = fit_gp(data, method, restarts=3, **kw)
+    obj = np.asarray(three.metadata["restart_objectives"])
+    assert obj.shape == (3, 2)
+    np.testing.assert_allclose(obj[0], one.objective(), rtol=1e-9)  # restart 0 is the plain fit
+    np.testing.assert_allclose(three.objective(), obj.max(axis=0), rtol=1e-9)  # each output: the best fit
+    assert np.all(three.objective() >= one.objective() - 1e-9)
+    with pytest.raises(ConfigError, match="gp.restarts"):
+        fit_gp(data, method, restarts=0, **kw)
