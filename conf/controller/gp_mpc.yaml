@@ -26,10 +26,14 @@ mpc:
   task_space: ${oc.select:tuning.task_space,null}
   soft_state: ${tuning.soft_state}  # null: hard state bounds; {l1, l2}: soft q/qd bounds, slack penalties (5.16-5.17)
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
-    enabled: false            # true: gcc -O2 shared library loaded with casadi.external; false: CasADi VM
+    # true: gcc -O2 shared library loaded with casadi.external (cached by a hash of the OCP, GP included: each newly
+    # trained GP compiles once); false: CasADi VM. Measured (gpmpc bench solver): planar2 0.52 vs 0.84 ms per step
+    # (gcc 16 s), UR10e VFE M~ = 40 5.96 vs 10.9 ms (gcc 63 s).
+    enabled: true
     cache_dir: .cache/gpmpc/codegen  # libraries keyed by a hash of the function + compiler flags
     compiler: gcc
     flags: [-O2]
+    inline_limit: 20000       # stages above this many inlined instructions are looped over in the C (gcc time)
   qp:                         # OSQP settings, as for linear_mpc
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

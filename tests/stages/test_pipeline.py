@@ -15,7 +15,8 @@ from gpmpc.logs.reader import read_log
 from gpmpc.stages import bench, common, rollout, tabulate, train
 from tests.conftest import compose_cfg, tabulate_only
 
-TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0"]
+TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0",
+        "controller.mpc.codegen.enabled=false", "bench.controllers.gp_mpc.mpc.codegen.enabled=false"]  # no gcc
 PLANAR_ONLY = tabulate_only("planar2_train", "planar2_test")
 
 
