@@ -119,6 +119,8 @@ def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:
 
 
 LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_size")
+#: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
+NEUTRAL_VALUES = {"restarts": 1}
 
 
 class _FitCache:
@@ -135,6 +137,7 @@ class _FitCache:
         gp = OmegaConf.to_container(g, resolve=True)
         if gp.get("optimizer") == "adam":  # L-BFGS-only settings do not affect an Adam fit
             gp = {k: v for k, v in gp.items() if k not in LBFGS_ONLY_KEYS}
+        gp = {k: v for k, v in gp.items() if not (k in NEUTRAL_VALUES and v == NEUTRAL_VALUES[k])}
         ident = json.dumps({"n": data.num_samples, "d": data.input_dim, "p": data.output_dim,
                             "z": float(np.sum(data.Z)), "y": float(np.sum(data.Y)), "seed": seed, "part": part,
                             "gp": gp}, sort_keys=True)

@@ -58,3 +58,22 @@ def test_baseline_parts_split_over_invocations_merge_to_the_same_result(tmp_path
 def test_unknown_baseline_part_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="baseline_parts"):
         bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[7]"], tmp_path))
+
+
+def test_baseline_cache_key_ignores_neutral_new_knobs_only(tmp_path):
+    """A knob at the value that reproduces the old behaviour (restarts: 1) keeps cached baseline fits valid; any
+    setting that changes the fit (restarts: 2, another learning rate) gives a new key."""
+    from omegaconf import OmegaConf
+
+    from gpmpc.gp import GPDataset
+    from gpmpc.stages.bench import _FitCache
+
+    cache = _FitCache(str(tmp_path))
+    data = GPDataset(np.zeros((5, 2)), np.ones((5, 1)))
+    g = OmegaConf.create({"method": "vfe", "optimizer": "adam", "learning_rate": 0.01})
+
+    def key(**extra):
+        return cache.path(data, "d", "vfe", OmegaConf.merge(g, extra), 0, "full")
+
+    assert key() == key(restarts=1) == key(tolerance=1e-3)  # neutral value / L-BFGS-only knob under Adam
+    assert len({key(), key(restarts=2), key(learning_rate=0.02)}) == 3
