@@ -10,13 +10,12 @@ as a parameter (5.46).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from gpmpc.errors import ConfigError, MissingInputError
+from gpmpc.errors import ConfigError
 from gpmpc.geometry.rotations import (
     ca_quat_product,
     ca_quat_to_rotation_matrix,
@@ -25,9 +24,9 @@ from gpmpc.geometry.rotations import (
     quat_product,
     quat_to_rotation_matrix,
 )
+from gpmpc.robots.config_fields import joint_vector, resolve_urdf
 from gpmpc.robots.free_floating import URDF_PRODUCER, FreeFloatingModel
 from gpmpc.robots.limits import JointLimits
-from gpmpc.robots.ur10e import repo_root
 
 BASE_PARAMS = 7  # base pose parameter [p (3) [m]; quat (4) [w, x, y, z]]
 
@@ -90,32 +89,6 @@ class FloatingBaseKinematics:
         return ca.Function(name, [q], [p, quat], ["q"], ["p", "quat"])
 
 
-def _resolve_urdf(cfg: Any, key: str = "urdf") -> Path:
-    raw = cfg.get(key)
-    if raw is None or str(raw).strip() == "":
-        raise ConfigError(f"robot.{key}", "missing", "give a URDF path relative to the repository root, "
-                          "e.g. data/robots/space3.urdf")
-    path = Path(str(raw))
-    path = path if path.is_absolute() else repo_root() / path
-    if not path.is_file():
-        raise MissingInputError(path, URDF_PRODUCER)
-    return path
-
-
-def _vector(raw: Any, field: str, n: int, positive: bool) -> np.ndarray:
-    if raw is None:
-        raise ConfigError(field, "missing", f"give {n} values, one per joint")
-    try:
-        v = np.asarray(list(raw), dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(field, f"not a list of numbers: {raw!r}", f"give {n} values, one per joint") from exc
-    ok = np.all(v > 0) if positive else np.all(v >= 0)
-    if v.shape != (n,) or not ok:
-        kind = "positive" if positive else "non-negative"
-        raise ConfigError(field, f"need {n} {kind} values, got {v.tolist()}", "give one value per joint")
-    return v
-
-
 @dataclass(frozen=True)
 class SpaceArm:
     """The space manipulator as an experiment sees it (same fields as :class:`~gpmpc.robots.ur10e.UR10eArm`).
@@ -149,24 +122,24 @@ class SpaceArm:
     @classmethod
     def from_config(cls, cfg: Any) -> SpaceArm:
         """Build from a ``robot`` config node (conf/robot/space3.yaml)."""
-        urdf = _resolve_urdf(cfg)
+        urdf = resolve_urdf(cfg, "urdf", URDF_PRODUCER, "data/robots/space3.urdf")
         tool = str(cfg.get("tool_frame", "ee"))
         prune = float(cfg.get("sx_prune_tol", 0.0))
         prior = FreeFloatingModel(urdf, tool_frame=tool, sx_prune_tol=prune)
         n = prior.nq
-        fv = _vector(cfg.get("viscous_friction"), "robot.viscous_friction", n, positive=False)
+        fv = joint_vector(cfg.get("viscous_friction"), "robot.viscous_friction", n, positive=False)
         true = FreeFloatingModel(urdf, tool_frame=tool, viscous_friction=fv, sx_prune_tol=prune)
         lim = cfg.get("limits")
         if lim is None:
             raise ConfigError("robot.limits", "missing", "give q_max, qd_max and qdd_max, one value per joint")
-        q_max, qd_max, qdd_max = (_vector(lim.get(k), f"robot.limits.{k}", n, positive=True)
+        q_max, qd_max, qdd_max = (joint_vector(lim.get(k), f"robot.limits.{k}", n, positive=True)
                                   for k in ("q_max", "qd_max", "qdd_max"))
         limits = JointLimits.symmetric(q_max, qd_max, qdd_max)
         base = cfg.get("base_initial") or {}
         position, rpy_deg = base.get("position", [0.0, 0.0, 0.0]), base.get("rpy_deg", [0.0, 0.0, 0.0])
         kin = FloatingBaseKinematics(prior, position, rpy_deg)
         return cls(name=str(cfg.get("name", "space3")), true_model=true, prior_model=prior, limits=limits,
-                   tau_max=_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True), kinematics=kin,
+                   tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True), kinematics=kin,
                    base_initial_pose=kin.default_base_pose.copy(),
                    base_position=np.asarray(list(position), dtype=float),
                    base_rpy_deg=np.asarray(list(rpy_deg), dtype=float))

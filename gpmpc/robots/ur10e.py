@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-import gpmpc
-from gpmpc.errors import ConfigError, MissingInputError
+from gpmpc.errors import ConfigError
+from gpmpc.robots.config_fields import joint_vector, resolve_urdf
 from gpmpc.robots.limits import JointLimits
 from gpmpc.robots.rigid_body import RigidBodyModel
 from gpmpc.robots.world_frame import WorldFrameKinematics
@@ -22,33 +22,8 @@ from gpmpc.robots.world_frame import WorldFrameKinematics
 URDF_PRODUCER = "python tools/write_ur10e_urdf.py <ur10e_parameters.yaml> --out data/robots"
 
 
-def repo_root() -> Path:
-    """Repository root: the parent of the ``gpmpc`` package folder."""
-    return Path(gpmpc.__file__).resolve().parent.parent
-
-
-def _resolve_urdf(cfg: Any, key: str) -> Path:
-    raw = cfg.get(key)
-    if raw is None or str(raw).strip() == "":
-        raise ConfigError(f"robot.{key}", "missing", "give a URDF path relative to the repository root, "
-                          "e.g. data/robots/ur10e.urdf")
-    path = Path(str(raw))
-    path = path if path.is_absolute() else repo_root() / path
-    if not path.is_file():
-        raise MissingInputError(path, URDF_PRODUCER)
-    return path
-
-
-def _vector(cfg: Any, key: str, n: int, positive: bool) -> np.ndarray:
-    raw = cfg.get(key)
-    if raw is None:
-        raise ConfigError(f"robot.{key}", "missing", f"give {n} values, one per joint")
-    v = np.asarray(list(raw), dtype=float).reshape(-1)
-    ok = np.all(v > 0) if positive else np.all(v >= 0)
-    if v.shape != (n,) or not ok:
-        kind = "positive" if positive else "non-negative"
-        raise ConfigError(f"robot.{key}", f"need {n} {kind} values, got {v.tolist()}", "give one value per joint")
-    return v
+def _urdf(cfg: Any, key: str) -> Path:
+    return resolve_urdf(cfg, key, URDF_PRODUCER, "data/robots/ur10e.urdf")
 
 
 @dataclass(frozen=True)
@@ -87,10 +62,10 @@ class UR10eArm:
             raise ConfigError("robot.prior_gravity", f"must be a finite magnitude >= 0, got {prior_gravity}",
                               "use 0 (the robot compensates gravity), or null for robot.gravity")
         prune = float(cfg.get("sx_prune_tol", 0.0))
-        true_urdf, prior_urdf = _resolve_urdf(cfg, "urdf_true"), _resolve_urdf(cfg, "urdf_prior")
+        true_urdf, prior_urdf = _urdf(cfg, "urdf_true"), _urdf(cfg, "urdf_prior")
         prior = RigidBodyModel(prior_urdf, tool_frame=tool, gravity=prior_gravity, sx_prune_tol=prune)
         n = prior.nq
-        fv = _vector(cfg, "viscous_friction", n, positive=False)
+        fv = joint_vector(cfg.get("viscous_friction"), "robot.viscous_friction", n, positive=False)
         true = RigidBodyModel(true_urdf, tool_frame=tool, gravity=gravity, viscous_friction=fv, sx_prune_tol=prune)
         if true.joint_names != prior.joint_names:
             raise ConfigError("robot.urdf_prior", f"joints {prior.joint_names} differ from the true model's "
@@ -104,4 +79,4 @@ class UR10eArm:
         base = cfg.get("base_in_world") or {}
         kin = WorldFrameKinematics(prior, base.get("position", [0.0, 0.0, 0.0]), base.get("rpy_deg", [0.0, 0.0, 0.0]))
         return cls(name=str(cfg.get("name", "ur10e")), true_model=true, prior_model=prior, limits=limits,
-                   tau_max=_vector(cfg, "tau_max", n, positive=True), kinematics=kin)
+                   tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True), kinematics=kin)

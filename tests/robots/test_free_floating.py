@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
 from gpmpc.geometry.rotations import quat_exp, quat_product, quat_to_rotation_matrix
+from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.free_floating import FreeFloatingModel, integrate_base_pose, ldl_solve_sx
-from gpmpc.robots.ur10e import repo_root
 
 URDF = repo_root() / "data" / "robots" / "space3.urdf"
 FV = np.array([0.2, 0.1, 0.1])

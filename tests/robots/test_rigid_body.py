@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
+from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.rigid_body import RigidBodyModel, rotation_to_quaternion, rotation_to_quaternion_sx
-from gpmpc.robots.ur10e import repo_root
 
 URDF = repo_root() / "data" / "robots" / "ur10e.urdf"
 FV = np.array([8.0, 6.0, 0.5, 0.005, 0.01, 0.0])

@@ -10,8 +10,8 @@ from omegaconf import OmegaConf
 from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError, MissingInputError
 from gpmpc.geometry.rotations import euler_zyx_to_quat, quat_to_rotation_matrix
+from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.space3 import FloatingBaseKinematics, SpaceArm
-from gpmpc.robots.ur10e import repo_root
 
 URDF = repo_root() / "data" / "robots" / "space3.urdf"
 # Table 6.17 (link I_zz read as 1.6e-3 / 3.2e-3, see data/robots/README.md), Table 6.18.

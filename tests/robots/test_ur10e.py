@@ -10,8 +10,9 @@ from omegaconf import OmegaConf
 
 from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError, MissingInputError
+from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.rigid_body import RigidBodyModel
-from gpmpc.robots.ur10e import UR10eArm, repo_root
+from gpmpc.robots.ur10e import UR10eArm
 
 ROBOTS = repo_root() / "data" / "robots"
 # Table 6.6 (standard DH) and Table 6.7.
