@@ -13,6 +13,13 @@ ARGS   ?=
 
 all: reproduce-tables
 
+# collect -> train -> evaluate linear MPC, GP-MPC and NMPC on one experiment (recipe lines, via $(call chain,<name>))
+define chain
+$(GPMPC) collect experiment=$(1) $(ARGS)
+	$(GPMPC) train experiment=$(1) $(ARGS)
+	$(GPMPC) evaluate -m experiment=$(1) controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+endef
+
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check torch==2.13.0
@@ -36,24 +43,12 @@ reproduce-tables: $(STAMP)
 	$(GPMPC) train experiment=planar2_train gp=svgp $(ARGS)
 	$(GPMPC) cv experiment=planar2_train $(ARGS)
 	$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(ARGS)
-	$(GPMPC) collect experiment=ur10e_joint $(ARGS)
-	$(GPMPC) train experiment=ur10e_joint $(ARGS)
-	$(GPMPC) evaluate -m experiment=ur10e_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
-	$(GPMPC) collect experiment=ur10e_task $(ARGS)
-	$(GPMPC) train experiment=ur10e_task $(ARGS)
-	$(GPMPC) evaluate -m experiment=ur10e_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
-	$(GPMPC) collect experiment=ur10e_lab_joint $(ARGS)
-	$(GPMPC) train experiment=ur10e_lab_joint $(ARGS)
-	$(GPMPC) evaluate -m experiment=ur10e_lab_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
-	$(GPMPC) collect experiment=ur10e_lab_task $(ARGS)
-	$(GPMPC) train experiment=ur10e_lab_task $(ARGS)
-	$(GPMPC) evaluate -m experiment=ur10e_lab_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
-	$(GPMPC) collect experiment=space_joint $(ARGS)
-	$(GPMPC) train experiment=space_joint $(ARGS)
-	$(GPMPC) evaluate -m experiment=space_joint controller=linear_mpc,gp_mpc,nmpc $(ARGS)
-	$(GPMPC) collect experiment=space_task $(ARGS)
-	$(GPMPC) train experiment=space_task $(ARGS)
-	$(GPMPC) evaluate -m experiment=space_task controller=linear_mpc,gp_mpc,nmpc $(ARGS)
+	$(call chain,ur10e_joint)
+	$(call chain,ur10e_task)
+	$(call chain,ur10e_lab_joint)
+	$(call chain,ur10e_lab_task)
+	$(call chain,space_joint)
+	$(call chain,space_task)
 	$(GPMPC) tabulate $(ARGS)
 	@echo "tables: results/tables.md (and results/tables.csv); figures: results/figures/"
 
