@@ -16,10 +16,10 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import ConfigError
+from gpmpc.geometry.placement import placement_from_config
 from gpmpc.geometry.rotations import (
     ca_quat_product,
     ca_quat_to_rotation_matrix,
-    euler_zyx_to_quat,
     quat_normalize,
     quat_product,
     quat_to_rotation_matrix,
@@ -29,6 +29,7 @@ from gpmpc.robots.free_floating import URDF_PRODUCER, FreeFloatingModel
 from gpmpc.robots.limits import JointLimits
 
 BASE_PARAMS = 7  # base pose parameter [p (3) [m]; quat (4) [w, x, y, z]]
+BASE_INITIAL_EXAMPLE = "e.g. base_initial: {position: [0, 0, 1.0], rpy_deg: [90, 0, 0]}"
 
 
 class FloatingBaseKinematics:
@@ -45,14 +46,10 @@ class FloatingBaseKinematics:
     base_params = BASE_PARAMS
 
     def __init__(self, model: Any, position=(0.0, 0.0, 0.0), rpy_deg=(0.0, 0.0, 0.0)) -> None:
-        t = np.asarray(list(position), dtype=float).reshape(-1)
-        e = np.deg2rad(np.asarray(list(rpy_deg), dtype=float).reshape(-1))
-        if t.shape != (3,) or e.shape != (3,) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(e))):
-            raise ConfigError("robot.base_initial", "needs position (3,) [m] and rpy_deg (3,) [deg]",
-                              "e.g. base_initial: {position: [0, 0, 1.0], rpy_deg: [90, 0, 0]}")
+        t, quat = placement_from_config(position, rpy_deg, "robot.base_initial", BASE_INITIAL_EXAMPLE)
         self.model = model
         self.nq = model.nq
-        self.default_base_pose = np.r_[t, euler_zyx_to_quat(e)]
+        self.default_base_pose = np.r_[t, quat]
 
     def _base(self, base_pose: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         b = self.default_base_pose if base_pose is None else np.asarray(base_pose, dtype=float).reshape(-1)

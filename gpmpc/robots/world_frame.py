@@ -7,8 +7,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from gpmpc.errors import ConfigError
-from gpmpc.geometry.rotations import ca_quat_product, euler_zyx_to_quat, quat_product, quat_to_rotation_matrix
+from gpmpc.geometry.placement import placement_from_config
+from gpmpc.geometry.rotations import ca_quat_product, quat_product, quat_to_rotation_matrix
 
 
 class WorldFrameKinematics:
@@ -20,15 +20,10 @@ class WorldFrameKinematics:
     """
 
     def __init__(self, model: Any, position, rpy_deg) -> None:
-        t = np.asarray(list(position), dtype=float).reshape(-1)
-        e = np.deg2rad(np.asarray(list(rpy_deg), dtype=float).reshape(-1))
-        if t.shape != (3,) or e.shape != (3,) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(e))):
-            raise ConfigError("robot.base_in_world", "needs position (3,) [m] and rpy_deg (3,) [deg]",
-                              "e.g. base_in_world: {position: [0, 0, 1.0], rpy_deg: [0, 0, 180]}")
+        example = "e.g. base_in_world: {position: [0, 0, 1.0], rpy_deg: [0, 0, 180]}"
+        self.position, self.quat = placement_from_config(position, rpy_deg, "robot.base_in_world", example)
         self.model = model
         self.nq = model.nq
-        self.position = t
-        self.quat = euler_zyx_to_quat(e)
         self.R = quat_to_rotation_matrix(self.quat)
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

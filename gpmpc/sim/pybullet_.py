@@ -17,7 +17,8 @@ import numpy as np
 import pybullet as p
 
 from gpmpc.errors import ConfigError, GpmpcError, MissingInputError, NonFiniteDataError
-from gpmpc.geometry.rotations import euler_zyx_to_quat, quat_to_rotation_matrix
+from gpmpc.geometry.placement import placement_from_config
+from gpmpc.geometry.rotations import quat_to_rotation_matrix
 from gpmpc.sim.base import Measurement
 
 log = logging.getLogger(__name__)
@@ -48,13 +49,8 @@ def _base_placement(position, rpy_deg, fixed_base: bool) -> tuple[list[float], l
     """PyBullet (position, quaternion [x, y, z, w]) of the configured initial base pose, or None (URDF pose)."""
     if position is None and rpy_deg is None:
         return None
-    pos = np.zeros(3) if position is None else np.asarray(list(position), dtype=float).reshape(-1)
-    rpy = np.zeros(3) if rpy_deg is None else np.asarray(list(rpy_deg), dtype=float).reshape(-1)
-    if pos.shape != (3,) or rpy.shape != (3,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(rpy))):
-        raise ConfigError("robot.base_initial", f"needs position (3,) [m] and rpy_deg (3,) [deg], got "
-                          f"{pos.tolist()} / {rpy.tolist()}",
-                          "e.g. base_initial: {position: [0, 0, 1], rpy_deg: [90, 0, 0]}")
-    w, x, y, z = euler_zyx_to_quat(np.deg2rad(rpy))
+    pos, (w, x, y, z) = placement_from_config(position, rpy_deg, "robot.base_initial",
+                                              "e.g. base_initial: {position: [0, 0, 1], rpy_deg: [90, 0, 0]}")
     return pos.tolist(), [float(x), float(y), float(z), float(w)]
 
 
