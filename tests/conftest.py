@@ -35,3 +35,17 @@ def make_cfg(tmp_path):
         return compose_cfg(list(overrides), tmp_path)
 
     return _make
+
+
+def run_chain(tmp: Path, experiments: tuple[str, ...], overrides: list[str],
+              controllers: tuple[str, ...] = ("linear_mpc", "gp_mpc", "nmpc")) -> dict:
+    """collect -> train -> evaluate every controller on each experiment, then tabulate only those experiments;
+    outputs under ``tmp``. Returns tabulate's result."""
+    from gpmpc.stages import rollout, tabulate, train
+
+    for exp in experiments:
+        rollout.run_collect(compose_cfg([f"experiment={exp}", *overrides], tmp))
+        train.run(compose_cfg([f"experiment={exp}", *overrides], tmp))
+        for ctrl in controllers:
+            rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *overrides], tmp))
+    return tabulate.run(compose_cfg([*overrides, *tabulate_only(*experiments)], tmp))

@@ -8,8 +8,7 @@ import pandas as pd
 import pytest
 
 from gpmpc.logs.reader import read_log
-from gpmpc.stages import rollout, tabulate, train
-from tests.conftest import compose_cfg, tabulate_only
+from tests.conftest import run_chain
 
 TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.4", "gp.num_inducing=5", "gp.iterations=15",
         "progress_every=0", "controller.mpc.codegen.enabled=false"]
@@ -18,13 +17,7 @@ TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.4", "gp.num_in
 @pytest.fixture(scope="module")
 def space_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("space")
-    for exp in ("space_joint", "space_task"):
-        rollout.run_collect(compose_cfg([f"experiment={exp}", *TINY], tmp))
-        train.run(compose_cfg([f"experiment={exp}", *TINY], tmp))
-        for ctrl in ("linear_mpc", "gp_mpc", "nmpc"):
-            rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *TINY], tmp))
-    out = tabulate.run(compose_cfg([*TINY, *tabulate_only("space_joint", "space_task")], tmp))
-    return tmp, out
+    return tmp, run_chain(tmp, ('space_joint', 'space_task'), TINY)
 
 
 def test_tables_6_21_and_d4_rows_and_figures(space_dir):

@@ -8,8 +8,7 @@ import pandas as pd
 import pytest
 
 from gpmpc.logs.reader import read_log
-from gpmpc.stages import rollout, tabulate, train
-from tests.conftest import compose_cfg, tabulate_only
+from tests.conftest import run_chain
 
 TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.5", "gp.num_inducing=5", "gp.iterations=15",
         "progress_every=0", "controller.mpc.codegen.enabled=false"]  # no gcc in tests: the VM runs the few steps
@@ -18,14 +17,7 @@ TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.5", "gp.num_in
 @pytest.fixture(scope="module")
 def ur10e_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ur10e")
-    for exp in ("ur10e_joint", "ur10e_task"):
-        rollout.run_collect(compose_cfg([f"experiment={exp}", *TINY], tmp))
-        train.run(compose_cfg([f"experiment={exp}", *TINY], tmp))
-        for ctrl in ("linear_mpc", "gp_mpc", "nmpc"):
-            rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *TINY], tmp))
-    only = tabulate_only("ur10e_joint", "ur10e_task")
-    out = tabulate.run(compose_cfg([*TINY, *only], tmp))
-    return tmp, out
+    return tmp, run_chain(tmp, ('ur10e_joint', 'ur10e_task'), TINY)
 
 
 def test_collect_uses_the_collect_duration(ur10e_dir):
