@@ -27,6 +27,7 @@ from gpmpc.control.linear_mpc import (
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.rti import RTISolver
+from gpmpc.robots.fd_derivatives import forward_dynamics_jacobian, with_jacobian
 from gpmpc.robots.limits import JointLimits
 
 #: instructions of the continuous dynamics above which ERK4 calls it (MX graph, chain-rule sensitivities) instead of
@@ -55,14 +56,20 @@ def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4",
     return ca.Function(name, [x, u], [xk])
 
 
-def erk4_linearised(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4_lin") -> ca.Function:
+def erk4_linearised(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4_lin",
+                    jac: ca.Function | None = None) -> ca.Function:
     """MX function (x, u) -> (x(ts), A = dx(ts)/dx, B = dx(ts)/du) of ERK4 (3.9) with the sensitivities by the chain
     rule through the four stages, k_j' = J_f(x_j, u) [x_j'; u'], from ONE SX Jacobian function of f: for the
-    UR10e's ABA that is 4 Jacobian evaluations per step instead of AD's 18 directional sweeps through each stage."""
+    UR10e's ABA that is 4 Jacobian evaluations per step instead of AD's 18 directional sweeps through each stage.
+    jac: (x, u) -> (f, J = df/d[x; u]) to use instead of AD of f (e.g.
+    :func:`gpmpc.robots.fd_derivatives.forward_dynamics_jacobian`)."""
     nx, nu = f.size1_in(0), f.size1_in(1)
-    xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    fs = f(xs, us)
-    jf = ca.Function("f_jac", [xs, us], [fs, ca.jacobian(fs, ca.vertcat(xs, us))])
+    if jac is None:
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        fs = f(xs, us)
+        jf = ca.Function("f_jac", [xs, us], [fs, ca.jacobian(fs, ca.vertcat(xs, us))])
+    else:
+        jf = jac
     x, u = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
     h = ts / steps
     xk, S = x, ca.MX.eye(nx + nu)[:nx, :]  # S = d x_k / d[x; u]
@@ -165,12 +172,18 @@ class NMPC(RTIController):
                               "use limits of the same robot")
         self.forward_dynamics = fd
         self.dynamics = erk4(fd, self.ts, int(rk4_steps))  # (5.6b)
-        if self.dynamics.is_a("MXFunction"):  # large model: chain-rule ERK4 Jacobians from one SX Jacobian of fd
-            self.dynamics = erk4_linearised(fd, self.ts, int(rk4_steps))
-        # SX residual: its Gauss-Newton Jacobian is one SX Jacobian of fd per stage (mapped over the horizon when
-        # large), cheaper than AD through an MX call
-        x, tau = ca.SX.sym("x", self.nx), ca.SX.sym("tau", self.nu)
-        qdd = ca.Function("qdd", [x, tau], [fd(x, tau)[nq:]])  # residual of ||qdd||_Ru^2 (5.6a)
+        # large model: chain-rule ERK4 Jacobians from one SX Jacobian of fd, analytic (from the RNEA) when the model
+        # has inverse dynamics, and the same Jacobian for the qdd residual and path constraint
+        jac = None
+        if self.dynamics.is_a("MXFunction"):
+            if hasattr(prior_model, "casadi_inverse_dynamics"):
+                jac = forward_dynamics_jacobian(fd, prior_model.casadi_inverse_dynamics())
+            self.dynamics = erk4_linearised(fd, self.ts, int(rk4_steps), jac=jac)
+        if jac is not None:
+            qdd = with_jacobian(fd, jac, rows=slice(nq, None), name="qdd")  # residual of ||qdd||_Ru^2 (5.6a)
+        else:  # SX residual: its Gauss-Newton Jacobian is one SX Jacobian of fd per stage
+            x, tau = ca.SX.sym("x", self.nx), ca.SX.sym("tau", self.nu)
+            qdd = ca.Function("qdd", [x, tau], [fd(x, tau)[nq:]])  # residual of ||qdd||_Ru^2 (5.6a)
         # |qdd| <= qdd_max (5.6e) as a path constraint on the forward-dynamics acceleration, soft with the slack
         # penalties of soft_qdd (5.16)-(5.17); None: not imposed
         h_l1, h_l2 = soft_penalties(soft_qdd, _fld(field_prefix, "soft_qdd"))
