@@ -16,10 +16,15 @@ mpc:
   epsilon: ${tuning.epsilon}      # constraint-violation probability of each two-sided bound
   tighten: true               # apply the chance-constraint tightening (4.51) on q and qd
   include_process_noise: true # add the GP noise variance Sigma_w to the propagated covariance
-  qp_solver: osqp             # QP back end: osqp (default) | hpipm (CasADi conic, OCP stage structure)
-  hpipm:                      # HPIPM settings, used when qp_solver: hpipm (see gpmpc/ocp/qp/hpipm_.py)
-    inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
-    hpipm: {mode: speed, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+  # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)
+  # | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. hpipm vs osqp per step (gpmpc bench solver, 2 cores):
+  # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms (OSQP refactorises its KKT matrix whenever the linearisation changes)
+  qp_solver: hpipm
+  hpipm:                      # HPIPM settings, used by hpipm and hpipm_casadi
+    inf: 1.0e4                # hpipm_casadi only: infinite bounds are replaced by +-inf (hpipm masks them out)
+    # warm_start 1: primal guess = the shifted plan (4 instead of 6 iterations); mode speed_abs with the guess stalls
+    # at iter_max on the space manipulator: keep speed
+    hpipm: {mode: speed, warm_start: 1, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
   jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

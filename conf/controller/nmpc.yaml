@@ -15,9 +15,11 @@ mpc:
   r_tau_weight: ${tuning.nmpc.r_tau_weight}   # R_tau on the torque
   tau_max: ${tuning.nmpc.tau_max}             # |tau| bound [N m]
   terminal_scale: ${tuning.nmpc.terminal_scale}  # P = terminal_scale Q
-  qp_solver: hpipm            # osqp | hpipm; hpipm: 0.99 vs 1.76 ms median per step (gpmpc bench solver)
+  # QP back end: hpipm (HPIPM's C API, native soft constraints) | hpipm_casadi (through CasADi's conic interface, slacks
+  # as extra stage inputs) | osqp. UR10e QP per step: hpipm 1.0 ms vs hpipm_casadi 1.4 ms (gpmpc bench solver)
+  qp_solver: hpipm
   hpipm:
-    inf: 1.0e4
+    inf: 1.0e4                # hpipm_casadi only (hpipm masks infinite bounds out)
     # speed_abs + warm_start 1 (primal guess = shifted plan): 4 vs 6 IPM iterations, 0.41 vs 0.56 ms median per
     # step on planar2, identical closed-loop tracking cost (gpmpc bench solver bench.suboptimality=true);
     # warm_start 2 (primal-dual) stalls at the old point: do not use it

@@ -156,8 +156,8 @@ class LinearMPC(RTIController):
     limits: joint limits (x box on stages 1..N, u box = qdd limits); ts: sampling time [s]; horizon:
     N; q_weight, qd_weight, r_weight: per-joint weights (Q = diag(q ++ qd), R = diag(r)); terminal:
     "riccati" (default, DARE (3.7)) or the terminal weight; qp: OSQP settings (see RTISolver);
-    qp_solver: QP back end, "osqp" (default) or "hpipm"; hpipm: HPIPM settings (see
-    :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`), used when qp_solver == "hpipm"; codegen:
+    qp_solver: QP back end, "osqp" (default), "hpipm" (HPIPM's C API) or "hpipm_casadi" (HPIPM through CasADi);
+    hpipm: HPIPM settings (see :data:`gpmpc.ocp.qp.hpipm_native.DEFAULT_NATIVE_SETTINGS`), used by both; codegen:
     code-generation settings of the linearisation (see :func:`gpmpc.ocp.codegen.codegen_settings`,
     None = CasADi VM); soft_state: None (hard state bounds, default) or {l1, l2} slack penalties
     (5.16)-(5.17) of soft state bounds; jerk_weight: None or (nu,) S of the jerk cost by input-rate
@@ -241,7 +241,7 @@ def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_pr
     return apply_cost_options(ctrl, ocp, field_prefix)
 
 
-QP_SOLVERS = ("osqp", "hpipm")
+QP_SOLVERS = ("osqp", "hpipm", "hpipm_casadi")
 
 
 def soft_penalties(soft_state, prefix: str = "") -> tuple:
@@ -272,8 +272,8 @@ def check_qp_solver(qp_solver, prefix: str = "") -> str:
 def backend_settings(qp_solver: str, qp: Mapping | None, hpipm: Mapping | None, prefix: str) -> dict:
     """RTISolver ``qp_settings`` for the selected back end: the ``qp`` (OSQP) or ``hpipm`` mapping
     plus ``backend``."""
-    if qp_solver == "hpipm":
-        return {**_qp_settings(hpipm, _fld(prefix, "hpipm")), "backend": "hpipm"}
+    if qp_solver in ("hpipm", "hpipm_casadi"):
+        return {**_qp_settings(hpipm, _fld(prefix, "hpipm")), "backend": qp_solver}
     return {**_qp_settings(qp, prefix), "backend": "osqp"}
 
 

@@ -38,12 +38,14 @@ from gpmpc.ocp.codegen import codegen_settings, compile_function
 from gpmpc.ocp.eq_presolve import EqualityPresolve
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
+from gpmpc.ocp.qp.hpipm_native import native_available
 from gpmpc.ocp.reference import reference_nlp
 from gpmpc.ocp.stagefns import (
     INLINE_LIMIT,
     constant_jacobian,
     constraint_function,
     fused_function,
+    fused_stage_function,
     gauss_newton_function,
     linearisation_function,
 )
@@ -101,8 +103,8 @@ class _Buffered:
 class RTISolver:
     """SQP-RTI engine for an :class:`~gpmpc.ocp.problem.OCP`.
 
-    qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default) or
-    ``"hpipm"``; the rest goes to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`
+    qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default), ``"hpipm"`` (HPIPM's C
+    API; CasADi's interface when no compiler is found) or ``"hpipm_casadi"``; the rest goes to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`
     and :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`). accept_inaccurate: treat
     ``solved_inaccurate`` as a usable solution (default True: the iterate satisfies the relaxed
     tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.
@@ -134,7 +136,13 @@ class RTISolver:
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
         settings = dict(qp_settings or {})
         backend = str(settings.pop("backend", "osqp"))
-        if backend == "hpipm":  # HPIPM exploits the stage structure; slacks extend the stage inputs
+        build = {k: self.codegen[k] for k in ("cache_dir", "compiler", "flags")}
+        if backend == "hpipm" and not native_available(build):
+            log.warning("rti: no C compiler for HPIPM's C layer; using HPIPM through CasADi (hpipm_casadi)")
+            backend = "hpipm_casadi"
+        if backend == "hpipm":  # HPIPM's C API on the stage structure, native soft constraints
+            settings.update(N=N, nx=nx, nu=nu, soft_x=ocp.soft, nh=ocp.nh, soft_h=ocp.h_soft, **build)
+        elif backend == "hpipm_casadi":  # CasADi's conic interface: slacks extend the stage inputs
             slack_stage = np.concatenate([np.repeat(np.arange(1, N + 1), nx) if ocp.soft else [],
                                           np.repeat(np.arange(N), ocp.nh) if ocp.h_soft else []])
             settings.update(N=N, nx=nx, nu=nu, slack_stage=slack_stage.astype(np.int64))
@@ -237,7 +245,11 @@ class RTISolver:
         if h_vm is not None:
             parts.append((h_vm, "full"))
             part_res += h_res
-        fused = fused_function(parts, nx, nu, N, ocp.n_p) if parts else None
+        fused = None
+        if any(fn.is_a("MXFunction") for fn, _ in parts):  # large stages: fuse per stage (CSE), then map
+            fused = fused_stage_function(ocp, nx, nu, N, not ocp.affine, ocp.margin_fn if cas_margin else None)
+        elif parts:
+            fused = fused_function(parts, nx, nu, N, ocp.n_p)
         self.functions = {"fused": fused, "lin": lin_vm, "gn": gn_vm, "h": h_vm}  # VM functions (inspection)
         args = [self._xb, self._ub, *self._pin]
         self._fused = None

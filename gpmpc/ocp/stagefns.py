@@ -55,12 +55,8 @@ def _pcol(PM, i: int, n_p: int, sym):
     return PM[:, i] if n_p else sym(0, 1)
 
 
-def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
-                           inline_limit: int = INLINE_LIMIT) -> ca.Function:
-    """(X (nx,N), U (nu,N)[, PM]) -> (c (nx,N), -A (nx, nx N), -B (nx, nu N)), dense, with
-    c_i = F(xb_i, ub_i, p_i) - A_i xb_i - B_i ub_i (3.13). SX (inlined) when F evaluates on SX, else MX.
-    An F with three outputs (x_next, A, B) supplies its own Jacobians (e.g. ERK4 sensitivities by the chain rule),
-    otherwise they come from automatic differentiation."""
+def linearisation_stage(F: ca.Function, nx: int, nu: int, n_p: int = 0) -> tuple[ca.Function, type]:
+    """Stage function (x, u, p) -> (c, -A, -B) of :func:`linearisation_function` and its symbol class."""
     for sym in symbol_order(F):
         try:
             x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", n_p)
@@ -70,13 +66,22 @@ def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 
         f = outs[0]
         jx, ju = (outs[1], outs[2]) if F.n_out() >= 3 else (ca.jacobian(f, x), ca.jacobian(f, u))
         c = f - ca.mtimes(jx, x) - ca.mtimes(ju, u)
-        stage = ca.Function("lin_stage", [x, u, p], [ca.densify(c), ca.densify(-jx), ca.densify(-ju)])
-        sym = outer_symbol(stage, N, sym, inline_limit)
-        X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N)
-        Pm = PM[:, :N] if n_p else sym(0, N)
-        C, MA, MB = stage.map(N)(X, U, Pm)
-        return ca.Function("lin_horizon", ins, [ca.densify(C), ca.densify(MA), ca.densify(MB)])
+        return ca.Function("lin_stage", [x, u, p], [ca.densify(c), ca.densify(-jx), ca.densify(-ju)]), sym
     raise SolverError("rti", "dynamics F cannot be evaluated symbolically", "build F from CasADi SX/MX operations")
+
+
+def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
+                           inline_limit: int = INLINE_LIMIT) -> ca.Function:
+    """(X (nx,N), U (nu,N)[, PM]) -> (c (nx,N), -A (nx, nx N), -B (nx, nu N)), dense, with
+    c_i = F(xb_i, ub_i, p_i) - A_i xb_i - B_i ub_i (3.13). SX (inlined) when F evaluates on SX, else MX.
+    An F with three outputs (x_next, A, B) supplies its own Jacobians (e.g. ERK4 sensitivities by the chain rule),
+    otherwise they come from automatic differentiation."""
+    stage, sym = linearisation_stage(F, nx, nu, n_p)
+    sym = outer_symbol(stage, N, sym, inline_limit)
+    X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N)
+    Pm = PM[:, :N] if n_p else sym(0, N)
+    C, MA, MB = stage.map(N)(X, U, Pm)
+    return ca.Function("lin_horizon", ins, [ca.densify(C), ca.densify(MA), ca.densify(MB)])
 
 
 def _gn_terms(y, z, W: np.ndarray):
@@ -86,11 +91,9 @@ def _gn_terms(y, z, W: np.ndarray):
     return ca.densify(ca.mtimes(JW, J)), ca.densify(ca.mtimes(JW, y - ca.mtimes(J, z)))
 
 
-def gauss_newton_function(ocp, nx: int, nu: int, N: int, inline_limit: int = INLINE_LIMIT) -> ca.Function:
-    """(X (nx,N+1), U (nu,N)[, PM]) -> (H (nz, nz N), g (nz, N), H_N (nx, nx), g_N (nx, 1)), nz = nx + nu:
-    Gauss-Newton terms of the stage residual y(x_i, u_i[, p_i]) (weight W, stages 0..N-1) in
-    z_i = [x_i; u_i] and of the terminal residual y_N(x_N[, p_N]) (weight W_N) in x_N (eq. 3.15); the
-    blocks of an absent residual are zero."""
+def gauss_newton_stages(ocp, nx: int, nu: int) -> tuple[ca.Function, ca.Function, type]:
+    """Stage (x, u, p) -> (H, g) and terminal (x, p) -> (H_N, g_N) functions of :func:`gauss_newton_function`
+    and their symbol class."""
     n_p = ocp.n_p
     for sym in symbol_order(ocp.residual, ocp.terminal_residual):
         try:
@@ -108,19 +111,27 @@ def gauss_newton_function(ocp, nx: int, nu: int, N: int, inline_limit: int = INL
             continue
         stage = ca.Function("gn_stage", [x, u, p], [ca.densify(H), ca.densify(g)])
         term = ca.Function("gn_terminal", [x, p], [ca.densify(HN), ca.densify(gN)])
-        sym = outer_symbol(stage, N, sym, inline_limit)
-        X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
-        Pm = PM[:, :N] if n_p else sym(0, N)
-        Hs, gs = stage.map(N)(X[:, :N], U, Pm)
-        HNs, gNs = term(X[:, N], _pcol(PM, N, n_p, sym))
-        return ca.Function("gn_horizon", ins, [ca.densify(o) for o in (Hs, gs, HNs, gNs)])
+        return stage, term, sym
     raise SolverError("rti", "residual cannot be evaluated symbolically", "build it from CasADi SX/MX operations")
 
 
-def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
-                        inline_limit: int = INLINE_LIMIT) -> ca.Function:
-    """(X (nx,N+1), U (nu,N)[, PM]) -> (d (nh, N), J (nh, nz N)): linearised path constraint
-    h(x_i, u_i[, p_i]) ~ J_i z_i + d_i with d_i = h(zb_i) - J_i zb_i, z_i = [x_i; u_i], stages 0..N-1."""
+def gauss_newton_function(ocp, nx: int, nu: int, N: int, inline_limit: int = INLINE_LIMIT) -> ca.Function:
+    """(X (nx,N+1), U (nu,N)[, PM]) -> (H (nz, nz N), g (nz, N), H_N (nx, nx), g_N (nx, 1)), nz = nx + nu:
+    Gauss-Newton terms of the stage residual y(x_i, u_i[, p_i]) (weight W, stages 0..N-1) in
+    z_i = [x_i; u_i] and of the terminal residual y_N(x_N[, p_N]) (weight W_N) in x_N (eq. 3.15); the
+    blocks of an absent residual are zero."""
+    n_p = ocp.n_p
+    stage, term, sym = gauss_newton_stages(ocp, nx, nu)
+    sym = outer_symbol(stage, N, sym, inline_limit)
+    X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
+    Pm = PM[:, :N] if n_p else sym(0, N)
+    Hs, gs = stage.map(N)(X[:, :N], U, Pm)
+    HNs, gNs = term(X[:, N], _pcol(PM, N, n_p, sym))
+    return ca.Function("gn_horizon", ins, [ca.densify(o) for o in (Hs, gs, HNs, gNs)])
+
+
+def constraint_stage(h: ca.Function, nx: int, nu: int, n_p: int = 0) -> tuple[ca.Function, type]:
+    """Stage function (x, u, p) -> (d, J) of :func:`constraint_function` and its symbol class."""
     for sym in symbol_order(h):
         try:
             x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", n_p)
@@ -129,13 +140,56 @@ def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
         except _SYMBOLIC_ERRORS:
             continue
         J = ca.jacobian(hv, z)
-        stage = ca.Function("h_stage", [x, u, p], [ca.densify(hv - ca.mtimes(J, z)), ca.densify(J)])
-        sym = outer_symbol(stage, N, sym, inline_limit)
-        X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
-        Pm = PM[:, :N] if n_p else sym(0, N)
-        d, J = stage.map(N)(X[:, :N], U, Pm)
-        return ca.Function("h_horizon", ins, [ca.densify(d), ca.densify(J)])
+        return ca.Function("h_stage", [x, u, p], [ca.densify(hv - ca.mtimes(J, z)), ca.densify(J)]), sym
     raise SolverError("rti", "path constraint cannot be evaluated symbolically", "build it from CasADi operations")
+
+
+def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
+                        inline_limit: int = INLINE_LIMIT) -> ca.Function:
+    """(X (nx,N+1), U (nu,N)[, PM]) -> (d (nh, N), J (nh, nz N)): linearised path constraint
+    h(x_i, u_i[, p_i]) ~ J_i z_i + d_i with d_i = h(zb_i) - J_i zb_i, z_i = [x_i; u_i], stages 0..N-1."""
+    stage, sym = constraint_stage(h, nx, nu, n_p)
+    sym = outer_symbol(stage, N, sym, inline_limit)
+    X, U, PM, ins = horizon_inputs(sym, nx, nu, N, n_p, N + 1)
+    Pm = PM[:, :N] if n_p else sym(0, N)
+    d, J = stage.map(N)(X[:, :N], U, Pm)
+    return ca.Function("h_horizon", ins, [ca.densify(d), ca.densify(J)])
+
+
+def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: ca.Function | None) -> ca.Function:
+    """The fused preparation function of large stages (the mapped case of :func:`fused_function`) with the same
+    outputs: ONE stage function (x, u, p) -> [lin (c, -A, -B), Gauss-Newton (H, g), path (d, J)] (those present),
+    expanded to SX and after common-subexpression elimination, mapped over stages 0..N-1; the terminal Gauss-Newton
+    terms and the whole-horizon ``margin`` hook are separate calls. For the NMPC the forward-dynamics Jacobian at
+    (x_i, u_i) is then evaluated once for the ERK4's first stage, the qdd residual and the qdd path constraint."""
+    n_p = ocp.n_p
+    x, u, p = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p)
+    outs: list = []
+    term = None
+    if with_lin:
+        outs += linearisation_stage(ocp.F, nx, nu, n_p)[0].call([x, u, p])
+    has_gn = ocp.residual is not None or ocp.terminal_residual is not None
+    if has_gn:
+        gn, term, _ = gauss_newton_stages(ocp, nx, nu)
+        outs += gn.call([x, u, p])
+    if ocp.path_constraint is not None:
+        outs += constraint_stage(ocp.path_constraint, nx, nu, n_p)[0].call([x, u, p])
+    stage = ca.Function("prep_stage", [x, u, p], outs).expand()
+    xs, us, ps = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p)
+    stage = ca.Function("prep_stage", [xs, us, ps], ca.cse(stage.call([xs, us, ps])))
+    X, U, PM, ins = horizon_inputs(ca.MX, nx, nu, N, n_p, N + 1)
+    Pm = PM[:, :N] if n_p else ca.MX(0, N)
+    mapped = stage.map(N)(X[:, :N], U, Pm)
+    k = 3 if with_lin else 0
+    res = list(mapped[:k])
+    if margin is not None:
+        res.append(margin(X, U))
+    if has_gn:
+        HN, gN = term(X[:, N], _pcol(PM, N, n_p, ca.MX))
+        res += [mapped[k], mapped[k + 1], HN, gN]
+        k += 2
+    res += list(mapped[k:])
+    return ca.Function("prep_fused", ins, [ca.densify(o) for o in res])
 
 
 def fused_function(parts, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function | None:

@@ -1,5 +1,5 @@
-"""HPIPM back end: same QP solution and multipliers as OSQP, same SQP/closed-loop plans, structure
-checks and failure handling."""
+"""HPIPM back ends (its C API, "hpipm", and CasADi's conic interface, "hpipm_casadi"): same QP solution and
+multipliers as OSQP, same SQP/closed-loop plans, structure checks and failure handling."""
 
 from __future__ import annotations
 
@@ -17,12 +17,15 @@ from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp
 
 HP = {"backend": "hpipm", "inf": 1e4, "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10,
                                                 "res_d_max": 1e-10, "res_m_max": 1e-10}}
+BACKENDS = ["hpipm", "hpipm_casadi"]
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("margins", [False, True])
-def test_one_qp_matches_osqp(margins):
+def test_one_qp_matches_osqp(margins, backend):
     hook = casadi_margins() if margins else None
-    a, b = RTISolver(make_ocp(hook), TIGHT), RTISolver(make_ocp(hook), HP)
+    a, b = RTISolver(make_ocp(hook), TIGHT), RTISolver(make_ocp(hook), {**HP, "backend": backend})
+    assert b.qp.name == "hpipm" and type(b.qp).__module__.endswith("native" if backend == "hpipm" else "hpipm_")
     for s in (a, b):
         s.reset(X0)
         s.prepare(REF)
@@ -35,8 +38,9 @@ def test_one_qp_matches_osqp(margins):
     assert np.abs(a._y).max() > 1.0
 
 
-def test_sqp_matches_osqp_and_ipopt():
-    a, b = RTISolver(make_ocp(), TIGHT), RTISolver(make_ocp(), HP)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sqp_matches_osqp_and_ipopt(backend):
+    a, b = RTISolver(make_ocp(), TIGHT), RTISolver(make_ocp(), {**HP, "backend": backend})
     outs = []
     for s in (a, b):
         s.reset(X0)
@@ -76,17 +80,28 @@ def test_bad_knobs_and_structure():
     with pytest.raises(ConfigError, match="eps_abs"):
         hpipm_settings({"eps_abs": 1e-3})
     with pytest.raises(ConfigError, match="structure"):
+        make_qp_backend("hpipm_casadi", {})
+    with pytest.raises(ConfigError, match="layout"):
         make_qp_backend("hpipm", {})
+    layout = {"N": 1, "nx": 1, "nu": 1, "nh": 0, "soft_x": False, "soft_h": False}
+    with pytest.raises(ConfigError, match="hpipm.mode"):
+        make_qp_backend("hpipm", {**layout, "hpipm": {"mode": "fastest"}})
+    with pytest.raises(ConfigError, match="hpipm.eps_abs"):
+        make_qp_backend("hpipm", {**layout, "hpipm": {"eps_abs": 1e-3}})
+    with pytest.raises(SolverError, match="layout"):  # a QP not of RTISolver's layout
+        make_qp_backend("hpipm", layout).setup(sp.csc_matrix(np.eye(2)), np.zeros(2), sp.csc_matrix(np.eye(2)),
+                                               -np.ones(2), np.ones(2))
     # a row coupling stages that is not a dynamics row is rejected with a typed error
-    be = make_qp_backend("hpipm", {"N": 1, "nx": 1, "nu": 1})
+    be = make_qp_backend("hpipm_casadi", {"N": 1, "nx": 1, "nu": 1})
     P = sp.csc_matrix(np.eye(3))
     A = sp.csc_matrix(np.array([[1.0, 0, 0], [-1.0, 1.0, -1.0], [0.0, 1.0, 1.0]]))
     with pytest.raises(SolverError, match="dynamics row"):
         be.setup(P, np.zeros(3), A, -np.ones(3), np.ones(3))
 
 
-def test_infeasible_qp_falls_back():
-    s = RTISolver(make_ocp(x_min=[-np.inf, -0.1], x_max=[np.inf, 0.1]), HP)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_infeasible_qp_falls_back(backend):
+    s = RTISolver(make_ocp(x_min=[-np.inf, -0.1], x_max=[np.inf, 0.1]), {**HP, "backend": backend})
     x0 = np.array([0.0, 0.8])  # |omega_1| <= 0.1 is unreachable with |u| <= 1.5 in one step
     s.reset(x0)
     s.prepare(REF)
@@ -96,15 +111,15 @@ def test_infeasible_qp_falls_back():
     np.testing.assert_array_equal(r.x_plan, zb[0])
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("mode", "atol"), [("speed", 1e-6), ("speed_abs", 1e-4)])  # speed_abs: looser stop
-def test_primal_warm_start_matches_the_default(mode, atol):
+def test_primal_warm_start_matches_the_default(mode, atol, backend):
     """HPIPM warm_start 1 (primal guess mapped into its layout): same RTI iterates, fewer iterations."""
     from tests.ocp.test_residual import W, residual
 
-    fast = {"backend": "hpipm", "inf": 1e4, "hpipm": {"mode": mode, "warm_start": 1}}
-    a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": "hpipm", "inf": 1e4})
+    fast = {"backend": backend, "inf": 1e4, "hpipm": {"mode": mode, "warm_start": 1}}
+    a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": backend, "inf": 1e4})
     b = RTISolver(make_ocp(residual=residual(), W=W), fast)
-    assert b.qp._use_guess and not a.qp._use_guess
     xa = xb = X0
     for s in (a, b):
         s.reset(X0)
@@ -117,3 +132,19 @@ def test_primal_warm_start_matches_the_default(mode, atol):
         iters.append((ra.qp_iter, rb.qp_iter))
         xa, xb = ra.x_plan[1], rb.x_plan[1]
     assert sum(i[1] for i in iters) < sum(i[0] for i in iters)  # the guess saves iterations
+
+
+def test_native_layer_is_cached_and_falls_back_without_compiler(tmp_path, caplog):
+    from gpmpc.ocp.qp.hpipm_native import load_shim
+
+    build = {"cache_dir": str(tmp_path), "compiler": "gcc", "flags": ["-O2"]}
+    _, first = load_shim(build)
+    _, second = load_shim(build)
+    assert first > 0.0 and second == 0.0 and len(list(tmp_path.glob("hpipm_shim_*.so"))) == 1
+    codegen = {"enabled": False, "compiler": "no-such-compiler-gpmpc", "cache_dir": str(tmp_path / "empty")}
+    with caplog.at_level("WARNING"):
+        s = RTISolver(make_ocp(), HP, codegen=codegen)
+    assert type(s.qp).__module__.endswith("hpipm_") and "hpipm_casadi" in caplog.text
+    s.reset(X0)
+    s.prepare(REF)
+    assert s.feedback(X0).status == SOLVED

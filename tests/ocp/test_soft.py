@@ -75,10 +75,11 @@ def test_soft_config_errors():
         make_ocp(slack_l1=0.0, slack_l2=0.0)
 
 
-def test_hpipm_equals_osqp_with_soft_state_bounds():
+@pytest.mark.parametrize("backend", ["hpipm", "hpipm_casadi"])
+def test_hpipm_equals_osqp_with_soft_state_bounds(backend):
     x0 = np.array([0.0, 0.8])  # slacks of stages 1..N active, incl. the terminal ones (HPIPM: sigma states)
     out = []
-    for qp in (TIGHT, HP):
+    for qp in (TIGHT, {**HP, "backend": backend}):
         s = RTISolver(make_ocp(**NARROW, **SOFT), qp)
         s.reset(x0)
         s.prepare(REF)

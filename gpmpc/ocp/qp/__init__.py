@@ -93,17 +93,22 @@ class QPBackend(ABC):
 
 
 def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBackend:
-    """Create the adapter called ``name`` (``"osqp"`` or ``"hpipm"``) with back-end ``settings``
-    (HPIPM also needs the OCP structure N, nx, nu in ``settings``; RTISolver adds it)."""
+    """Create the adapter called ``name`` with back-end ``settings``: ``"osqp"``, ``"hpipm"`` (HPIPM's C API,
+    :mod:`gpmpc.ocp.qp.hpipm_native`) or ``"hpipm_casadi"`` (HPIPM through CasADi's conic interface,
+    :mod:`gpmpc.ocp.qp.hpipm_`). The HPIPM adapters also need the OCP layout in ``settings``; RTISolver adds it."""
     if name == "osqp":
         from gpmpc.ocp.qp.osqp_ import OSQPBackend
 
         return OSQPBackend(settings)
     if name == "hpipm":
+        from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
+
+        return HPIPMNativeBackend(settings)
+    if name == "hpipm_casadi":
         from gpmpc.ocp.qp.hpipm_ import HPIPMBackend
 
         return HPIPMBackend(settings)
-    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp' or 'hpipm'")
+    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp', 'hpipm' or 'hpipm_casadi'")
 
 
 __all__ = [
