@@ -104,7 +104,8 @@ class RTISolver:
     """SQP-RTI engine for an :class:`~gpmpc.ocp.problem.OCP`.
 
     qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default), ``"hpipm"`` (HPIPM's C
-    API; CasADi's interface when no compiler is found) or ``"hpipm_casadi"``; the rest goes to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`
+    API; CasADi's interface when no compiler is found) or ``"hpipm_casadi"``; the rest goes to the adapter, see
+    :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`, :data:`gpmpc.ocp.qp.hpipm_native.DEFAULT_NATIVE_SETTINGS`
     and :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`). accept_inaccurate: treat
     ``solved_inaccurate`` as a usable solution (default True: the iterate satisfies the relaxed
     tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.

@@ -3,6 +3,8 @@ multipliers as OSQP, same SQP/closed-loop plans, structure checks and failure ha
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -17,7 +19,8 @@ from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp
 
 HP = {"backend": "hpipm", "inf": 1e4, "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10,
                                                 "res_d_max": 1e-10, "res_m_max": 1e-10}}
-BACKENDS = ["hpipm", "hpipm_casadi"]
+NO_GCC = shutil.which("gcc") is None  # without a compiler "hpipm" falls back to "hpipm_casadi"
+BACKENDS = [pytest.param("hpipm", marks=pytest.mark.skipif(NO_GCC, reason="no C compiler")), "hpipm_casadi"]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -134,6 +137,7 @@ def test_primal_warm_start_matches_the_default(mode, atol, backend):
     assert sum(i[1] for i in iters) < sum(i[0] for i in iters)  # the guess saves iterations
 
 
+@pytest.mark.skipif(NO_GCC, reason="no C compiler")
 def test_native_layer_is_cached_and_falls_back_without_compiler(tmp_path, caplog):
     from gpmpc.ocp.qp.hpipm_native import load_shim
 
