@@ -548,8 +548,8 @@ class RTISolver:
         if params is not None:
             self.set_params(params)
         if shift:
-            np.take(self._z, self._perm_z, out=self._zb)
-            np.take(self._y, self._perm_y, out=self._yb)
+            self._z.take(self._perm_z, out=self._zb, mode="clip")  # indices valid by construction
+            self._y.take(self._perm_y, out=self._yb, mode="clip")
         else:
             np.copyto(self._zb, self._z)
             np.copyto(self._yb, self._y)

@@ -416,7 +416,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
         self._fields, self._guess = 0, False
         wall = (time.perf_counter() - t0) * 1e3
         x, y = self._solution()
-        ok = status == 0 and np.isfinite(x).all()
+        ok = status == 0  # HPIPM reports non-finite iterates as status 3 (NaN)
         st = _qp.SOLVED if ok else {1: _qp.MAX_ITER_REACHED, 4: _qp.PRIMAL_INFEASIBLE}.get(status, _qp.UNSOLVED)
         return _qp.QPResult(x=x, y=y, status=st, status_raw=status, iterations=int(self._iter.value), solve_ms=wall,
                             setup_ms=0.0, update_ms=0.0, wall_ms=wall,
