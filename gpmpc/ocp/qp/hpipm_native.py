@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import logging
 import shutil
 import subprocess
 import tempfile
@@ -33,8 +32,6 @@ import scipy.sparse as sp
 
 from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp import qp as _qp
-
-log = logging.getLogger(__name__)
 
 #: HPIPM options (same keys as the ``hpipm`` mapping of :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`):
 #: mode speed_abs | speed | balance | robust; res_*_max: stationarity, equality, inequality, complementarity
@@ -273,7 +270,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
                 slack_vars.append(sh[k])
         self._slack_var = np.concatenate(slack_vars) if slack_vars else np.zeros(0, np.int64)
         diag = np.array([posP.get((j, j), P.nnz) for j in self._slack_var], dtype=np.int64)
-        # per HPIPM slack: its generic s >= 0 row and its lower/upper rows within the concatenated soft-row blocks
+        # per HPIPM slack: its generic s >= 0 row and its position in the concatenated soft-row blocks (lower = upper)
         s_rows, s_lo = [], []
         for k in range(N + 1):
             if k >= 1 and nsx:
@@ -286,7 +283,6 @@ class HPIPMNativeBackend(_qp.QPBackend):
                 s_lo.append(L["nS"] + j)
         self._s_rows = np.concatenate(s_rows) if s_rows else np.zeros(0, np.int64)
         self._s_lo = np.concatenate(s_lo) if s_lo else np.zeros(0, np.int64)
-        self._s_hi = self._s_lo
         self._hess_idx = np.concatenate([self._hess_idx, diag, diag])
         covered = np.zeros(P.nnz + 1, dtype=bool)
         covered[self._hess_idx] = True
@@ -460,7 +456,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
         # rows of the lower / upper softened constraint of every slack (for the s >= 0 row multipliers)
         lo_rows = np.r_[L["r_xb"] + np.arange(L["nS"]), r0 + jh]
         hi_rows = np.r_[L["r_xu"] + np.arange(L["nS"]), r0 + (N * nh if self.soft_h else 0) + jh]
-        self._s_lo_rows, self._s_hi_rows = lo_rows.take(self._s_lo), hi_rows.take(self._s_hi)
+        self._s_lo_rows, self._s_hi_rows = lo_rows.take(self._s_lo), hi_rows.take(self._s_lo)
 
     def _solution(self) -> tuple[np.ndarray, np.ndarray]:
         """Generic (z, y) from HPIPM's solution (module docstring)."""

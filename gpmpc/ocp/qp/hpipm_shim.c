@@ -69,7 +69,7 @@ enum { O_x, O_u, O_sl, O_su, O_pi, O_lam_lbx, O_lam_ubx, O_lam_lbu, O_lam_ubu, O
 
 typedef struct {
     int N;
-    int *nx, *nu, *nbx, *nbu, *ng, *ns, *zeros;
+    int *nx, *nu, *nbx, *nbu, *ng, *ns;
     void *dim, *qp, *sol, *arg, *ws;
     void *blocks[16];
     int nblocks;
@@ -93,23 +93,23 @@ void gp_hpipm_free(gp_hpipm *h) {
     free(h);
 }
 
-/* dims: 6 arrays of N+1 ints (nx, nu, nbx, nbu, ng, ns; ns counts soft bx then soft g per stage: nsbx, nsg are
- * given separately). opts_i: mode, iter_max, warm_start, pred_corr, ric_alg (-1: the mode's); opts_d: tol_stat, tol_eq, tol_ineq, tol_comp.
+/* dims: 7 arrays of N+1 ints (nx, nu, nbx, nbu, ng, nsbx, nsg: soft x bounds and soft general constraints per
+ * stage; HPIPM gets ns = nsbx + nsg and the idxs of gp_hpipm_solve). opts_i: mode, iter_max, warm_start, pred_corr,
+ * ric_alg (-1: the mode's); opts_d: tol_stat, tol_eq, tol_ineq, tol_comp.
  * Returns NULL on allocation failure. */
 gp_hpipm *gp_hpipm_create(int N, const int *nx, const int *nu, const int *nbx, const int *nbu, const int *ng,
                           const int *nsbx, const int *nsg, const int *opts_i, const double *opts_d) {
     gp_hpipm *h = calloc(1, sizeof(gp_hpipm));
     if (!h) return NULL;
     h->N = N;
-    int *ints = aligned(h, sizeof(int) * 9 * (N + 1));
+    int *ints = aligned(h, sizeof(int) * 6 * (N + 1));
     if (!ints) { gp_hpipm_free(h); return NULL; }
     h->nx = ints; h->nu = ints + (N + 1); h->nbx = ints + 2 * (N + 1); h->nbu = ints + 3 * (N + 1);
-    h->ng = ints + 4 * (N + 1); h->ns = ints + 5 * (N + 1); h->zeros = ints + 6 * (N + 1);
-    int *sbx = ints + 7 * (N + 1), *sg = ints + 8 * (N + 1);
+    h->ng = ints + 4 * (N + 1); h->ns = ints + 5 * (N + 1);
     int max_ns = 1;
     for (int k = 0; k <= N; k++) {
         h->nx[k] = nx[k]; h->nu[k] = nu[k]; h->nbx[k] = nbx[k]; h->nbu[k] = nbu[k]; h->ng[k] = ng[k];
-        sbx[k] = nsbx[k]; sg[k] = nsg[k]; h->ns[k] = nsbx[k] + nsg[k]; h->zeros[k] = 0;
+        h->ns[k] = nsbx[k] + nsg[k];
         if (h->ns[k] > max_ns) max_ns = h->ns[k];
     }
     h->slack_zero = aligned(h, sizeof(double) * max_ns);
