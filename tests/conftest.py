@@ -49,3 +49,15 @@ def run_chain(tmp: Path, experiments: tuple[str, ...], overrides: list[str],
         for ctrl in controllers:
             rollout.run_evaluate(compose_cfg([f"experiment={exp}", f"controller={ctrl}", *overrides], tmp))
     return tabulate.run(compose_cfg([*overrides, *tabulate_only(*experiments)], tmp))
+
+
+def robot_cfg(name: str, **changes):
+    """conf/robot/<name>.yaml with ``changes`` (dotted keys) applied, for the robot tests."""
+    from omegaconf import OmegaConf
+
+    from gpmpc.cli import conf_dir
+
+    node = OmegaConf.load(conf_dir() / "robot" / f"{name}.yaml")
+    for k, v in changes.items():
+        OmegaConf.update(node, k, v, merge=False)
+    return node

@@ -197,9 +197,9 @@ def fused_function(parts, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function
     (in order) after common-subexpression elimination: e.g. the forward dynamics inside the RK4 dynamics
     and the acceleration residual, or the GP kernel values shared by mean and covariance, are evaluated
     once. parts: (function, kind) with kind "lin" (inputs X[:, :N], U[, PM]), "margin" (X, U) or "full"
-    (X, U[, PM]). None if a function cannot be evaluated on SX."""
-    mapped = any(fn.is_a("MXFunction") for fn, _ in parts)  # large stages: one MX graph of mapped calls, no CSE
-    X, U, PM, ins = horizon_inputs(ca.MX if mapped else ca.SX, nx, nu, N, n_p, N + 1)
+    (X, U[, PM]). None if a function cannot be evaluated on SX. Mapped (MX) horizon functions of large stages
+    are fused per stage instead (:func:`fused_stage_function`)."""
+    X, U, PM, ins = horizon_inputs(ca.SX, nx, nu, N, n_p, N + 1)
     pin = [PM] if n_p else []
     outs = []
     try:
@@ -208,7 +208,7 @@ def fused_function(parts, nx: int, nu: int, N: int, n_p: int = 0) -> ca.Function
             outs += fn.call(args)
     except _SYMBOLIC_ERRORS:
         return None
-    return ca.Function("prep_fused", ins, [ca.densify(o) for o in (outs if mapped else ca.cse(outs))])
+    return ca.Function("prep_fused", ins, [ca.densify(o) for o in ca.cse(outs)])
 
 
 def constant_jacobian(fn: ca.Function) -> bool:

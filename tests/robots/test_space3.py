@@ -5,13 +5,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pybullet as p
 import pytest
-from omegaconf import OmegaConf
 
-from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError, MissingInputError
 from gpmpc.geometry.rotations import euler_zyx_to_quat, quat_to_rotation_matrix
 from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.space3 import FloatingBaseKinematics, SpaceArm
+from tests.conftest import robot_cfg
 
 URDF = repo_root() / "data" / "robots" / "space3.urdf"
 # Table 6.17 (link I_zz read as 1.6e-3 / 3.2e-3, see data/robots/README.md), Table 6.18.
@@ -22,10 +21,7 @@ Q_MAX = [np.pi, 2 * np.pi, 2 * np.pi]
 
 
 def cfg(**changes):
-    node = OmegaConf.load(conf_dir() / "robot" / "space3.yaml")
-    for k, v in changes.items():
-        OmegaConf.update(node, k, v, merge=False)
-    return node
+    return robot_cfg("space3", **changes)
 
 
 @pytest.fixture(scope="module")

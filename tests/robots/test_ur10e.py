@@ -6,13 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pybullet as p
 import pytest
-from omegaconf import OmegaConf
 
-from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError, MissingInputError
 from gpmpc.robots.config_fields import repo_root
 from gpmpc.robots.rigid_body import RigidBodyModel
 from gpmpc.robots.ur10e import UR10eArm
+from tests.conftest import robot_cfg
 
 ROBOTS = repo_root() / "data" / "robots"
 # Table 6.6 (standard DH) and Table 6.7.
@@ -24,10 +23,7 @@ TAU_MAX = [330, 330, 150, 56, 56, 56]
 
 
 def cfg(**changes):
-    node = OmegaConf.load(conf_dir() / "robot" / "ur10e.yaml")
-    for k, v in changes.items():
-        OmegaConf.update(node, k, v, merge=False)
-    return node
+    return robot_cfg("ur10e", **changes)
 
 
 @pytest.fixture(scope="module")
