@@ -22,9 +22,11 @@ mpc:
   qp_solver: hpipm
   hpipm:                      # HPIPM settings, used by hpipm and hpipm_casadi
     inf: 1.0e4                # hpipm_casadi only: infinite bounds are replaced by +-inf (hpipm masks them out)
-    # warm_start 1: primal guess = the shifted plan (4 instead of 6 iterations); mode speed_abs with the guess stalls
-    # at iter_max on the space manipulator: keep speed
-    hpipm: {mode: speed, warm_start: 1, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+    # warm_start 2: primal guess = the shifted plan plus the previous solve's multipliers (hpipm only; hpipm_casadi
+    # uses 1). Median IPM iterations on the UR10e 7 -> 3 (QP 2.24 -> 1.00 ms), same closed loop to 2e-11 (gpmpc bench
+    # solver). A warm_start 2 solve that is not converged after warm_iter_max iterations is repeated from the primal
+    # guess alone. mode speed checks the residuals (speed_abs with warm_start 2 is refused: it returns the guess).
+    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
   jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -22,7 +22,8 @@ mpc:
     inf: 1.0e4                # hpipm_casadi only (hpipm masks infinite bounds out)
     # speed_abs + warm_start 1 (primal guess = shifted plan): 4 vs 6 IPM iterations, 0.41 vs 0.56 ms median per
     # step on planar2, identical closed-loop tracking cost (gpmpc bench solver bench.suboptimality=true);
-    # warm_start 2 (primal-dual) stalls at the old point: do not use it
+    # warm_start 2 (primal-dual) is refused with speed_abs (it would return the guess unchanged); with mode speed it
+    # saves iterations on the UR10e (QP 0.97 -> 0.62 ms) but costs on planar2 (0.11 -> 0.16 ms): see gp_mpc.yaml
     hpipm: {mode: speed_abs, warm_start: 1, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
   jerk_weight: null           # input-rate cost on the torque (not used by the thesis' NMPC)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint

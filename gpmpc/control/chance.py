@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import ConfigError
+from gpmpc.ocp.problem import StagewiseMargins
 from gpmpc.ocp.stagefns import outer_symbol, symbol_order
 
 
@@ -57,16 +58,58 @@ def _check_gp(gp: ca.Function, nx: int, nu: int, nq: int) -> None:
         )
 
 
-def _stage_terms(gp: ca.Function, prior: ca.Function, nq: int) -> ca.Function:
-    """(x, u) -> (df_prior/dx, d mu_d/dx, sigma_d^2) of one stage, an SX function evaluated per stage by ``map``."""
+def gp_mean_jacobian(gp: ca.Function, z, mean):
+    """d mean / d z of ``gp`` at z: its third output (closed form, e.g. :mod:`gpmpc.gp.casadi_export`) when it
+    has one, else automatic differentiation of ``mean``."""
+    if gp.n_out() >= 3 and gp.size_out(2) == (gp.size_out(0)[0], gp.size_in(0)[0]):
+        return gp.call([z])[2]
+    return ca.jacobian(mean, z)
+
+
+def _stage_terms(gp: ca.Function, prior: ca.Function, nq: int) -> tuple[ca.Function, np.ndarray | None]:
+    """Per-stage terms of the propagation: (x, u) -> t = [vec(d mu_d/dx); sigma_d^2 (; vec(df_prior/dx))] and
+    df_prior/dx when it is constant (then not part of t), else None."""
     nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
     sym = symbol_order(gp)[0]  # MX for an MX GP (keeps its matrix operations)
     x = sym.sym("x", nx)
     u = sym.sym("u", nu)
-    out = gp.call([ca.vertcat(x, u)])
+    z = ca.vertcat(x, u)
+    out = gp.call([z])
     mu, var = ca.reshape(out[0], nq, 1), ca.reshape(out[1], nq, 1)
+    dmu = gp_mean_jacobian(gp, z, mu)[:, :nx]
     fx = ca.jacobian(prior.call([x, u])[0], x)
-    return ca.Function("cov_stage", [x, u], [ca.densify(fx), ca.densify(ca.jacobian(mu, x)), ca.densify(var)])
+    parts = [ca.vec(ca.densify(dmu)), ca.densify(var)]
+    const = None
+    if ca.depends_on(fx, z):
+        parts.append(ca.vec(ca.densify(fx)))
+    else:
+        const = np.array(ca.Function("fx", [x, u], [fx])(np.zeros(nx), np.zeros(nu)))
+    return ca.Function("cov_stage", [x, u], [ca.vertcat(*parts)]), const
+
+
+def _propagate(T, fx_const, nx: int, Bd: np.ndarray, N: int, noise_var: np.ndarray | None) -> list:
+    """Sigma_0..Sigma_N (each (nx, nx)) from the stacked stage terms T (n_t, N) of :func:`_stage_terms`, Sigma_0 = 0.
+
+    Sigma_{i+1} = Atilde_i Sigma_i Atilde_i^T (4.42), Atilde_i = [df_prior/dx, B_d] and the joint covariance
+    [[Sx, Sx dmu^T], [dmu Sx, Sigma_d + dmu Sx dmu^T + Sigma_w]] (4.43)-(4.44), dmu = d mu_d / dx at stage i."""
+    nq = Bd.shape[1]
+    Bd_dm = ca.DM(Bd)
+    Sw = ca.DM.zeros(nq, nq) if noise_var is None else ca.DM(np.diag(np.asarray(noise_var, dtype=float)))
+    S = type(T).zeros(nx, nx)
+    seq = [S]
+    nd = nq * nx
+    for i in range(N):
+        dmu = ca.reshape(T[:nd, i], nq, nx)
+        vi = T[nd : nd + nq, i]
+        Ai = ca.sparsify(ca.DM(fx_const)) if fx_const is not None else ca.reshape(T[nd + nq :, i], nx, nx)
+        Sxd = ca.mtimes(S, dmu.T)  # (4.43)
+        Sd = ca.diag(vi) + ca.mtimes([dmu, S, dmu.T]) + Sw  # (4.44) + process noise
+        joint = ca.vertcat(ca.horzcat(S, Sxd), ca.horzcat(Sxd.T, Sd))
+        At = ca.horzcat(Ai, Bd_dm)
+        S = ca.mtimes([At, joint, At.T])  # (4.42)
+        S = 0.5 * (S + S.T)
+        seq.append(S)
+    return seq
 
 
 def covariance_sequence(
@@ -78,35 +121,15 @@ def covariance_sequence(
     U,
     noise_var: np.ndarray | None = None,
 ) -> list:
-    """Symbolic Sigma_0..Sigma_N (each (nx, nx)) along (X, U) with Sigma_0 = 0.
+    """Symbolic Sigma_0..Sigma_N (each (nx, nx)) along (X, U) with Sigma_0 = 0 (4.42)-(4.44), see :func:`_propagate`.
 
-    Sigma_{i+1} = Atilde_i Sigma_i Atilde_i^T (4.42), Atilde_i = [df_prior/dx, B_d] and the joint
-    covariance
-    [[Sx, Sx dmu^T], [dmu Sx, Sigma_d + dmu Sx dmu^T + Sigma_w]] (4.43)-(4.44), dmu = d mu_d / dx
-    at stage i.
     noise_var: (nq,) process-noise variances Sigma_w = diag(noise_var), None to omit it.
     X, U: SX (fully inlined) or MX symbols; with MX the GP terms of all stages are ONE mapped call (generated code
     and VM graph O(1) in N instead of N inlined copies of the GP and its Jacobian).
     """
-    nx = X.shape[0]
-    nq = Bd.shape[1]
-    stage = _stage_terms(gp, prior, nq)
-    A_all, dmu_all, v_all = stage.map(N)(X[:, :N], U)
-    Bd_dm = ca.DM(Bd)
-    Sw = ca.DM.zeros(nq, nq) if noise_var is None else ca.DM(np.diag(np.asarray(noise_var, dtype=float)))
-    zeros = type(X).zeros
-    S = zeros(nx, nx)
-    seq = [S]
-    for i in range(N):
-        Ai, dmu, vi = A_all[:, i * nx:(i + 1) * nx], dmu_all[:, i * nx:(i + 1) * nx], v_all[:, i]
-        Sxd = ca.mtimes(S, dmu.T)  # (4.43)
-        Sd = ca.diag(vi) + ca.mtimes([dmu, S, dmu.T]) + Sw  # (4.44) + process noise
-        joint = ca.vertcat(ca.horzcat(S, Sxd), ca.horzcat(Sxd.T, Sd))
-        At = ca.horzcat(Ai, Bd_dm)
-        S = ca.mtimes([At, joint, At.T])  # (4.42)
-        S = 0.5 * (S + S.T)
-        seq.append(S)
-    return seq
+    stage, fx_const = _stage_terms(gp, prior, Bd.shape[1])
+    T = stage.map(N)(X[:, :N], U)
+    return _propagate(T, fx_const, X.shape[0], Bd, N, noise_var)
 
 
 def covariance_function(
@@ -120,6 +143,10 @@ def covariance_function(
     U = ca.SX.sym("U", nu, N)
     seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
     return ca.Function("covariance", [X, U], [ca.densify(ca.horzcat(*seq))])
+
+
+def _margin_columns(seq: list, kappa: float):
+    return ca.densify(ca.horzcat(*[kappa * ca.sqrt(ca.fmax(ca.diag(S), 0.0)) for S in seq]))
 
 
 def margin_function(
@@ -139,18 +166,40 @@ def margin_function(
     terms of all stages as one mapped call: small graph and generated code for large GPs, e.g. the UR10e's) or
     "auto" (MX when N inlined stages exceed :data:`gpmpc.ocp.stagefns.INLINE_LIMIT` instructions).
     """
+    sym, kappa = _margin_setup(gp, prior, Bd, N, epsilon, symbolic)
+    nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
+    X = sym.sym("X", nx, N + 1)
+    U = sym.sym("U", nu, N)
+    seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
+    return ca.Function("chance_margins", [X, U], [_margin_columns(seq, kappa)])
+
+
+def stagewise_margins(
+    gp: ca.Function,
+    prior: ca.Function,
+    Bd: np.ndarray,
+    N: int,
+    epsilon: float,
+    noise_var: np.ndarray | None = None,
+    symbolic: str = "auto",
+) -> StagewiseMargins:
+    """The margins of :func:`margin_function` split into the per-stage GP terms and the covariance recursion
+    (:class:`~gpmpc.ocp.problem.StagewiseMargins`), for the fused preparation of large stages."""
+    sym, kappa = _margin_setup(gp, prior, Bd, N, epsilon, symbolic)
+    nx = prior.size_in(0)[0]
+    stage, fx_const = _stage_terms(gp, prior, Bd.shape[1])
+    T = sym.sym("T", stage.size_out(0)[0], N)
+    seq = _propagate(T, fx_const, nx, Bd, N, noise_var)
+    return StagewiseMargins(stage, ca.Function("margin_recursion", [T], [_margin_columns(seq, kappa)]))
+
+
+def _margin_setup(gp, prior, Bd, N: int, epsilon: float, symbolic: str) -> tuple[type, float]:
     nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
     _check_gp(gp, nx, nu, Bd.shape[1])
     if symbolic not in ("SX", "MX", "auto"):
         raise ConfigError("symbolic", f"must be SX, MX or auto, got {symbolic!r}", "use auto")
     kappa = tightening_factor(epsilon)
     if symbolic == "auto":
-        stage = _stage_terms(gp, prior, Bd.shape[1])
-        sym = ca.MX if stage.is_a("MXFunction") else outer_symbol(stage, N, ca.SX)
-    else:
-        sym = ca.SX if symbolic == "SX" else ca.MX
-    X = sym.sym("X", nx, N + 1)
-    U = sym.sym("U", nu, N)
-    seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
-    cols = [kappa * ca.sqrt(ca.fmax(ca.diag(S), 0.0)) for S in seq]
-    return ca.Function("chance_margins", [X, U], [ca.densify(ca.horzcat(*cols))])
+        stage = _stage_terms(gp, prior, Bd.shape[1])[0]
+        return (ca.MX if stage.is_a("MXFunction") else outer_symbol(stage, N, ca.SX)), kappa
+    return (ca.SX if symbolic == "SX" else ca.MX), kappa

@@ -13,7 +13,13 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.control.base import RTIController
-from gpmpc.control.chance import _check_gp, margin_function, tightening_factor
+from gpmpc.control.chance import (
+    _check_gp,
+    gp_mean_jacobian,
+    margin_function,
+    stagewise_margins,
+    tightening_factor,
+)
 from gpmpc.control.double_integrator import disturbance_matrix, double_integrator
 from gpmpc.control.linear_mpc import (
     _fld,
@@ -98,24 +104,25 @@ class GPMPC(RTIController):
         sym = symbol_order(gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
         x = sym.sym("x", self.nx)
         u = sym.sym("u", self.nu)
-        mu = ca.reshape(gp.call([ca.vertcat(x, u)])[0], nq, 1)
+        z = ca.vertcat(x, u)
+        mu = ca.reshape(gp.call([z])[0], nq, 1)
+        dmu = gp_mean_jacobian(gp, z, mu)  # (nq, nx + nu)
+        Bd = ca.DM(self.Bd)
         nominal = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
         prior = ca.Function("prior", [x, u], [nominal])
-        F = ca.Function(
-            "gp_dynamics", [x, u], [nominal + ca.mtimes(ca.DM(self.Bd), mu)]
-        )  # (4.41)/(5.9b)
+        jx = ca.DM(self.A) + ca.mtimes(Bd, dmu[:, : self.nx])
+        ju = ca.DM(self.B) + ca.mtimes(Bd, dmu[:, self.nx :])
+        F = ca.Function(  # (4.41)/(5.9b) with its Jacobians (A_i, B_i) of the linearisation (3.13)
+            "gp_dynamics", [x, u], [nominal + ca.mtimes(Bd, mu), jx, ju]
+        )
         self.dynamics = F
-        margins = None
+        margins = stages = None
         if self.tighten:
-            margins = margin_function(
-                gp,
-                prior,
-                self.Bd,
-                self.horizon,
-                self.epsilon,
-                self.gp_noise_var if self.include_process_noise else None,
-            )
-        ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, field_prefix=field_prefix)
+            args = (gp, prior, self.Bd, self.horizon, self.epsilon,
+                    self.gp_noise_var if self.include_process_noise else None)
+            margins, stages = margin_function(*args), stagewise_margins(*args)
+        ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, margin_stages=stages,
+                           field_prefix=field_prefix)
         self.solver = RTISolver(
             ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen
         )

@@ -229,14 +229,16 @@ def init_joint_space(ctrl, limits, ts, horizon, qp_solver, soft_state, field_pre
     configure_cost_options(ctrl, field_prefix=field_prefix, **cost_options)
 
 
-def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, field_prefix: str = "") -> OCP:
+def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, margin_stages=None,
+                 field_prefix: str = "") -> OCP:
     """The joint-space tracking OCP (5.5 / 5.9) of a feedback-linearised controller with weights Q, R, P,
     state box from ``ctrl.limits`` (soft with ``ctrl.slack_l1/l2`` when set) and the acceleration input
     bounded by qdd limits."""
     lim = ctrl.limits
     ocp = OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
               x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
-              margin_fn=margin_fn, name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+              margin_fn=margin_fn, margin_stages=margin_stages,
+              name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
               slack_l1=getattr(ctrl, "slack_l1", None), slack_l2=getattr(ctrl, "slack_l2", None))
     return apply_cost_options(ctrl, ocp, field_prefix)
 

@@ -99,6 +99,7 @@ def augment_input_rate(ocp: OCP, jerk_weight, ts: float, field: str = "jerk_weig
         Q=sla.block_diag(ocp.Q, zeros), P=sla.block_diag(ocp.P, zeros),
         x_min=np.concatenate([ocp.x_min, ocp.u_min]), x_max=np.concatenate([ocp.x_max, ocp.u_max]),
         margin_fn=_pad_margins(ocp.margin_fn, nx, nu, N),
+        margin_stages=None if ocp.margin_stages is None else ocp.margin_stages.padded(nx, nu, N),
         residual=residual, W=W, terminal_residual=terminal, path_constraint=path,
         slack_l1=pad_penalty(ocp.slack_l1), slack_l2=pad_penalty(ocp.slack_l2),
     )

@@ -30,6 +30,31 @@ from gpmpc.errors import ConfigError
 MarginHook = ca.Function | Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
+@dataclass(frozen=True)
+class StagewiseMargins:
+    """A casadi margin hook split as margin_fn(X, U) = recursion(stage.map(N)(X[:, :N], U)).
+
+    stage: casadi.Function (x (nx,1), u (nu,1)) -> t (n_t,1), the per-stage terms (e.g. GP variance and mean
+    Jacobian); recursion: casadi.Function T (n_t, N) -> margins (nx, N+1). With it the fused preparation of
+    large stages evaluates the terms inside the one stage function (sharing subexpressions with the dynamics
+    linearisation, e.g. the GP kernel values) and runs only the recursion on the stacked terms.
+    """
+
+    stage: ca.Function
+    recursion: ca.Function
+
+    def padded(self, nx: int, nu: int, N: int) -> StagewiseMargins:
+        """The split for the state [x; v] (v of size nu, zero margins), as margin_fn is padded by input-rate
+        augmentation."""
+        sym = ca.MX if self.stage.is_a("MXFunction") else ca.SX
+        xa, u = sym.sym("xa", nx + nu), sym.sym("u", self.stage.size_in(1)[0])
+        stage = ca.Function("margin_stage_rate", [xa, u], self.stage.call([xa[:nx], u]))
+        rsym = ca.MX if self.recursion.is_a("MXFunction") else ca.SX
+        T = rsym.sym("T", self.recursion.size_in(0))
+        padded = ca.vertcat(self.recursion.call([T])[0], rsym.zeros(nu, N + 1))
+        return StagewiseMargins(stage, ca.Function("margin_recursion_rate", [T], [padded]))
+
+
 @dataclass
 class OCP:
     """Problem data (numpy at the edges, CasADi for the dynamics).
@@ -79,6 +104,7 @@ class OCP:
     h_max: np.ndarray | None = None
     h_slack_l1: np.ndarray | None = None
     h_slack_l2: np.ndarray | None = None
+    margin_stages: StagewiseMargins | None = None
 
     def __post_init__(self) -> None:
         p = self.name
@@ -237,8 +263,11 @@ class OCP:
     def _check_margin_fn(self) -> None:
         h = self.margin_fn
         fld = f"{self.name}.margin_fn"
-        if h is None:
+        if h is None and self.margin_stages is None:
             return
+        if h is None:
+            raise ConfigError(f"{self.name}.margin_stages", "needs a casadi margin_fn (the whole-horizon form of "
+                              "the same margins)", "pass margin_fn=casadi.Function or margin_stages=None")
         if isinstance(h, ca.Function):
             want_in = ((self.nx, self.N + 1), (self.nu, self.N))
             if (
@@ -257,6 +286,19 @@ class OCP:
                 f"must be a casadi.Function or callable, got {type(h).__name__}",
                 "pass None to disable bound tightening",
             )
+        sm = self.margin_stages
+        if sm is None:
+            return
+        fld = f"{self.name}.margin_stages"
+        if not isinstance(h, ca.Function):
+            raise ConfigError(fld, "needs a casadi margin_fn (the whole-horizon form of the same margins)",
+                              "pass margin_fn=casadi.Function or margin_stages=None")
+        n_t = sm.stage.size_out(0)[0] if sm.stage.n_out() == 1 else -1
+        if (sm.stage.n_in() != 2 or (sm.stage.size_in(0), sm.stage.size_in(1)) != ((self.nx, 1), (self.nu, 1))
+                or sm.stage.size_out(0)[1] != 1 or sm.recursion.size_in(0) != (n_t, self.N)
+                or sm.recursion.size_out(0) != (self.nx, self.N + 1)):
+            raise ConfigError(fld, "stage must map x (nx,1), u (nu,1) -> t (n_t,1) and recursion T (n_t, N) -> "
+                              "margins (nx, N+1)", "build both with gpmpc.control.chance.margin_function")
 
 
 def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:

@@ -160,7 +160,8 @@ def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: 
     """The fused preparation function of large stages (the mapped case of :func:`fused_function`) with the same
     outputs: ONE stage function (x, u, p) -> [lin (c, -A, -B), Gauss-Newton (H, g), path (d, J)] (those present),
     expanded to SX and after common-subexpression elimination, mapped over stages 0..N-1; the terminal Gauss-Newton
-    terms and the whole-horizon ``margin`` hook are separate calls. For the NMPC the forward-dynamics Jacobian at
+    terms and the whole-horizon ``margin`` hook are separate calls (with ``ocp.margin_stages`` the margins' stage terms
+    join the stage function and only their recursion is separate). For the NMPC the forward-dynamics Jacobian at
     (x_i, u_i) is then evaluated once for the ERK4's first stage, the qdd residual and the qdd path constraint."""
     n_p = ocp.n_p
     x, u, p = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p)
@@ -174,6 +175,9 @@ def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: 
         outs += gn.call([x, u, p])
     if ocp.path_constraint is not None:
         outs += constraint_stage(ocp.path_constraint, nx, nu, n_p)[0].call([x, u, p])
+    split = ocp.margin_stages if margin is not None else None
+    if split is not None:  # the margins' stage terms share subexpressions with the linearisation (GP kernels)
+        outs += split.stage.call([x, u])
     stage = ca.Function("prep_stage", [x, u, p], outs).expand()
     xs, us, ps = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p)
     stage = ca.Function("prep_stage", [xs, us, ps], ca.cse(stage.call([xs, us, ps])))
@@ -182,13 +186,15 @@ def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: 
     mapped = stage.map(N)(X[:, :N], U, Pm)
     k = 3 if with_lin else 0
     res = list(mapped[:k])
-    if margin is not None:
+    if split is not None:
+        res.append(split.recursion(mapped[-1]))
+    elif margin is not None:
         res.append(margin(X, U))
     if has_gn:
         HN, gN = term(X[:, N], _pcol(PM, N, n_p, ca.MX))
         res += [mapped[k], mapped[k + 1], HN, gN]
         k += 2
-    res += list(mapped[k:])
+    res += list(mapped[k : len(mapped) - (split is not None)])
     return ca.Function("prep_fused", ins, [ca.densify(o) for o in res])
 
 

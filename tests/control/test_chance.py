@@ -119,3 +119,42 @@ def test_gp_shape_is_checked():
     with pytest.raises(ConfigError) as exc:
         margin_function(bad, prior(), disturbance_matrix(NQ, TS), N, 0.05)
     assert exc.value.field == "gp"
+
+
+def _nonlinear_prior() -> ca.Function:
+    x, u = ca.SX.sym("x", 2 * NQ), ca.SX.sym("u", NQ)
+    A, B = double_integrator(NQ, TS)
+    return ca.Function("prior_nl", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u) + 0.1 * ca.sin(x)])
+
+
+@pytest.mark.parametrize("symbolic", ["SX", "MX"])
+@pytest.mark.parametrize("make_prior", [prior, _nonlinear_prior])  # constant / state-dependent prior Jacobian
+def test_stagewise_margins_equal_the_horizon_function(symbolic, make_prior):
+    """recursion(stage.map(N)(X, U)) is margin_function(X, U), also padded for input-rate augmentation."""
+    from gpmpc.control.chance import stagewise_margins
+
+    rng = np.random.default_rng(5)
+    gp, pr, Bd, sw = toy_gp(seed=2), make_prior(), disturbance_matrix(NQ, TS), np.array([1e-3, 2e-3])
+    X, U = rng.uniform(-1, 1, (4, N + 1)), rng.uniform(-1, 1, (2, N))
+    want = np.asarray(margin_function(gp, pr, Bd, N, 0.0456, sw, symbolic=symbolic)(X, U))
+    split = stagewise_margins(gp, pr, Bd, N, 0.0456, sw, symbolic=symbolic)
+    got = np.asarray(split.recursion(split.stage.map(N)(X[:, :N], U)))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    assert np.all(want[:, 2:] > 0)
+    pad = split.padded(4, 2, N)
+    Xa = np.vstack([X, rng.uniform(-1, 1, (2, N + 1))])
+    got_pad = np.asarray(pad.recursion(pad.stage.map(N)(Xa[:, :N], U)))
+    np.testing.assert_allclose(got_pad, np.vstack([want, np.zeros((2, N + 1))]), rtol=1e-12, atol=1e-15)
+
+
+def test_closed_form_gp_jacobian_is_used_when_given():
+    """A GP with a third output dmean supplies d mu / dz (here deliberately scaled by 2 to show it is used)."""
+    from gpmpc.control.chance import gp_mean_jacobian
+
+    z = ca.SX.sym("z", 3 * NQ)
+    G = np.arange(NQ * 3 * NQ, dtype=float).reshape(NQ, 3 * NQ)
+    plain = ca.Function("g", [z], [ca.mtimes(ca.DM(G), z), ca.DM.ones(NQ) + 0 * z[0]])
+    given_jac = ca.Function("g", [z], [ca.mtimes(ca.DM(G), z), ca.DM.ones(NQ) + 0 * z[0], ca.DM(2 * G)])
+    for fn, scale in ((plain, 1.0), (given_jac, 2.0)):
+        mean = fn.call([z])[0]
+        np.testing.assert_array_equal(np.asarray(ca.evalf(gp_mean_jacobian(fn, z, mean))), scale * G)

@@ -32,7 +32,7 @@ def models():
 
 def casadi_eval(f, Z):
     F = f.map(Z.shape[0])
-    mean, var = F(Z.T)
+    mean, var = F(Z.T)[:2]
     return np.array(mean).T, np.array(var).T
 
 
@@ -40,9 +40,10 @@ def casadi_eval(f, Z):
 def test_function_interface(models, method):
     f = models[method].to_casadi("gp_test")
     assert f.name() == "gp_test"
-    assert f.n_in() == 1 and f.n_out() == 2
-    assert f.name_in() == ["z"] and f.name_out() == ["mean", "var"]
+    assert f.n_in() == 1 and f.n_out() == 3
+    assert f.name_in() == ["z"] and f.name_out() == ["mean", "var", "dmean"]
     assert f.size_in(0) == (D, 1) and f.size_out(0) == (P, 1) and f.size_out(1) == (P, 1)
+    assert f.size_out(2) == (P, D)
     assert f.is_a("SXFunction")
 
 
@@ -71,7 +72,7 @@ def test_svgp_function_is_compact_and_jacobian_matches_finite_differences(models
     f = model.to_casadi()
     assert f.n_instructions() < 6000  # M=20, D=6, P=2: vectorised SX, triangular constants stored sparse
     z = ca.SX.sym("z", D)
-    mean, var = f(z)
+    mean, var, _ = f(z)
     J = ca.Function("J", [z], [ca.jacobian(ca.vertcat(mean, var), z)])
     z0 = np.array([0.3, -0.2, 0.1, 0.05, 1.0, -2.0])
     Jc = np.array(J(z0))
@@ -84,3 +85,37 @@ def test_svgp_function_is_compact_and_jacobian_matches_finite_differences(models
         mm, vm = model.predict((z0 - e)[None])
         Jfd[:, i] = np.concatenate([mp[0] - mm[0], vp[0] - vm[0]]) / (2 * h)
     np.testing.assert_allclose(Jc, Jfd, atol=1e-6 * max(1.0, np.abs(Jfd).max()))
+
+
+@pytest.mark.parametrize("method", ["svgp", "exact"])
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), spread=st.sampled_from([0.1, 1.0, 3.0]))
+def test_closed_form_mean_jacobian_equals_automatic_differentiation(models, method, seed, spread):
+    f = models[method].to_casadi()
+    z = ca.SX.sym("z", D)
+    mean, _, dmean = f(z)
+    both = ca.Function("both", [z], [dmean, ca.jacobian(mean, z)])
+    z0 = np.random.default_rng(seed).normal(size=D) * SCALES * spread
+    closed, ad = (np.array(v) for v in both(z0))
+    np.testing.assert_allclose(closed, ad, atol=1e-10 * max(1.0, np.abs(ad).max()))
+
+
+def test_variance_factor_is_exact_or_refused():
+    """k^T B k = |U k[piv]|^2 for a PSD B = L^-T (I - R^T R) L^-1 (one triangular factor); an indefinite B
+    (|R| > 1) is refused, so the two-factor form stays in use."""
+    from scipy.linalg import solve_triangular
+
+    from gpmpc.gp.casadi_export import variance_factor
+
+    rng = np.random.default_rng(3)
+    M = 12
+    A = rng.normal(size=(M, M))
+    L = np.linalg.cholesky(A @ A.T + M * np.eye(M))
+    linv = solve_triangular(L, np.eye(M), lower=True)
+    k = rng.normal(size=M)
+    for r in (None, 0.3 * np.linalg.qr(rng.normal(size=(M, M)))[0]):
+        U, piv = variance_factor(linv, r)
+        inner = np.eye(M) if r is None else np.eye(M) - r.T @ r
+        want = k @ linv.T @ inner @ linv @ k
+        np.testing.assert_allclose(np.sum((U @ k[piv]) ** 2), want, rtol=1e-12)
+    assert variance_factor(linv, 1.5 * np.eye(M)) is None

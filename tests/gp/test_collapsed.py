@@ -148,7 +148,7 @@ def test_casadi_export_equals_torch(small, trained, method):
     ds, Xs = small
     model = trained[method]
     f = model.to_casadi("gp")
-    mean, var = f.map(Xs.shape[0])(Xs.T)
+    mean, var = f.map(Xs.shape[0])(Xs.T)[:2]
     m, v = model.predict(Xs)
     np.testing.assert_allclose(np.array(mean).T, m, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(np.array(var).T, v, rtol=1e-9, atol=1e-11)

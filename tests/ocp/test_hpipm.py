@@ -115,12 +115,14 @@ def test_infeasible_qp_falls_back(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize(("mode", "atol"), [("speed", 1e-6), ("speed_abs", 1e-4)])  # speed_abs: looser stop
-def test_primal_warm_start_matches_the_default(mode, atol, backend):
-    """HPIPM warm_start 1 (primal guess mapped into its layout): same RTI iterates, fewer iterations."""
+@pytest.mark.parametrize(("mode", "warm", "atol"), [("speed", 1, 1e-6), ("speed_abs", 1, 1e-4),  # speed_abs: looser
+                                                    ("speed", 2, 1e-6)])
+def test_warm_start_matches_the_default(mode, warm, atol, backend, caplog):
+    """HPIPM warm_start 1 (primal guess mapped into its layout) and 2 (with the previous multipliers): same RTI
+    iterates, fewer iterations."""
     from tests.ocp.test_residual import W, residual
 
-    fast = {"backend": backend, "inf": 1e4, "hpipm": {"mode": mode, "warm_start": 1}}
+    fast = {"backend": backend, "inf": 1e4, "hpipm": {"mode": mode, "warm_start": warm}}
     a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": backend, "inf": 1e4})
     b = RTISolver(make_ocp(residual=residual(), W=W), fast)
     xa = xb = X0
@@ -134,7 +136,61 @@ def test_primal_warm_start_matches_the_default(mode, atol, backend):
         np.testing.assert_allclose(rb.u_plan, ra.u_plan, atol=atol)
         iters.append((ra.qp_iter, rb.qp_iter))
         xa, xb = ra.x_plan[1], rb.x_plan[1]
-    assert sum(i[1] for i in iters) < sum(i[0] for i in iters)  # the guess saves iterations
+    if warm == 1:  # the primal guess saves iterations (warm_start 2 pays off on the GP-MPCs: gpmpc bench solver)
+        assert sum(i[1] for i in iters) < sum(i[0] for i in iters)
+    if warm == 2 and backend == "hpipm_casadi":  # no multiplier guess through CasADi: primal warm start
+        assert b.qp.settings["hpipm"]["warm_start"] == 1 and "warm_start 2" in caplog.text
+
+
+@pytest.mark.skipif(NO_GCC, reason="no C compiler")
+def test_dual_warm_start_restarts_when_its_try_fails():
+    """warm_start 2 with warm_iter_max 1: (almost) every multiplier-guess try stops unconverged and the solve is
+    repeated from the primal guess alone -- same plans as warm_start 1, iterations of both tries counted."""
+    from tests.ocp.test_residual import W, residual
+
+    opts = {"mode": "speed", "warm_start": 1}
+    a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": "hpipm", "inf": 1e4, "hpipm": opts})
+    b = RTISolver(make_ocp(residual=residual(), W=W),
+                  {"backend": "hpipm", "inf": 1e4, "hpipm": {**opts, "warm_start": 2, "warm_iter_max": 1}})
+    xa = xb = X0
+    for s in (a, b):
+        s.reset(X0)
+    extra = 0
+    for _ in range(6):
+        ra = (a.prepare(REF), a.feedback(xa))[1]
+        rb = (b.prepare(REF), b.feedback(xb))[1]
+        assert not ra.failed and not rb.failed
+        np.testing.assert_allclose(rb.u_plan, ra.u_plan, atol=1e-6)
+        extra += rb.qp_iter - ra.qp_iter
+        xa, xb = ra.x_plan[1], rb.x_plan[1]
+    assert extra >= 4  # the failed one-iteration tries of steps 1..5 are counted
+
+
+@pytest.mark.skipif(NO_GCC, reason="no C compiler")
+def test_dual_warm_start_recovers_after_a_failed_solve():
+    """warm_start 2 after a failed (infeasible) QP starts without the failed multipliers: the next feasible QP is
+    solved as with warm_start 1."""
+    ocp_kw = dict(x_min=[-np.inf, -0.1], x_max=[np.inf, 0.1])
+    plans = []
+    for warm in (1, 2):
+        s = RTISolver(make_ocp(**ocp_kw), {**HP, "hpipm": {**HP["hpipm"], "mode": "speed", "warm_start": warm}})
+        bad, good = np.array([0.0, 0.8]), np.array([0.1, 0.05])
+        s.reset(bad)
+        s.prepare(REF)
+        assert s.feedback(bad).failed
+        s.reset(good)
+        s.prepare(REF)
+        r = s.feedback(good)
+        assert not r.failed
+        plans.append(r.u_plan)
+    np.testing.assert_allclose(plans[1], plans[0], atol=1e-7)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_dual_warm_start_with_speed_abs_is_refused(backend):
+    """speed_abs checks no residuals: with the previous multipliers it would return the guess unchanged."""
+    with pytest.raises(ConfigError, match="hpipm.warm_start"):
+        RTISolver(make_ocp(), {"backend": backend, "hpipm": {"mode": "speed_abs", "warm_start": 2}})
 
 
 @pytest.mark.skipif(NO_GCC, reason="no C compiler")

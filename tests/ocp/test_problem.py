@@ -68,3 +68,20 @@ def test_casadi_margin_function_shape_checked():
     with pytest.raises(ConfigError) as exc:
         OCP(**_kwargs(margin_fn=bad))
     assert exc.value.field == "ocp.margin_fn"
+
+
+def test_stagewise_margins_shapes_checked():
+    from gpmpc.ocp.problem import StagewiseMargins
+
+    X, U = ca.SX.sym("X", 2, 6), ca.SX.sym("U", 1, 5)
+    whole = ca.Function("m", [X, U], [0 * X])
+    x, u, T = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("T", 3, 5)
+    stage = ca.Function("s", [x, u], [ca.vertcat(x, u)])
+    good = StagewiseMargins(stage, ca.Function("r", [T], [ca.SX.zeros(2, 6) + T[0, 0]]))
+    assert OCP(**_kwargs(margin_fn=whole, margin_stages=good)).margin_stages is good
+    bad = StagewiseMargins(stage, ca.Function("r", [T], [ca.SX.zeros(2, 5) + T[0, 0]]))  # needs N+1 columns
+    with pytest.raises(ConfigError) as exc:
+        OCP(**_kwargs(margin_fn=whole, margin_stages=bad))
+    assert exc.value.field == "ocp.margin_stages"
+    with pytest.raises(ConfigError, match="casadi margin_fn"):
+        OCP(**_kwargs(margin_fn=None, margin_stages=good))

@@ -51,3 +51,26 @@ def test_fused_stage_shares_the_dynamics_jacobian():
         constraint_function(ocp.path_constraint, nx, nu, 1)))
     assert fused.n_instructions() < 0.8 * separate
     assert isinstance(fused, ca.Function)
+
+
+def test_fused_stage_function_with_stagewise_margins_equals_the_horizon_margins():
+    """GP-MPC: the margins' stage terms inside the fused stage give the margin_fn's margins (and the same
+    linearisation) as the separate whole-horizon margin call."""
+    from dataclasses import replace
+
+    from gpmpc.control.gp_mpc import GPMPC
+    from tests.control import WEIGHTS, planar_limits, toy_gp
+
+    ctrl = GPMPC(limits=planar_limits(), ts=0.05, horizon=5, gp=toy_gp(seed=0), gp_noise_var=[1e-3, 2e-3],
+                 jerk_weight=[1e-3, 1e-3], **WEIGHTS)
+    ocp, N, nx, nu = ctrl.solver.ocp, 5, 6, 2
+    assert ocp.margin_stages is not None and ocp.nx == nx  # input-rate augmented: padded split
+    split = fused_stage_function(ocp, nx, nu, N, with_lin=True, margin=ocp.margin_fn)
+    whole = fused_stage_function(replace(ocp, margin_stages=None), nx, nu, N, with_lin=True, margin=ocp.margin_fn)
+    rng = np.random.default_rng(1)
+    X, U = rng.uniform(-0.5, 0.5, (nx, N + 1)), rng.uniform(-1, 1, (nu, N))
+    got, want = split(X, U), whole(X, U)
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-12, atol=1e-14)
+    assert np.asarray(got[3]).max() > 0  # margins present

@@ -21,6 +21,7 @@ upper bound).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping
 
@@ -30,6 +31,9 @@ import scipy.sparse as sp
 
 from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp import qp as _qp
+from gpmpc.ocp.qp.hpipm_native import check_warm_start
+
+log = logging.getLogger(__name__)
 
 #: Adapter defaults (keys of CasADi's hpipm plugin: ``inf`` plus the ``hpipm`` dict of HPIPM
 #: options); ``N``, ``nx``, ``nu`` are the OCP structure and must be given (RTISolver does).
@@ -66,6 +70,12 @@ def hpipm_settings(settings: Mapping | None, field: str = "qp") -> dict:
                 "not an HPIPM adapter setting",
                 "use N, nx, nu, slack_stage, inf or hpipm: {mode: speed, iter_max: 100, res_g_max: 1e-8, ...}",
             )
+    check_warm_start(out["hpipm"])
+    if int(out["hpipm"].get("warm_start", 0)) == 2:  # CasADi's interface passes no multiplier guess
+        log.warning("hpipm_casadi: warm_start 2 needs the previous multipliers, which CasADi's interface does not "
+                    "pass; using warm_start 1 (primal guess) -- the hpipm back end (C API) supports 2")
+        out["hpipm"]["warm_start"] = 1
+    out["hpipm"].pop("warm_iter_max", None)  # of the C-API back end's warm_start 2 only
     return out
 
 

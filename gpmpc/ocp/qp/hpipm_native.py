@@ -35,7 +35,8 @@ from gpmpc.ocp import qp as _qp
 
 #: HPIPM options (same keys as the ``hpipm`` mapping of :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`):
 #: mode speed_abs | speed | balance | robust; res_*_max: stationarity, equality, inequality, complementarity
-#: tolerances; warm_start 1: primal guess = the warm_start() point (the shifted plan).
+#: tolerances; warm_start 1: primal guess = the warm_start() point (the shifted plan); warm_start 2: that primal
+#: guess with the previous solve's multipliers and slacks (primal-dual; not with speed_abs, see check_warm_start).
 DEFAULT_NATIVE_SETTINGS: dict = {
     "mode": "speed",
     "iter_max": 100,
@@ -46,6 +47,7 @@ DEFAULT_NATIVE_SETTINGS: dict = {
     "warm_start": 0,
     "pred_corr": 1,
     "ric_alg": -1,  # Riccati recursion: 0 classical, 1 square-root, -1 the mode's default
+    "warm_iter_max": 20,  # warm_start 2: iterations before a failing solve restarts from the primal guess alone
 }
 _MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 _STRUCTURE = ("N", "nx", "nu", "soft_x", "nh", "soft_h")
@@ -62,7 +64,17 @@ _BOUNDS = ("b", "lbx", "ubx", "lbu", "ubu", "lg", "ug")
 _BIT = {f: 1 << k for k, f in enumerate(_IN)}
 _GUESS_BIT = 1 << (len(_IN) - 2)
 _INDEX_BIT = 1 << 31
+_PRIMAL_ONLY_BIT = 1 << 30  # warm_start 2: no multiplier guess (first solve, after a failure)
 _SHIM = Path(__file__).with_name("hpipm_shim.c")
+
+
+def check_warm_start(options: Mapping) -> None:
+    """Refuse warm_start 2 with mode speed_abs: speed_abs stops on the complementarity measure alone, which the
+    previous solve's multipliers already satisfy, so HPIPM returns the guess unchanged (0 iterations)."""
+    if int(options.get("warm_start", 0)) == 2 and str(options.get("mode")) == "speed_abs":
+        raise ConfigError("hpipm.warm_start", "warm_start 2 (primal-dual) with mode speed_abs returns the initial "
+                          "guess unchanged (speed_abs checks no residuals)",
+                          "use mode speed with warm_start 2, or warm_start 1 with speed_abs")
 
 
 def native_available(build: Mapping | None = None) -> bool:
@@ -162,6 +174,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
             self.options[str(k)] = v
         if str(self.options["mode"]) not in _MODES:
             raise ConfigError("hpipm.mode", f"unknown mode {self.options['mode']!r}", f"use one of {sorted(_MODES)}")
+        check_warm_start(self.options)
         s.pop("inf", None)
         self.build = {k: s.pop(k) for k in _BUILD if k in s}
         missing = [k for k in _STRUCTURE if k not in s]
@@ -335,7 +348,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
         so, self.build_s = load_shim(self.build)
         opt = self.options
         opts_i = np.array([_MODES[str(opt["mode"])], int(opt["iter_max"]), int(opt["warm_start"]),
-                           int(opt["pred_corr"]), int(opt["ric_alg"])], dtype=np.int32)
+                           int(opt["pred_corr"]), int(opt["ric_alg"]), int(opt["warm_iter_max"])], dtype=np.int32)
         opts_d = np.array([float(opt["res_g_max"]), float(opt["res_b_max"]), float(opt["res_d_max"]),
                            float(opt["res_m_max"])])
         ptr = so.gp_hpipm_create(N, *(_iptr(dims[k]) for k in ("nx", "nu", "nbx", "nbu", "ng", "nsbx", "nsg")),
@@ -357,6 +370,7 @@ class HPIPMNativeBackend(_qp.QPBackend):
         self._Px = np.zeros(P.nnz + 1)
         self._q = np.zeros(n)
         self._guess = False
+        self._duals_ok = False  # no solve yet: warm_start 2 starts without a multiplier guess
         self._fields = _INDEX_BIT
         self.update(q=q, l=l, u=u, Px=P.data, Ax=A.data)
         return (time.perf_counter() - t0) * 1e3
@@ -407,9 +421,10 @@ class HPIPMNativeBackend(_qp.QPBackend):
 
     def solve(self) -> _qp.QPResult:
         t0 = time.perf_counter()
-        fields = self._fields | (_GUESS_BIT if self._guess else 0)
+        fields = self._fields | (_GUESS_BIT if self._guess else 0) | (0 if self._duals_ok else _PRIMAL_ONLY_BIT)
         status = int(self._solve(self._h.ptr, fields, self._iter_p, self._obj_p))
         self._fields, self._guess = 0, False
+        self._duals_ok = status == 0  # the next warm_start 2 may start from these multipliers
         wall = (time.perf_counter() - t0) * 1e3
         x, y = self._solution()
         ok = status == 0  # HPIPM reports non-finite iterates as status 3 (NaN)

@@ -77,6 +77,7 @@ typedef struct {
     int *idx[N_IDX];
     double *out[N_OUT];
     double *slack_zero;
+    int warm_start, iter_max, warm_iter_max; /* configured warm_start, iter_max and the cap of a warm_start 2 try */
 } gp_hpipm;
 
 static void *aligned(gp_hpipm *h, hpipm_size_t size) {
@@ -95,7 +96,8 @@ void gp_hpipm_free(gp_hpipm *h) {
 
 /* dims: 7 arrays of N+1 ints (nx, nu, nbx, nbu, ng, nsbx, nsg: soft x bounds and soft general constraints per
  * stage; HPIPM gets ns = nsbx + nsg and the idxs of gp_hpipm_solve). opts_i: mode, iter_max, warm_start, pred_corr,
- * ric_alg (-1: the mode's); opts_d: tol_stat, tol_eq, tol_ineq, tol_comp.
+ * ric_alg (-1: the mode's), warm_iter_max (iterations of a warm_start 2 solve before it restarts from the primal
+ * guess alone); opts_d: tol_stat, tol_eq, tol_ineq, tol_comp.
  * Returns NULL on allocation failure. */
 gp_hpipm *gp_hpipm_create(int N, const int *nx, const int *nu, const int *nbx, const int *nbu, const int *ng,
                           const int *nsbx, const int *nsg, const int *opts_i, const double *opts_d) {
@@ -132,6 +134,7 @@ gp_hpipm *gp_hpipm_create(int N, const int *nx, const int *nu, const int *nbx, c
     int v;
     double d;
     v = opts_i[1]; d_ocp_qp_ipm_arg_set_iter_max(&v, h->arg);
+    h->warm_start = opts_i[2]; h->iter_max = opts_i[1]; h->warm_iter_max = opts_i[5];
     v = opts_i[2]; d_ocp_qp_ipm_arg_set_warm_start(&v, h->arg);
     v = opts_i[3]; d_ocp_qp_ipm_arg_set_pred_corr(&v, h->arg);
     if (opts_i[4] >= 0) { v = opts_i[4]; d_ocp_qp_ipm_arg_set_ric_alg(&v, h->arg); }
@@ -198,8 +201,24 @@ static const getter GETTERS[N_OUT] = {
     d_ocp_qp_sol_get_lam_lbx, d_ocp_qp_sol_get_lam_ubx, d_ocp_qp_sol_get_lam_lbu, d_ocp_qp_sol_get_lam_ubu,
     d_ocp_qp_sol_get_lam_lg, d_ocp_qp_sol_get_lam_ug, d_ocp_qp_sol_get_lam_ls, d_ocp_qp_sol_get_lam_us};
 
+static void set_primal_guess(gp_hpipm *h) {
+    double *px = h->in[I_x0], *pu = h->in[I_u0];
+    for (int k = 0; k <= h->N; k++) {
+        d_ocp_qp_sol_set_x(k, px, h->sol);
+        if (h->nu[k]) d_ocp_qp_sol_set_u(k, pu, h->sol);
+        px += h->nx[k]; pu += h->nu[k];
+    }
+}
+
+static void set_ints(gp_hpipm *h, int warm_start, int iter_max) {
+    d_ocp_qp_ipm_arg_set_warm_start(&warm_start, h->arg);
+    d_ocp_qp_ipm_arg_set_iter_max(&iter_max, h->arg);
+}
+
 /* fields: bit f set = copy input field f into the QP (indices set at the first call with bit 31);
- * bit N_IN - 2 (x0/u0) set = primal guess from the x0/u0 arrays. Returns HPIPM's status; iter and obj out. */
+ * bit N_IN - 2 (x0/u0) set = primal guess from the x0/u0 arrays; bit 30 set = with warm_start 2, ignore the
+ * stored multipliers for this solve (primal guess only). A warm_start 2 solve that fails within warm_iter_max
+ * iterations is repeated from the primal guess alone (iter counts both). Returns HPIPM's status; iter and obj out. */
 int gp_hpipm_solve(gp_hpipm *h, unsigned int fields, int *iter, double *obj) {
     int N = h->N;
     for (int f = 0; f < N_IN - 2; f++) {
@@ -224,18 +243,26 @@ int gp_hpipm_solve(gp_hpipm *h, unsigned int fields, int *iter, double *obj) {
             px += h->nbx[k]; pu += h->nbu[k]; ps += h->ns[k];
         }
     }
-    if (fields & (1u << (N_IN - 2))) {
-        double *px = h->in[I_x0], *pu = h->in[I_u0];
-        for (int k = 0; k <= N; k++) {
-            d_ocp_qp_sol_set_x(k, px, h->sol);
-            if (h->nu[k]) d_ocp_qp_sol_set_u(k, pu, h->sol);
-            px += h->nx[k]; pu += h->nu[k];
-        }
-    }
-    int status = -1;
+    int guess = (fields & (1u << (N_IN - 2))) != 0;
+    if (guess) set_primal_guess(h);
+    int status = -1, it = 0;
+    /* bit 30: no multiplier guess this time (after a failed or first solve the stored ones are not usable) */
+    int dual = h->warm_start > 1 && !(fields & (1u << 30));
+    if (h->warm_start > 1 && !dual) set_ints(h, 1, h->iter_max);
+    else if (dual) set_ints(h, 2, h->warm_iter_max);
     d_ocp_qp_ipm_solve(h->qp, h->sol, h->arg, h->ws);
     d_ocp_qp_ipm_get_status(h->ws, &status);
     d_ocp_qp_ipm_get_iter(h->ws, iter);
+    if (dual && status != 0) { /* the old multipliers did not help: restart from the primal guess only */
+        if (guess) set_primal_guess(h);
+        set_ints(h, guess ? 1 : 0, h->iter_max);
+        d_ocp_qp_ipm_solve(h->qp, h->sol, h->arg, h->ws);
+        it = *iter;
+    }
+    set_ints(h, h->warm_start, h->iter_max);
+    d_ocp_qp_ipm_get_status(h->ws, &status);
+    d_ocp_qp_ipm_get_iter(h->ws, iter);
+    *iter += it;
     d_ocp_qp_ipm_get_obj(h->ws, obj);
     for (int f = 0; f < N_OUT; f++) {
         double *p = h->out[f];
