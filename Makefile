@@ -70,7 +70,9 @@ bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/
 	$(GPMPC) bench solver experiment=planar2_train $(ARGS)
 	$(GPMPC) bench solver experiment=ur10e_joint bench.experiment=ur10e_joint bench.system=ur10e $(ARGS)
 	$(GPMPC) bench solver experiment=space_joint bench.experiment=space_joint bench.system=space3 $(ARGS)
-	@echo "benchmark: results/bench/solver.json"
+	$(GPMPC) bench solver experiment=planar2_test bench.experiment=planar2_test bench.system=planar2 \
+		bench.suboptimality=true bench.out=results/bench/rti_suboptimality $(ARGS)
+	@echo "benchmark: results/bench/solver.json, RTI vs converged SQP: results/bench/rti_suboptimality.json"
 
 # GP training benchmark (issue: sparse GP suite). Its Adam baseline (bench.baseline_iterations, 40 000 by default)
 # takes long on 2 cores; e.g. `make bench-gp ARGS="bench.baseline_iterations=2000"` for a quick look.

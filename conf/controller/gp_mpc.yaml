@@ -18,7 +18,8 @@ mpc:
   include_process_noise: true # add the GP noise variance Sigma_w to the propagated covariance
   # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)
   # | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. hpipm vs osqp per step (gpmpc bench solver, 2 cores):
-  # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms (OSQP refactorises its KKT matrix whenever the linearisation changes)
+  # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms before warm_start 2 (OSQP refactorises its KKT matrix whenever the
+  # linearisation changes)
   qp_solver: hpipm
   hpipm:                      # HPIPM settings, used by hpipm and hpipm_casadi
     inf: 1.0e4                # hpipm_casadi only: infinite bounds are replaced by +-inf (hpipm masks them out)
@@ -34,8 +35,8 @@ mpc:
   soft_state: ${tuning.soft_state}  # null: hard state bounds; {l1, l2}: soft q/qd bounds, slack penalties (5.16-5.17)
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
     # true: gcc -O2 shared library loaded with casadi.external (cached by a hash of the OCP, GP included: each newly
-    # trained GP compiles once); false: CasADi VM. Measured (gpmpc bench solver): planar2 0.52 vs 0.84 ms per step
-    # (gcc 16 s), UR10e VFE M~ = 40 5.96 vs 10.9 ms (gcc 63 s).
+    # trained GP compiles once); false: CasADi VM. Measured (gpmpc bench solver, 2 cores): UR10e VFE M~ = 40
+    # 1.70 vs 4.43 ms per step (cold compile 9.3 s).
     enabled: true
     cache_dir: .cache/gpmpc/codegen  # libraries keyed by a hash of the function + compiler flags
     compiler: gcc

@@ -338,7 +338,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                      "sqp_failures": int(sum(r.failed for r in sqp.results))}
         tot = np.array([r.t_prep_ms + r.t_feedback_ms for r in res])
         records.append({
-            "system": str(b.system), "controller": str(name), "horizon": N,
+            "system": str(b.system), "experiment": str(b.experiment), "controller": str(name), "horizon": N,
             "qp_solver": str(getattr(ctrl, "qp_solver", "osqp")),
             "steps": len(res),
             "t_total_median_ms": float(np.median(tot)), "t_total_p99_ms": float(np.percentile(tot, 99)),
