@@ -76,7 +76,7 @@ bench: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/
 
 # GP training benchmark (issue: sparse GP suite). Its Adam baseline (bench.baseline_iterations, 40 000 by default)
 # takes long on 2 cores; e.g. `make bench-gp ARGS="bench.baseline_iterations=2000"` for a quick look.
-bench-gp: $(STAMP) data/planar2_train/gp_svgp.npz
+bench-gp: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 	$(GPMPC) bench gp $(ARGS)
 	@echo "benchmark: results/bench/gp_training.json"
 

@@ -8,7 +8,10 @@ defaults:
   - /gp@methods.svgp: svgp
   - _self_
 
-datasets: [planar2_train, ur10e_synthetic]  # experiment names (their collect logs) and/or ur10e_synthetic
+# experiment names (their collect logs) and/or ur10e_synthetic. ur10e_joint: the real UR10e collect log (4000
+# samples, 18 inputs, 6 outputs), taken down to max_samples (the thesis' set had 2667).
+datasets: [planar2_train, ur10e_joint, ur10e_synthetic]
+max_samples: 2700           # collect logs with more samples keep this many, evenly spaced in time (null = all)
 compare: [vfe, fitc, svgp]  # methods benchmarked (keys of bench.methods)
 num_inducing: 20            # M~ for every method
 folds: 5                    # contiguous time-block CV folds (see conf/cv/default.yaml)

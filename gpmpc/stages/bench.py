@@ -90,6 +90,7 @@ def _loadavg() -> list[float] | None:
 
 
 def _bench_dataset(cfg: DictConfig, name: str):
+    from gpmpc.gp import GPDataset
     from gpmpc.gp.synthetic import synthetic_arm_dataset
     from gpmpc.logs.reader import read_log
     from gpmpc.stages.train import dataset_from_log
@@ -100,7 +101,15 @@ def _bench_dataset(cfg: DictConfig, name: str):
                                      float(s.noise_std), int(s.seed))
     log = read_log(common.collect_log_path(cfg, name), producer=f"gpmpc collect experiment={name}",
                    require_topics=("/state/measured", "/control/u"))
-    return dataset_from_log(log, float(cfg.sim.control_period))
+    ts = float(log.meta_json("run", "config")["sim"]["control_period"])  # the collect run's sampling time
+    data = dataset_from_log(log, ts)
+    n_max = cfg.bench.get("max_samples")
+    n = data.Z.shape[0]
+    if n_max is not None and n > int(n_max):  # evenly spaced in time: the folds stay contiguous time blocks
+        idx = np.unique(np.linspace(0, n - 1, int(n_max)).round().astype(int))
+        data = GPDataset(data.Z[idx], data.Y[idx], input_names=data.input_names, output_names=data.output_names)
+        common.progress(f"[bench] {name}: {idx.size} of {n} samples (evenly spaced, bench.max_samples)")
+    return data
 
 
 def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:

@@ -138,6 +138,24 @@ def test_bench_writes_records_with_the_required_keys(pipeline_dir, tmp_path):
         assert key in recs[0]
 
 
+def test_bench_gp_on_a_collect_log_takes_evenly_spaced_samples(pipeline_dir, tmp_path):
+    """A collect log as GP benchmark data set: its own sampling time (run metadata), max_samples evenly spaced."""
+    tmp, _ = pipeline_dir
+    shutil.copytree(tmp / "data", tmp_path / "data")
+    full = train.dataset_from_log(read_log(tmp / "data/planar2_train/collect.mcap"), 0.01)
+    cfg = compose_cfg(["bench=gp", "bench.datasets=[planar2_train]", "bench.compare=[vfe]", "bench.max_samples=20",
+                       "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=0",
+                       "bench.methods.vfe.iterations=10", "sim.control_period=0.5", *TINY[:4]], tmp_path)
+    data = bench._bench_dataset(cfg, "planar2_train")
+    idx = np.unique(np.linspace(0, full.num_samples - 1, 20).round().astype(int))
+    assert data.num_samples == 20 < full.num_samples
+    np.testing.assert_array_equal(data.Z, full.Z[idx])  # the log's 10 ms, not this config's sim.control_period
+    np.testing.assert_array_equal(data.Y, full.Y[idx])
+    bench.run(cfg)
+    rec = json.loads((tmp_path / "results/bench/gp_training.json").read_text())[0]
+    assert (rec["dataset"], rec["n_train"], rec["n_inputs"], rec["n_outputs"]) == ("planar2_train", 20, 6, 2)
+
+
 def test_infeasible_qp_inside_a_run_is_logged_not_raised(tmp_path):
     cfg = compose_cfg(["experiment=planar2_train", "experiment.duration=0.2", "experiment.qd0=[0.5,0.5]",
                        "robot.limits.qd_max=[0.1,0.1]", "robot.limits.qdd_max=[1.0,1.0]", "progress_every=0"],
