@@ -101,7 +101,11 @@ def _bench_dataset(cfg: DictConfig, name: str):
                                      float(s.noise_std), int(s.seed))
     log = read_log(common.collect_log_path(cfg, name), producer=f"gpmpc collect experiment={name}",
                    require_topics=("/state/measured", "/control/u"))
-    ts = float(log.meta_json("run", "config")["sim"]["control_period"])  # the collect run's sampling time
+    if "config" in log.metadata.get("run", {}):  # the collect run's own sampling time
+        ts = float(log.meta_json("run", "config")["sim"]["control_period"])
+    else:  # a log written without the run config (e.g. by hand): this configuration's
+        ts = float(cfg.sim.control_period)
+        common.progress(f"[bench] {name}: the collect log records no config; sim.control_period = {ts} s assumed")
     data = dataset_from_log(log, ts)
     n_max = cfg.bench.get("max_samples")
     n = data.Z.shape[0]
