@@ -9,10 +9,12 @@ mpc:
   qd_weight: ${tuning.qd_weight}  # Q block for joint velocities
   r_weight: ${tuning.r_weight}    # R on the acceleration input
   terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
-  qp_solver: osqp             # QP back end: osqp (default) | hpipm (HPIPM C API) | hpipm_casadi (CasADi conic)
-  hpipm:                      # HPIPM settings (gpmpc/ocp/qp/hpipm_native.py, hpipm_.py)
+  # QP back end: osqp (default; fixed QP matrices in joint space, see unconstrained_first) | hpipm (HPIPM C API; the
+  # task-space experiments select it, conf/experiment/ur10e_task.yaml) | hpipm_casadi (CasADi conic)
+  qp_solver: osqp
+  hpipm:                      # HPIPM settings (gpmpc/ocp/qp/hpipm_native.py, hpipm_.py); warm_start 2 as for gp_mpc
     inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
-    hpipm: {mode: speed, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
   jerk_weight: ${oc.select:tuning.linear_mpc_jerk_weight,null}  # jerk cost S (input-rate augmentation, §5.1.2); the thesis used it for GP-MPC only, except on the space manipulator (conf/tuning/space_*.yaml)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -33,6 +33,13 @@ gp:
   # ML on all N points, conf/gp/svgp.yaml) costs O(N^3) per L-BFGS step: > 10 min for N = 4000 on one core.
   hyperparameters: elbo
 
+# Task-space linear MPC: the pose-error residual changes its Hessian every step, so OSQP refactorises its KKT
+# matrix each time and occasionally needs many ADMM iterations (ur10e_task: 2.27 ms per step over the first 300,
+# p99 of the run ~100 ms); HPIPM with warm_start 2: 1.05 ms, 2 iterations (measured). GP-MPC and NMPC use it anyway.
+controller:
+  mpc:
+    qp_solver: hpipm
+
 experiment:
   name: ur10e_lab_task
   duration: 60.0          # T = 60 s (§6.3.1): 4000 samples at 15 ms

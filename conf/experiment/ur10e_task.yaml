@@ -25,6 +25,13 @@ gp:
   # with one start, 2.01e-3 with two; measured). Doubles the ~6 s training time.
   restarts: 2
 
+# Task-space linear MPC: the pose-error residual changes its Hessian every step, so OSQP refactorises its KKT
+# matrix each time and occasionally needs many ADMM iterations (ur10e_task: 2.27 ms per step over the first 300,
+# p99 of the run ~100 ms); HPIPM with warm_start 2: 1.05 ms, 2 iterations (measured). GP-MPC and NMPC use it anyway.
+controller:
+  mpc:
+    qp_solver: hpipm
+
 experiment:
   name: ur10e_task
   duration: 30.0          # T [s] of every evaluation run (2000 samples at 15 ms)
