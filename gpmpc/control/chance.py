@@ -58,12 +58,12 @@ def _check_gp(gp: ca.Function, nx: int, nu: int, nq: int) -> None:
         )
 
 
-def gp_mean_jacobian(gp: ca.Function, z, mean):
-    """d mean / d z of ``gp`` at z: its third output (closed form, e.g. :mod:`gpmpc.gp.casadi_export`) when it
-    has one, else automatic differentiation of ``mean``."""
+def gp_mean_jacobian(gp: ca.Function, z, outs: list):
+    """d mean / d z of ``gp`` at z from its outputs ``outs = gp.call([z])``: the third one (closed form, e.g.
+    :mod:`gpmpc.gp.casadi_export`) when present, else automatic differentiation of the mean."""
     if gp.n_out() >= 3 and gp.size_out(2) == (gp.size_out(0)[0], gp.size_in(0)[0]):
-        return gp.call([z])[2]
-    return ca.jacobian(mean, z)
+        return outs[2]
+    return ca.jacobian(outs[0], z)
 
 
 def _stage_terms(gp: ca.Function, prior: ca.Function, nq: int) -> tuple[ca.Function, np.ndarray | None]:
@@ -75,8 +75,8 @@ def _stage_terms(gp: ca.Function, prior: ca.Function, nq: int) -> tuple[ca.Funct
     u = sym.sym("u", nu)
     z = ca.vertcat(x, u)
     out = gp.call([z])
-    mu, var = ca.reshape(out[0], nq, 1), ca.reshape(out[1], nq, 1)
-    dmu = gp_mean_jacobian(gp, z, mu)[:, :nx]
+    var = ca.reshape(out[1], nq, 1)
+    dmu = gp_mean_jacobian(gp, z, out)[:, :nx]
     fx = ca.jacobian(prior.call([x, u])[0], x)
     parts = [ca.vec(ca.densify(dmu)), ca.densify(var)]
     const = None

@@ -156,5 +156,4 @@ def test_closed_form_gp_jacobian_is_used_when_given():
     plain = ca.Function("g", [z], [ca.mtimes(ca.DM(G), z), ca.DM.ones(NQ) + 0 * z[0]])
     given_jac = ca.Function("g", [z], [ca.mtimes(ca.DM(G), z), ca.DM.ones(NQ) + 0 * z[0], ca.DM(2 * G)])
     for fn, scale in ((plain, 1.0), (given_jac, 2.0)):
-        mean = fn.call([z])[0]
-        np.testing.assert_array_equal(np.asarray(ca.evalf(gp_mean_jacobian(fn, z, mean))), scale * G)
+        np.testing.assert_array_equal(np.asarray(ca.evalf(gp_mean_jacobian(fn, z, fn.call([z])))), scale * G)
