@@ -166,12 +166,16 @@ def margin_function(
     terms of all stages as one mapped call: small graph and generated code for large GPs, e.g. the UR10e's) or
     "auto" (MX when N inlined stages exceed :data:`gpmpc.ocp.stagefns.INLINE_LIMIT` instructions).
     """
-    sym, kappa = _margin_setup(gp, prior, Bd, N, epsilon, symbolic)
-    nx, nu = prior.size_in(0)[0], prior.size_in(1)[0]
+    split = stagewise_margins(gp, prior, Bd, N, epsilon, noise_var, symbolic)
+    return split_horizon_function(split, prior.size_in(0)[0], prior.size_in(1)[0], N)
+
+
+def split_horizon_function(split: StagewiseMargins, nx: int, nu: int, N: int) -> ca.Function:
+    """The whole-horizon margin function (X (nx, N+1), U (nu, N)) -> recursion(stage.map(N)(X[:, :N], U))."""
+    sym = ca.MX if split.recursion.is_a("MXFunction") else ca.SX
     X = sym.sym("X", nx, N + 1)
     U = sym.sym("U", nu, N)
-    seq = covariance_sequence(gp, prior, Bd, N, X, U, noise_var)
-    return ca.Function("chance_margins", [X, U], [_margin_columns(seq, kappa)])
+    return ca.Function("chance_margins", [X, U], [split.recursion(split.stage.map(N)(X[:, :N], U))])
 
 
 def stagewise_margins(

@@ -16,7 +16,7 @@ from gpmpc.control.base import RTIController
 from gpmpc.control.chance import (
     _check_gp,
     gp_mean_jacobian,
-    margin_function,
+    split_horizon_function,
     stagewise_margins,
     tightening_factor,
 )
@@ -119,9 +119,9 @@ class GPMPC(RTIController):
         self.dynamics = F
         margins = stages = None
         if self.tighten:
-            args = (gp, prior, self.Bd, self.horizon, self.epsilon,
-                    self.gp_noise_var if self.include_process_noise else None)
-            margins, stages = margin_function(*args), stagewise_margins(*args)
+            stages = stagewise_margins(gp, prior, self.Bd, self.horizon, self.epsilon,
+                                       self.gp_noise_var if self.include_process_noise else None)
+            margins = split_horizon_function(stages, self.nx, self.nu, self.horizon)
         ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, margin_stages=stages,
                            field_prefix=field_prefix)
         self.solver = RTISolver(

@@ -263,11 +263,11 @@ class OCP:
     def _check_margin_fn(self) -> None:
         h = self.margin_fn
         fld = f"{self.name}.margin_fn"
-        if h is None and self.margin_stages is None:
-            return
-        if h is None:
+        if self.margin_stages is not None and not isinstance(h, ca.Function):
             raise ConfigError(f"{self.name}.margin_stages", "needs a casadi margin_fn (the whole-horizon form of "
                               "the same margins)", "pass margin_fn=casadi.Function or margin_stages=None")
+        if h is None:
+            return
         if isinstance(h, ca.Function):
             want_in = ((self.nx, self.N + 1), (self.nu, self.N))
             if (
@@ -290,15 +290,12 @@ class OCP:
         if sm is None:
             return
         fld = f"{self.name}.margin_stages"
-        if not isinstance(h, ca.Function):
-            raise ConfigError(fld, "needs a casadi margin_fn (the whole-horizon form of the same margins)",
-                              "pass margin_fn=casadi.Function or margin_stages=None")
         n_t = sm.stage.size_out(0)[0] if sm.stage.n_out() == 1 else -1
         if (sm.stage.n_in() != 2 or (sm.stage.size_in(0), sm.stage.size_in(1)) != ((self.nx, 1), (self.nu, 1))
                 or sm.stage.size_out(0)[1] != 1 or sm.recursion.size_in(0) != (n_t, self.N)
                 or sm.recursion.size_out(0) != (self.nx, self.N + 1)):
             raise ConfigError(fld, "stage must map x (nx,1), u (nu,1) -> t (n_t,1) and recursion T (n_t, N) -> "
-                              "margins (nx, N+1)", "build both with gpmpc.control.chance.margin_function")
+                              "margins (nx, N+1)", "build it with gpmpc.control.chance.stagewise_margins")
 
 
 def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:
