@@ -9,8 +9,9 @@ defaults:
   - _self_
 
 # experiment names (their collect logs) and/or ur10e_synthetic. ur10e_joint: the real UR10e collect log (4000
-# samples, 18 inputs, 6 outputs), taken down to max_samples (the thesis' set had 2667).
-datasets: [planar2_train, ur10e_joint, ur10e_synthetic]
+# samples, 18 inputs, 6 outputs), taken down to max_samples (the thesis' set had 2667). ur10e_synthetic (below) was
+# the stand-in of that shape before the real log existed; it is no longer benchmarked by default.
+datasets: [planar2_train, ur10e_joint]
 max_samples: 2700           # collect logs with more samples keep this many, evenly spaced in time (null = all)
 compare: [vfe, fitc, svgp]  # methods benchmarked (keys of bench.methods)
 num_inducing: 20            # M~ for every method

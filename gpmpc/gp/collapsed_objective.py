@@ -1,7 +1,7 @@
 """Objectives of the collapsed sparse GPs (FITC 4.23, VFE 4.26-4.27) in O(N M^2), batched over the P outputs.
 
-See :mod:`gpmpc.gp.collapsed` for the formulas. VFE is evaluated through the M x M Gram matrix K_uf K_fu (only
-K_uf is N-sized); FITC needs the per-sample diag(Q_ff) and uses the whitened A = L^{-1} K_uf. Both build K_uf with
+See :mod:`gpmpc.gp.collapsed` for the formulas. Both use the whitened A = L^{-1} K_uf (VFE only needs A A^T and
+A y, FITC also the per-sample diag(Q_ff)). Both build K_uf with
 the fused :func:`gpmpc.gp.kernels.se_ard_cross`. The predictive mean at the training inputs is only computed when
 asked for (training logs it every ``log_every`` iterations).
 """
@@ -78,18 +78,19 @@ MeanFn = Callable[[], torch.Tensor]
 
 
 def _vfe(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
-    """Titsias bound through the M x M Gram C = K_uf K_fu: A A^T = L^{-1} C L^{-T}, A y = L^{-1} K_uf y and
-    tr(Q_ff) = tr(A A^T), so only K_uf itself is (P, M, N) -- about 3x cheaper than forming A = L^{-1} K_uf."""
+    """Titsias bound through the whitened A = L^{-1} K_uf: A A^T and A y by one fused Gram (:class:`_Gram`),
+    tr(Q_ff) = tr(A A^T). A is formed as (L^{-1}) K_uf, one batched GEMM instead of a triangular solve over N
+    columns (~25 % faster per evaluation here, same accuracy). Not through C = K_uf K_fu and A A^T = L^{-1} C
+    L^{-T}: that is cheaper still, but the rounding of C (entries ~N sf2^2) is amplified by 1/lambda_min(K_uu), and
+    with the long lengthscales and large signal variances of the UR10e residuals the bound became noisy by
+    ~0.2 nat, enough to stall the L-BFGS line search far from the optimum
+    (tests/gp/test_collapsed.py::test_vfe_bound_smooth_when_kuu_ill_conditioned)."""
     N, M = xs.shape[0], zu.shape[1]
     L = _kuu_chol(zu, ls, sf2, jitter)
-    kuf = se_ard_cross(zu, xs, ls, sf2)
-    yt = ys.T.contiguous()
-    C, b = _Gram.apply(kuf, yt)
-    X = torch.linalg.solve_triangular(L, C, upper=False)
-    AAT = torch.linalg.solve_triangular(L, X.transpose(-1, -2), upper=False)
-    AAT = 0.5 * (AAT + AAT.transpose(-1, -2))
-    Ay = torch.linalg.solve_triangular(L, b, upper=False)
     eye = torch.eye(M, dtype=xs.dtype, device=xs.device)
+    A = torch.linalg.solve_triangular(L, eye, upper=False) @ se_ard_cross(zu, xs, ls, sf2)
+    yt = ys.T.contiguous()
+    AAT, Ay = _Gram.apply(A, yt)
     LB = robust_cholesky(eye + AAT / nv[:, None, None], B_NAME)
     c = torch.linalg.solve_triangular(LB, Ay, upper=False) / nv[:, None, None]  # L_B^{-1} A y / s2
     quad = (yt * yt).sum(-1) / nv - (c * c).sum((-1, -2))  # y^T (Q_ff + s2 I)^{-1} y  (Woodbury)
@@ -97,11 +98,10 @@ def _vfe(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
     trace = N * sf2 - torch.diagonal(AAT, dim1=-2, dim2=-1).sum(-1)  # tr(K_ff - Q_ff)
     obj = -0.5 * quad - 0.5 * logdet - 0.5 * N * math.log(2.0 * math.pi) - 0.5 * trace / nv  # (4.26-4.27)
 
-    def mean() -> torch.Tensor:  # K_fu L^{-T} B^{-1} A y / s2 at the training inputs (4.29)
+    def mean() -> torch.Tensor:  # A^T B^{-1} A y / s2 at the training inputs (4.29)
         with torch.no_grad():
             v = torch.linalg.solve_triangular(LB.detach().transpose(-1, -2), c.detach(), upper=True)
-            w = torch.linalg.solve_triangular(L.detach().transpose(-1, -2), v, upper=True)
-            return (w.transpose(-1, -2) @ kuf.detach())[:, 0, :]
+            return (v.transpose(-1, -2) @ A.detach())[:, 0, :]
 
     return obj, mean
 

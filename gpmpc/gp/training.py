@@ -21,6 +21,10 @@ from gpmpc.gp.svgp import SVGP, train_svgp
 log = logging.getLogger(__name__)
 
 METHODS = ("exact", "fitc", "vfe", "svgp")
+#: revision of each method's training-objective numerics, raised when a change alters the optimisation path (not
+#: just its speed); `gpmpc bench gp` does not reuse cached fits of an older revision. vfe 2: the bound through the
+#: whitened A = L^-1 K_uf instead of the Gram K_uf K_fu (noisy by ~0.2 nat when K_uu is ill-conditioned).
+OBJECTIVE_REVISIONS = {"exact": 1, "fitc": 1, "vfe": 2, "svgp": 1}
 # method -> (iterations, learning_rate, log_every) used when the argument is None
 DEFAULTS = {"exact": (200, 1.0, 1), "fitc": (300, 1.0, 1), "vfe": (300, 1.0, 1), "svgp": (2000, 0.05, 50)}
 # fitc / vfe with optimizer="adam": (iterations, learning_rate, log_every) when the argument is None

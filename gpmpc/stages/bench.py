@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from gpmpc.atomic import atomic_write_text
 from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
+from gpmpc.gp.training import OBJECTIVE_REVISIONS
 from gpmpc.stages import common
 from gpmpc.stages.rollout import build_controller
 
@@ -139,7 +140,8 @@ NEUTRAL_VALUES = {"restarts": 1}
 class _FitCache:
     """Per-fit results (fold RMSE, train_s) of the expensive baseline fits, one JSON file per fit under ``root``
     (None: no cache). The key hashes the data set shape and content, the full gp config, the seed and the part
-    (``full`` or the fold index), so a later invocation reuses a fit only if nothing that affects it changed."""
+    (``full`` or the fold index), so a later invocation reuses a fit only if nothing that affects it changed
+    (including the method's objective revision, gpmpc.gp.training.OBJECTIVE_REVISIONS)."""
 
     def __init__(self, root: str | None) -> None:
         self.root = None if root in (None, "", "null") else Path(str(root))
@@ -151,6 +153,9 @@ class _FitCache:
         if gp.get("optimizer") == "adam":  # L-BFGS-only settings do not affect an Adam fit
             gp = {k: v for k, v in gp.items() if k not in LBFGS_ONLY_KEYS}
         gp = {k: v for k, v in gp.items() if not (k in NEUTRAL_VALUES and v == NEUTRAL_VALUES[k])}
+        revision = OBJECTIVE_REVISIONS.get(method, 1)
+        if revision != 1:  # revision 1 predates the field: its fits keep their identity
+            gp["objective_revision"] = revision
         ident = json.dumps({"n": data.num_samples, "d": data.input_dim, "p": data.output_dim,
                             "z": float(np.sum(data.Z)), "y": float(np.sum(data.Y)), "seed": seed, "part": part,
                             "gp": gp}, sort_keys=True)
@@ -181,6 +186,12 @@ def _parts(b: DictConfig, folds: int) -> list[str]:
     return out
 
 
+def _objective(model) -> list[float] | None:
+    """Per-output training objective of a fitted full-batch model (log marginal likelihood / bound, nats); None
+    for SVGP (its minibatch ELBO has no deterministic final value)."""
+    return np.asarray(model.objective()).tolist() if hasattr(model, "objective") else None
+
+
 def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig, cache: _FitCache) -> dict:
     """Baseline figures, reusing cached fits; parts not in bench.baseline_parts and not cached stay missing."""
     from gpmpc.stages.cv import cross_validate_fold, fit_from_config, time_block_folds
@@ -198,7 +209,8 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
                             f"(load {_loadavg()})")
             if part == "full":
                 model, secs = fit_from_config(data, base, seed)
-                hit = {"train_s": secs, "iterations_run": int(model.metadata.get("iterations_run", -1))}
+                hit = {"train_s": secs, "iterations_run": int(model.metadata.get("iterations_run", -1)),
+                       "objective": _objective(model)}
             else:
                 row = cross_validate_fold(data, base, folds[int(part)], seed)
                 hit = {"train_s": row["train_s"], "rmse": np.asarray(row["rmse"]).tolist()}
@@ -209,7 +221,9 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
     cv_parts = [str(k) for k in range(int(b.folds))]
     have_cv = bool(b.baseline_cv) and all(p in got for p in cv_parts)
     return {
+        "baseline_cv_rmse_folds": [got[p]["rmse"] for p in cv_parts] if have_cv else None,
         "baseline_train_s": got["full"]["train_s"] if "full" in got else None,
+        "baseline_objective": got["full"].get("objective") if "full" in got else None,
         "baseline_cv_rmse": np.mean([got[p]["rmse"] for p in cv_parts], axis=0).tolist() if have_cv else None,
         "baseline_cv_train_s_mean": float(np.mean([got[p]["train_s"] for p in cv_parts])) if have_cv else None,
         "baseline_parts_done": sorted(got, key=lambda p: (p != "full", p)),
@@ -259,6 +273,8 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
                 model, train_s = fit_from_config(data, g, int(cfg.seed))
                 folds = cross_validate(data, g, int(b.folds), int(cfg.seed))
                 rec.update(train_s=train_s, cv_rmse=np.mean([f["rmse"] for f in folds], axis=0).tolist(),
+                           cv_rmse_folds=[np.asarray(f["rmse"]).tolist() for f in folds],
+                           objective=_objective(model),
                            iterations_run=int(model.metadata.get("iterations_run", -1)),
                            stop_reason=model.metadata.get("stop_reason"), cv_folds=int(b.folds),
                            cv_train_s_mean=float(np.mean([f["train_s"] for f in folds])),
@@ -275,14 +291,30 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
                 common.progress(f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: "
                                 f"{rec['baseline_train_s']} s, CV RMSE {rec['baseline_cv_rmse']} "
                                 f"(parts done {rec['baseline_parts_done']})")
-            records.append(_merge_previous(str(b.out), rec))
+            rec = _merge_previous(str(b.out), rec)
+            rec.update(_verdict(rec))
+            records.append(rec)
             _write_gp(str(b.out), records)  # after every record: a long run leaves its finished part
     common.progress(f"[bench gp] wrote {b.out}.json")
     return {"records": records}
 
 
-MAIN_KEYS = ("train_s", "cv_rmse", "iterations_run", "stop_reason", "cv_folds", "cv_train_s_mean", "num_threads",
+MAIN_KEYS = ("train_s", "cv_rmse", "cv_rmse_folds", "objective", "iterations_run", "stop_reason", "cv_folds", "cv_train_s_mean", "num_threads",
              "loadavg_before", "loadavg_after")
+
+
+def _verdict(rec: dict) -> dict:
+    """Per output: CV RMSE / baseline CV RMSE and whether it is no worse (<= 1), and the paired fold-by-fold
+    difference (mean and its standard error over the K folds) -- the scale of what "no worse" can resolve."""
+    if rec.get("cv_rmse") is None or rec.get("baseline_cv_rmse") is None:
+        return {"cv_rmse_ratio": None, "cv_no_worse": None, "cv_diff_mean": None, "cv_diff_sem": None}
+    ours, base = np.asarray(rec["cv_rmse"]), np.asarray(rec["baseline_cv_rmse"])
+    out = {"cv_rmse_ratio": (ours / base).tolist(), "cv_no_worse": (ours <= base).tolist(),
+           "cv_diff_mean": None, "cv_diff_sem": None}
+    if rec.get("cv_rmse_folds") is not None and rec.get("baseline_cv_rmse_folds") is not None:
+        diff = np.asarray(rec["cv_rmse_folds"]) - np.asarray(rec["baseline_cv_rmse_folds"])  # (K, P)
+        out.update(cv_diff_mean=diff.mean(0).tolist(), cv_diff_sem=(diff.std(0, ddof=1) / np.sqrt(len(diff))).tolist())
+    return out
 
 
 def _merge_previous(out: str, rec: dict) -> dict:

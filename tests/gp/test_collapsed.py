@@ -171,3 +171,32 @@ def test_singular_data_trains_without_nan_or_fails_clearly(method):
     m, v = model.predict(Z)
     assert np.all(np.isfinite(m)) and np.all(np.isfinite(v)) and np.all(v >= 0)
     assert np.sqrt(model.noise_variance[0]) >= model.noise_std_floor
+
+
+def test_vfe_bound_smooth_when_kuu_ill_conditioned():
+    """Long lengthscales and a large signal variance (a near-linear target, as the UR10e residuals): K_uu is
+    ill-conditioned. The bound must still be smooth at rounding level and its gradient must match central finite
+    differences; through the Gram K_uf K_fu it was noisy by ~0.05 nat here and stalled L-BFGS line searches."""
+    from gpmpc.gp.collapsed_objective import collapsed_objective
+
+    rng = np.random.default_rng(0)
+    N, D, M = 2000, 6, 20
+    X = rng.normal(size=(N, D))
+    y = X @ rng.normal(size=D) + 0.1 * np.sin(3 * X[:, 0]) + 0.03 * rng.normal(size=N)
+    xs, ys = torch.tensor(X), torch.tensor(((y - y.mean()) / y.std())[:, None])
+    zu0 = torch.tensor(X[rng.choice(N, M, replace=False)][None])
+    ls = torch.full((1, D), np.exp(3.0), dtype=torch.float64)
+    sf2, nv = torch.tensor([150.0], dtype=torch.float64), torch.tensor([0.03**2], dtype=torch.float64)
+    d = torch.tensor(rng.normal(size=zu0.shape))
+
+    def bound(zu):
+        return collapsed_objective("vfe", xs, ys, zu, ls, sf2, nv, 1e-6)[0].sum()
+
+    with torch.no_grad():
+        vals = np.array([float(bound(zu0 + t * d)) for t in (0.0, 1e-12, 2e-12, 3e-12)])
+        h = 1e-4
+        fd = (float(bound(zu0 + h * d)) - float(bound(zu0 - h * d))) / (2 * h)
+    assert np.ptp(vals) < 1e-5
+    zu = zu0.clone().requires_grad_(True)
+    bound(zu).backward()
+    assert float((zu.grad * d).sum()) == pytest.approx(fd, rel=1e-4)

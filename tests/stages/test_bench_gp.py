@@ -33,6 +33,16 @@ def test_bench_gp_writes_records_with_baseline(tmp_path):
         assert np.all(np.isfinite(r["cv_rmse"])) and r["train_s"] > 0 and r["baseline_train_s"] > 0
         assert r["baseline_iterations"] == 12 and r["baseline_parts_done"] == ["full", "0", "1"]
     assert recs[0]["optimizer"] == "lbfgs" and recs[0]["stop_reason"] in ("tolerance", "grad_tolerance", "iterations")
+    for r in recs:  # the per-fold figures behind the means, and the per-output verdict derived from them
+        np.testing.assert_allclose(np.mean(r["cv_rmse_folds"], axis=0), r["cv_rmse"], rtol=1e-12)
+        np.testing.assert_allclose(np.mean(r["baseline_cv_rmse_folds"], axis=0), r["baseline_cv_rmse"], rtol=1e-12)
+        ratio = np.asarray(r["cv_rmse"]) / np.asarray(r["baseline_cv_rmse"])
+        np.testing.assert_allclose(r["cv_rmse_ratio"], ratio)
+        assert r["cv_no_worse"] == (ratio <= 1).tolist()
+        np.testing.assert_allclose(r["cv_diff_mean"], np.asarray(r["cv_rmse"]) - r["baseline_cv_rmse"], atol=1e-12)
+        assert np.all(np.asarray(r["cv_diff_sem"]) >= 0)
+    assert len(recs[0]["objective"]) == 6 and len(recs[0]["baseline_objective"]) == 6  # full-batch: the bound
+    assert recs[1]["objective"] is None  # svgp: no deterministic final objective
     assert (tmp_path / "results" / "bench" / "gp_training.csv").exists()
 
 
