@@ -8,17 +8,19 @@ iterations: 1000        # CAP on L-BFGS iterations (a safety net; the run normal
 learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
 # L-BFGS stopping rules (gpmpc/gp/optimise.py), on the summed objective f (log marginal likelihood / bound, nats):
 #   tolerance: stop when the mean relative gain per iteration over the last `tolerance_window` iterations is
-#     <= tolerance, i.e. |f_k - f_(k-w)| <= w * tolerance * max(1, |f_k|). float64 itself resolves ~1e-16, but
-#     the joint problem (hyperparameters + M x D inducing coordinates per output) keeps creeping up for
-#     thousands of iterations. 1e-5 (~0.05 nat per iteration on the UR10e-sized set's ~5e3-nat bound) stops at
-#     ~560 iterations there (5-fold CV RMSE better than 300 iterations on all 6 outputs), and planar2_train
-#     stops at ~100 where L-BFGS can no longer make progress. The window (20) keeps one short line-search step
-#     from ending a run that is still moving. (The old rule, one-iteration change <= 1e-9, never fired.)
+#     <= tolerance, i.e. |f_k - f_(k-w)| <= w * tolerance * max(1, |f_k|). The joint problem (hyperparameters +
+#     M x D inducing coordinates per output) has no sharp optimum: on the real UR10e log (N 2700, D 18, P 6,
+#     M~ 20) the bound keeps creeping up for thousands of iterations (~21 180 nat at 500, 21 400 at 1000, 21 495
+#     at 2500 iterations; Adam-40 000: 21 575, measured). 3e-5 (~0.6 nat per iteration there) stops it after 513
+#     iterations (1e-5: 882), planar2_train after ~100. The longer run did not lower the 5-fold CV RMSE there: each
+#     of the two was lower on 3 of the 6 outputs. The window (20) keeps one short line-search step from ending a
+#     run that is still moving.
 #   grad_tolerance: stop when max |d(-f/N)/d theta| <= grad_tolerance (per-sample loss gradient; 0 = off).
-tolerance: 1.0e-5
+tolerance: 3.0e-5
 tolerance_window: 20
 grad_tolerance: 1.0e-6
-history_size: 100       # L-BFGS curvature pairs (20 -> 100: ~25% fewer iterations to the same bound here)
+history_size: 50        # L-BFGS curvature pairs. Each costs two vector ops per iteration: with 100 pairs they were
+                        # ~20 % of the training time on the UR10e set, which took more iterations than 50 (552 vs 513)
 batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance

@@ -299,8 +299,8 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
     return {"records": records}
 
 
-MAIN_KEYS = ("train_s", "cv_rmse", "cv_rmse_folds", "objective", "iterations_run", "stop_reason", "cv_folds", "cv_train_s_mean", "num_threads",
-             "loadavg_before", "loadavg_after")
+MAIN_KEYS = ("train_s", "cv_rmse", "cv_rmse_folds", "objective", "iterations_run", "stop_reason",
+             "cv_folds", "cv_train_s_mean", "num_threads", "loadavg_before", "loadavg_after")
 
 
 def _verdict(rec: dict) -> dict:
