@@ -23,7 +23,7 @@ gp:
   num_inducing: 40        # M~ = 40 (§6.2.1.2)
   # Two fits (k-means and a seeded random subset of inducing inputs), per output the higher VFE bound: a single
   # k-means start stopped in a poorer local optimum on outputs 5-6 (ur10e_joint, seed 0: GP-MPC RMSE_pred 3.97e-3
-  # with one start, 2.01e-3 with two; measured). Doubles the ~6 s training time.
+  # with one start, 2.01e-3 with two; measured with the earlier, noisier bound evaluation). Doubles the training time.
   restarts: 2
 
 experiment:
