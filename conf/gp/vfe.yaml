@@ -12,9 +12,9 @@ learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
 #     M x D inducing coordinates per output) has no sharp optimum: on the real UR10e log (N 2700, D 18, P 6,
 #     M~ 20) the bound keeps creeping up for thousands of iterations (~21 180 nat at 500, 21 400 at 1000, 21 495
 #     at 2500 iterations; Adam-40 000: 21 575, measured). 3e-5 (~0.6 nat per iteration there) stops it after 513
-#     iterations (1e-5: 882), planar2_train after ~100. The longer run did not lower the 5-fold CV RMSE there: each
-#     of the two was lower on 3 of the 6 outputs. The window (20) keeps one short line-search step from ending a
-#     run that is still moving.
+#     iterations, 9.1 s for all outputs on one core (1e-5: 882 iterations), planar2_train after 67 (0.4 s). The
+#     longer run did not lower the 5-fold CV RMSE there: each of the two was lower on 3 of the 6 outputs. The
+#     window (20) keeps one short line-search step from ending a run that is still moving.
 #   grad_tolerance: stop when max |d(-f/N)/d theta| <= grad_tolerance (per-sample loss gradient; 0 = off).
 tolerance: 3.0e-5
 tolerance_window: 20
