@@ -80,7 +80,7 @@ MeanFn = Callable[[], torch.Tensor]
 def _vfe(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
     """Titsias bound through the whitened A = L^{-1} K_uf: A A^T and A y by one fused Gram (:class:`_Gram`),
     tr(Q_ff) = tr(A A^T). A is formed as (L^{-1}) K_uf, one batched GEMM instead of a triangular solve over N
-    columns (~25 % faster per evaluation here, same accuracy). Not through C = K_uf K_fu and A A^T = L^{-1} C
+    columns (~20 % faster per evaluation here, same accuracy). Not through C = K_uf K_fu and A A^T = L^{-1} C
     L^{-T}: that is cheaper still, but the rounding of C (entries ~N sf2^2) is amplified by 1/lambda_min(K_uu), and
     with the long lengthscales and large signal variances of the UR10e residuals the bound became noisy by
     ~0.2 nat, enough to stall the L-BFGS line search far from the optimum
