@@ -220,11 +220,12 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
             got[part] = hit
     cv_parts = [str(k) for k in range(int(b.folds))]
     have_cv = bool(b.baseline_cv) and all(p in got for p in cv_parts)
+    fold_rmse = [got[p]["rmse"] for p in cv_parts] if have_cv else None
     return {
-        "baseline_cv_rmse_folds": [got[p]["rmse"] for p in cv_parts] if have_cv else None,
+        "baseline_cv_rmse_folds": fold_rmse,
         "baseline_train_s": got["full"]["train_s"] if "full" in got else None,
         "baseline_objective": got["full"].get("objective") if "full" in got else None,
-        "baseline_cv_rmse": np.mean([got[p]["rmse"] for p in cv_parts], axis=0).tolist() if have_cv else None,
+        "baseline_cv_rmse": np.mean(fold_rmse, axis=0).tolist() if have_cv else None,
         "baseline_cv_train_s_mean": float(np.mean([got[p]["train_s"] for p in cv_parts])) if have_cv else None,
         "baseline_parts_done": sorted(got, key=lambda p: (p != "full", p)),
     }
