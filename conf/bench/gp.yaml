@@ -16,6 +16,15 @@ max_samples: 2700           # collect logs with more samples keep this many, eve
 compare: [vfe, fitc, svgp]  # methods benchmarked (keys of bench.methods)
 num_inducing: 20            # M~ for every method
 folds: 5                    # contiguous time-block CV folds (see conf/cv/default.yaml)
+# CV is repeated for seeds seed, seed+1, ..., seed+cv_seeds-1 on both sides (k-means start of the inducing inputs,
+# SVGP minibatch order) and averaged: on ur10e_joint one VFE fit's CV RMSE on an output moved by up to 57 % between
+# seeds 0/1/2 (output 1: 0.047/0.074/0.074, measured), more than L-BFGS and Adam differ. The timed full-data fits
+# (train_s, baseline_train_s) use the first seed. 1 = a single seed (a third of the baseline cost).
+cv_seeds: 3
+# cv_no_worse_within_noise: the mean paired difference (ours - baseline, per fold, averaged over seeds) is at most
+# noise_sems standard errors (over the K folds) above zero -- "no worse" up to what K folds can resolve;
+# cv_no_worse is the strict comparison of the two means.
+noise_sems: 2.0
 baseline_iterations: 40000  # Adam iterations of the baseline run of each method (0 = skip the baseline)
 baseline_learning_rate: 0.01  # Adam step size of the baseline (constant)
 baseline_log_every: 1000    # training-curve points of a baseline fit (only logged steps pay for the diagnostics)

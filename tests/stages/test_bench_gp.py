@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from gpmpc.errors import ConfigError
-from gpmpc.stages import bench
+from gpmpc.stages import bench, bench_gp
 from tests.conftest import compose_cfg
 
 TINY = ["bench=gp", "bench.datasets=[ur10e_synthetic]", "bench.compare=[vfe,svgp]", "bench.synthetic.n=48",
         "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=12", "bench.baseline_log_every=6",
-        "bench.methods.vfe.iterations=15", "bench.methods.svgp.iterations=15", "bench.methods.vfe.num_threads=1"]
+        "bench.methods.vfe.iterations=15", "bench.methods.svgp.iterations=15", "bench.methods.vfe.num_threads=1",
+        "bench.cv_seeds=1"]
 KEYS = ("dataset", "method", "optimizer", "n_train", "n_inputs", "n_outputs", "num_inducing", "train_s", "cv_rmse",
         "baseline_train_s", "baseline_cv_rmse")
 
@@ -31,11 +32,13 @@ def test_bench_gp_writes_records_with_baseline(tmp_path):
         assert (r["n_train"], r["n_inputs"], r["n_outputs"], r["num_inducing"]) == (48, 18, 6, 4)
         assert len(r["cv_rmse"]) == 6 and len(r["baseline_cv_rmse"]) == 6
         assert np.all(np.isfinite(r["cv_rmse"])) and r["train_s"] > 0 and r["baseline_train_s"] > 0
-        assert r["baseline_iterations"] == 12 and r["baseline_parts_done"] == ["full", "0", "1"]
+        assert r["baseline_iterations"] == 12 and r["baseline_parts_done"] == ["full", "0/0", "0/1"]
+        assert r["seeds"] == [0] and np.shape(r["cv_rmse_folds"]) == (1, 2, 6)
     assert recs[0]["optimizer"] == "lbfgs" and recs[0]["stop_reason"] in ("tolerance", "grad_tolerance", "iterations")
     for r in recs:  # the per-fold figures behind the means, and the per-output verdict derived from them
-        np.testing.assert_allclose(np.mean(r["cv_rmse_folds"], axis=0), r["cv_rmse"], rtol=1e-12)
-        np.testing.assert_allclose(np.mean(r["baseline_cv_rmse_folds"], axis=0), r["baseline_cv_rmse"], rtol=1e-12)
+        np.testing.assert_allclose(np.mean(r["cv_rmse_folds"], axis=(0, 1)), r["cv_rmse"], rtol=1e-12)
+        np.testing.assert_allclose(np.mean(r["baseline_cv_rmse_folds"], axis=(0, 1)), r["baseline_cv_rmse"],
+                                   rtol=1e-12)
         ratio = np.asarray(r["cv_rmse"]) / np.asarray(r["baseline_cv_rmse"])
         np.testing.assert_allclose(r["cv_rmse_ratio"], ratio)
         assert r["cv_no_worse"] == (ratio <= 1).tolist()
@@ -54,7 +57,7 @@ def test_baseline_parts_split_over_invocations_merge_to_the_same_result(tmp_path
     bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[full,1]"], two))
     first = _records(two)[0]
     assert first["baseline_cv_rmse"] is None and first["baseline_train_s"] is not None  # fold 0 still missing
-    assert first["baseline_parts_done"] == ["full", "1"]
+    assert first["baseline_parts_done"] == ["full", "0/1"]
     cache = two / "results" / "bench" / "gp_baseline_cache"
     assert len(list(cache.glob("ur10e_synthetic_vfe_*.json"))) == 2
     bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[0]", "bench.baseline_only=true"],
@@ -63,6 +66,43 @@ def test_baseline_parts_split_over_invocations_merge_to_the_same_result(tmp_path
     np.testing.assert_allclose(merged["baseline_cv_rmse"], whole["baseline_cv_rmse"], rtol=1e-9)
     assert merged["train_s"] == first["train_s"]  # main figures kept from the first invocation
     np.testing.assert_allclose(merged["cv_rmse"], whole["cv_rmse"], rtol=1e-9)
+
+
+def test_cv_over_several_seeds_averages_paired_fits(tmp_path):
+    """cv_seeds=2: both sides cross-validate with seeds 0 and 1 (different k-means starts, so different figures);
+    the means are over seeds and folds, and the paired difference is taken per fold after averaging over seeds."""
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.cv_seeds=2"], tmp_path))
+    r = _records(tmp_path)[0]
+    assert r["seeds"] == [0, 1] and r["baseline_parts_done"] == ["full", "0/0", "0/1", "1/0", "1/1"]
+    ours, base = np.asarray(r["cv_rmse_folds"]), np.asarray(r["baseline_cv_rmse_folds"])
+    assert ours.shape == base.shape == (2, 2, 6)
+    assert not np.allclose(ours[0], ours[1]) and not np.allclose(base[0], base[1])
+    np.testing.assert_allclose(r["cv_rmse_seeds"], ours.mean(1), rtol=1e-12)
+    np.testing.assert_allclose(r["baseline_cv_rmse_seeds"], base.mean(1), rtol=1e-12)
+    d = (ours - base).mean(0)
+    np.testing.assert_allclose(r["cv_diff_sem"], d.std(0, ddof=1) / np.sqrt(2), rtol=1e-12)
+    assert r["cv_no_worse_within_noise"] == (d.mean(0) <= 2.0 * d.std(0, ddof=1) / np.sqrt(2)).tolist()
+    single = tmp_path / "single"  # seed 0 alone reproduces the first seed's folds of the two-seed run
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]"], single))
+    np.testing.assert_allclose(_records(single)[0]["cv_rmse_folds"][0], ours[0], rtol=1e-9)
+
+
+def test_verdict_strict_and_within_noise():
+    """Two folds, one seed, two outputs. Output 1: ours worse by 0.1 on both folds (no spread: outside the noise);
+    output 2: worse by 0.3 on one fold, better by 0.1 on the other (mean +0.1, standard error 0.2: within it)."""
+    rec = {"cv_rmse": [1.1, 1.1], "baseline_cv_rmse": [1.0, 1.0],
+           "cv_rmse_folds": [[[1.1, 1.3], [1.1, 0.9]]], "baseline_cv_rmse_folds": [[[1.0, 1.0], [1.0, 1.0]]]}
+    v = bench_gp._verdict(rec, noise_sems=2.0)
+    assert v["cv_no_worse"] == [False, False]
+    np.testing.assert_allclose(v["cv_diff_mean"], [0.1, 0.1])
+    np.testing.assert_allclose(v["cv_diff_sem"], [0.0, 0.2], atol=1e-12)
+    assert v["cv_no_worse_within_noise"] == [False, True]
+    assert bench_gp._verdict({**rec, "baseline_cv_rmse": None}, 2.0)["cv_no_worse"] is None
+
+
+def test_cv_seeds_below_one_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="cv_seeds"):
+        bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.cv_seeds=0"], tmp_path))
 
 
 def test_unknown_baseline_part_is_a_config_error(tmp_path):
@@ -76,7 +116,7 @@ def test_baseline_cache_key_ignores_neutral_new_knobs_only(tmp_path):
     from omegaconf import OmegaConf
 
     from gpmpc.gp import GPDataset
-    from gpmpc.stages.bench import _FitCache
+    from gpmpc.stages.bench_gp import _FitCache
 
     cache = _FitCache(str(tmp_path))
     data = GPDataset(np.zeros((5, 2)), np.ones((5, 1)))

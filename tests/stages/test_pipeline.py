@@ -12,7 +12,7 @@ import pytest
 
 from gpmpc.errors import ArtifactError, ConfigError, LogError, MissingInputError, NonFiniteDataError
 from gpmpc.logs.reader import read_log
-from gpmpc.stages import bench, common, rollout, tabulate, train
+from gpmpc.stages import bench, bench_gp, common, rollout, tabulate, train
 from tests.conftest import compose_cfg, tabulate_only
 
 TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0",
@@ -146,7 +146,7 @@ def test_bench_gp_on_a_collect_log_takes_evenly_spaced_samples(pipeline_dir, tmp
     cfg = compose_cfg(["bench=gp", "bench.datasets=[planar2_train]", "bench.compare=[vfe]", "bench.max_samples=20",
                        "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=0",
                        "bench.methods.vfe.iterations=10", "sim.control_period=0.5", *TINY[:4]], tmp_path)
-    data = bench._bench_dataset(cfg, "planar2_train")
+    data = bench_gp._bench_dataset(cfg, "planar2_train")
     idx = np.unique(np.linspace(0, full.num_samples - 1, 20).round().astype(int))
     assert data.num_samples == 20 < full.num_samples
     np.testing.assert_array_equal(data.Z, full.Z[idx])  # the log's 10 ms, not this config's sim.control_period
