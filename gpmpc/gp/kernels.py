@@ -56,14 +56,20 @@ def with_torch_threads(fn):
     return wrapper
 
 
+#: |raw| beyond which a raw (log-space) hyperparameter saturates: exp(+-50) = 5e21 / 2e-22 keeps every kernel matrix
+#: finite. Fitted values stay inside (|raw| <= 30 in the fits measured); only a line-search trial step of
+#: L-BFGS ever goes beyond, and there it must see a finite (bad) objective to backtrack from, not inf/NaN.
+RAW_LOG_BOUND = 50.0
+
+
 def positive_np(x: np.ndarray) -> np.ndarray:
-    """Positivity transform used for every hyperparameter: ``exp(x)`` (numpy, elementwise).
+    """Positivity transform used for every hyperparameter: ``exp(x)``, x clipped to +-RAW_LOG_BOUND (numpy).
 
     exp (log-space parameters) rather than softplus: lengthscales and variances are scale
     parameters that may need to move by orders of magnitude, which Adam's bounded step sizes only
     achieve quickly in log space.
     """
-    return np.exp(np.asarray(x, dtype=np.float64))
+    return np.exp(np.clip(np.asarray(x, dtype=np.float64), -RAW_LOG_BOUND, RAW_LOG_BOUND))
 
 
 def inv_positive_np(y: np.ndarray) -> np.ndarray:
@@ -72,8 +78,8 @@ def inv_positive_np(y: np.ndarray) -> np.ndarray:
 
 
 def positive(x: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`positive_np`."""
-    return torch.exp(x)
+    """Torch version of :func:`positive_np` (zero gradient beyond the bound)."""
+    return torch.exp(torch.clamp(x, -RAW_LOG_BOUND, RAW_LOG_BOUND))
 
 
 def se_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var: torch.Tensor) -> torch.Tensor:

@@ -53,6 +53,30 @@ def test_positive_transform_roundtrip_and_noise_floor():
     np.testing.assert_allclose(nv.numpy(), [((1e-4 + np.exp(-50.0)) / 2.0) ** 2, ((1e-4 + 1.0) / 0.5) ** 2])
 
 
+@pytest.mark.parametrize("method", ["vfe", "fitc"])
+def test_collapsed_objective_finite_at_far_line_search_trial_points(method):
+    """A quasi-Newton trial step can move raw (log) hyperparameters by hundreds (seen on the UR10e data with fixed
+    inducing inputs: lengthscales 1e-248 .. inf). The objective there must be finite and bad, so the line search
+    backtracks, instead of a non-finite K_uu ending the fit; inside the bound the transform is exactly exp."""
+    from gpmpc.gp.collapsed_objective import collapsed_objective
+    from gpmpc.gp.kernels import RAW_LOG_BOUND, positive
+
+    rng = np.random.default_rng(0)
+    xs, ys, zu = (torch.as_tensor(rng.normal(size=s)) for s in ((40, 3), (40, 2), (2, 5, 3)))
+    y_std, f64 = torch.ones(2, dtype=torch.float64), {"dtype": torch.float64}
+    ok = constrained_hyperparameters(torch.zeros(2, 3, **f64), torch.zeros(2, **f64), torch.full((2,), -2.0, **f64),
+                                     1e-4, y_std)
+    f_ok = collapsed_objective(method, xs, ys, zu, *ok, 1e-6)[0]
+    raw = (torch.tensor([[-600.0, 0.0, 700.0], [800.0, 900.0, -1000.0]], **f64), torch.tensor([800.0, -700.0], **f64),
+           torch.tensor([-900.0, 600.0], **f64))
+    far = constrained_hyperparameters(*raw, 1e-4, y_std)
+    f_far = collapsed_objective(method, xs, ys, zu, *far, 1e-6)[0]
+    assert torch.all(torch.isfinite(f_far)) and torch.all(f_far < f_ok)
+    x = torch.linspace(-RAW_LOG_BOUND, RAW_LOG_BOUND, 11, dtype=torch.float64)
+    assert torch.equal(positive(x), torch.exp(x))
+    np.testing.assert_array_equal(positive_np(x.numpy()), np.exp(x.numpy()))
+
+
 def test_cholesky_plain_matrix_needs_no_jitter():
     rng = np.random.default_rng(0)
     A = rng.normal(size=(6, 6))
