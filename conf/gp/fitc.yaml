@@ -21,6 +21,9 @@ batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
+warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
+                        # (see conf/gp/vfe.yaml for what it did on the UR10e data)
+warm_start_learning_rate: 0.05
 restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
                         # one with the highest objective is kept (costs restarts x the training time)
 log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many

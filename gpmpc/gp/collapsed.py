@@ -242,9 +242,15 @@ def train_collapsed(
     device: str | torch.device = "cpu",
     num_threads: int | None = None,
     on_log: LogFn | None = None,
+    warm_start_steps: int = 0,
+    warm_start_learning_rate: float = 0.05,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
+
+    With optimizer "lbfgs" and ``warm_start_steps`` > 0, that many full-batch Adam steps of size
+    ``warm_start_learning_rate`` run first and L-BFGS continues from where they end (iterations are counted on
+    across both; ``iterations`` caps the L-BFGS part).
 
     optimizer "lbfgs" (strong-Wolfe line search; ``learning_rate`` = initial step; stops when the relative
     change of the objective per iteration over the last ``tolerance_window`` iterations is <= ``tolerance``,
@@ -287,11 +293,21 @@ def train_collapsed(
                    cur.noise_variance)
         return float(obj.sum())
 
-    it, f, reason = maximise_full_batch(
-        params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
-        learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
-        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what=model.method,
-        grad_tolerance=grad_tolerance, tolerance_window=tolerance_window)
+    common = dict(n_samples=N, log_y_std=log_y_std, log_every=log_every, history_size=history_size,
+                  max_line_search=max_line_search, cache_size=cache_size, what=model.method,
+                  grad_tolerance=grad_tolerance, tolerance_window=tolerance_window, tolerance=tolerance)
+    offset = 0
+    if optimizer == "lbfgs" and warm_start_steps > 0:
+        offset, _, _ = maximise_full_batch(params, evaluate, emit, optimizer="adam",
+                                           learning_rate=warm_start_learning_rate, iterations=warm_start_steps,
+                                           **common)
+
+    def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+        return emit(it + offset, obj_s, mean_fn) if (it or not offset) else float("nan")  # it 0 = last Adam step
+
+    it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
+                                        learning_rate=learning_rate, iterations=iterations, **common)
+    it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
     out.metadata = {**out.metadata, "stop_reason": reason}

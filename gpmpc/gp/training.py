@@ -195,6 +195,8 @@ def fit_gp(
     num_threads: int | None = None,
     train_inducing: bool = True,
     restarts: int = 1,
+    warm_start_steps: int = 0,
+    warm_start_learning_rate: float = 0.05,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -211,7 +213,8 @@ def fit_gp(
     the per-sample loss; 0 = off); see :mod:`gpmpc.gp.optimise`. With adam exactly ``iterations`` steps run.
     FITC / VFE (see :mod:`gpmpc.gp.collapsed`): iterations None -> 300 L-BFGS iterations (2000 with
     adam), learning_rate None -> 1.0 (0.05 with adam), log_every None -> 1 (50 with adam); num_inducing,
-    init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too); ``restarts``: fits
+    init_inducing and jitter as for SVGP; ``train_inducing`` (optimise the inducing inputs too);
+    ``warm_start_steps`` / ``warm_start_learning_rate``: full-batch Adam steps before L-BFGS; ``restarts``: fits
     from ``init_inducing`` and from restarts - 1 further seeded random subsets (seeds seed+1, ...), keeping per
     output the fit with the highest objective (log marginal likelihood / bound); the history is the first fit's.
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
@@ -300,6 +303,8 @@ def fit_gp(
         elif method in COLLAPSED_METHODS:
             _positive("gp.num_inducing", num_inducing, integer=True)
             _positive("gp.restarts", restarts, integer=True)
+            _positive("gp.warm_start_steps", warm_start_steps, integer=True, allow_zero=True)
+            _positive("gp.warm_start_learning_rate", warm_start_learning_rate)
             fits = []
             for r in range(int(restarts)):
                 init = collapsed_class(method).initial(dataset, int(num_inducing),
@@ -310,9 +315,14 @@ def fit_gp(
                                             grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
                                             history_size=int(history_size), train_inducing=bool(train_inducing),
                                             log_every=int(log_every), device=dev,
-                                            num_threads=num_threads, on_log=rec if r == 0 else None))
+                                            num_threads=num_threads, on_log=rec if r == 0 else None,
+                                            warm_start_steps=int(warm_start_steps),
+                                            warm_start_learning_rate=float(warm_start_learning_rate)))
             model = best_per_output(fits)
             settings.update(restarts=int(restarts))
+            if optimizer == "lbfgs" and warm_start_steps > 0:
+                settings.update(warm_start_steps=int(warm_start_steps),
+                                warm_start_learning_rate=float(warm_start_learning_rate))
             if restarts > 1:
                 settings.update(restart_objectives=model.metadata["restart_objectives"],
                                 restart_chosen=model.metadata["restart_chosen"])

@@ -80,7 +80,8 @@ def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:
     return base
 
 
-LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_size")
+LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_size", "warm_start_steps",
+                   "warm_start_learning_rate")
 #: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
 NEUTRAL_VALUES = {"restarts": 1}
 

@@ -133,6 +133,24 @@ def test_adam_option_and_bad_optimizer(small):
         fit_gp(ds, "fitc", optimizer="sgd")
 
 
+def test_adam_warm_start_then_lbfgs_continues_from_the_adam_end_point(small):
+    """warm_start_steps=k is exactly k Adam steps followed by L-BFGS from their end point, counted on."""
+    from gpmpc.gp.collapsed import train_collapsed
+
+    ds, _ = small
+    model, hist = fit_gp(ds, "vfe", num_inducing=5, iterations=25, log_every=5, warm_start_steps=10,
+                         warm_start_learning_rate=0.05)
+    assert hist.iteration[0] == 0 and np.all(np.diff(hist.iteration) > 0) and 10 in hist.iteration.tolist()
+    assert model.metadata["warm_start_steps"] == 10 and model.metadata["iterations_run"] == hist.iteration[-1]
+    init = VFE.initial(ds, 5)
+    adam = train_collapsed(init, iterations=10, optimizer="adam", learning_rate=0.05)
+    by_hand = train_collapsed(adam, iterations=25, optimizer="lbfgs", log_every=5)
+    np.testing.assert_allclose(model.objective(), by_hand.objective(), rtol=1e-12)
+    assert model.objective().sum() > adam.objective().sum()
+    with pytest.raises(ConfigError, match="warm_start_steps"):
+        fit_gp(ds, "vfe", num_inducing=5, warm_start_steps=-1)
+
+
 @pytest.mark.parametrize("method", ["fitc", "vfe"])
 def test_save_load_round_trip(small, trained, method, tmp_path):
     ds, Xs = small
