@@ -34,14 +34,15 @@ baseline_cv: true           # also cross-validate the baseline (K more baseline 
 # step, no closed-form q(u) at the end.
 baseline_overrides:
   svgp: {q_update: adam, final_lr_fraction: 1.0, final_q: none}
-# A 40 000-step baseline with K-fold CV is K + 1 long fits per (dataset, method). Measured on the 2-core machine
-# at load ~3.5 with 1 thread: full-batch Adam ~12 ms/step for vfe and ~66 ms/step for fitc on ur10e_synthetic
-# (~8 min resp. ~44 min per fit), SVGP Adam (q in Adam, minibatch 128) ~5-13 ms/step (planar2_train: 217 s per
-# fit) -- i.e. ~50 min per method for vfe/svgp on ur10e_synthetic with 5-fold CV, several hours for fitc. Each finished fit is stored in
-# baseline_cache (null = off) under a hash of the data, the full baseline gp config, the seed and the part, and
+# A 40 000-step baseline with K-fold CV is cv_seeds x K + 1 long fits per (dataset, method). Measured on the 2-core
+# machine, one fit per core (two invocations in parallel): vfe ~8.5 min on ur10e_joint and ~5 min on planar2_train,
+# svgp ~3 resp. ~2 min, fitc ~21 min on ur10e_joint -- i.e. ~2 h of fits for vfe on ur10e_joint with 3 seeds, ~6 h
+# for fitc (measured for issue 3 with bench.cv_seeds=1 in a separate invocation). Each finished fit is stored
+# in baseline_cache (null = off) under a hash of the data, the full baseline gp config, the seed and the part, and
 # reused by later invocations; baseline_parts restricts which fits THIS invocation runs (null = all; e.g.
-# [full, 0, 1] now and [2, 3, 4] in a second, possibly parallel, invocation with the same cache). Every invocation
-# writes the records with whatever is complete (baseline_cv_rmse stays null until all K folds are cached).
+# [full, 0, 1] now and [2, 3, 4] in a second, possibly parallel, invocation with the same cache; fold parts run for
+# every CV seed). Every invocation writes the records with whatever is complete (baseline_cv_rmse stays null until
+# all seeds' K folds are cached).
 baseline_cache: ${paths.results_dir}/bench/gp_baseline_cache
 baseline_parts: null
 baseline_only: false        # true: skip the (fast) main fits and CV, only run/merge baseline parts
