@@ -293,20 +293,22 @@ def train_collapsed(
                    cur.noise_variance)
         return float(obj.sum())
 
-    common = dict(n_samples=N, log_y_std=log_y_std, log_every=log_every, history_size=history_size,
+    shared = dict(n_samples=N, log_y_std=log_y_std, log_every=log_every, history_size=history_size,
                   max_line_search=max_line_search, cache_size=cache_size, what=model.method,
                   grad_tolerance=grad_tolerance, tolerance_window=tolerance_window, tolerance=tolerance)
     offset = 0
     if optimizer == "lbfgs" and warm_start_steps > 0:
         offset, _, _ = maximise_full_batch(params, evaluate, emit, optimizer="adam",
                                            learning_rate=warm_start_learning_rate, iterations=warm_start_steps,
-                                           **common)
+                                           **shared)
 
     def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
-        return emit(it + offset, obj_s, mean_fn) if (it or not offset) else float("nan")  # it 0 = last Adam step
+        if offset and it == 0:  # the point the Adam steps ended at: already recorded as their last step
+            return float("nan")
+        return emit(it + offset, obj_s, mean_fn)
 
     it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
-                                        learning_rate=learning_rate, iterations=iterations, **common)
+                                        learning_rate=learning_rate, iterations=iterations, **shared)
     it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
