@@ -149,17 +149,22 @@ def _seeds(b: DictConfig, seed: int) -> list[int]:
     return [seed + i for i in range(n)]
 
 
-def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig, cache: _FitCache) -> dict:
+def _cv_summary(rmse: np.ndarray, prefix: str) -> dict:
+    """The per-seed, per-fold CV RMSE (S, K, P) as record fields: all folds, per-seed means, overall means."""
+    return {f"{prefix}cv_rmse_folds": rmse.tolist(), f"{prefix}cv_rmse_seeds": rmse.mean(1).tolist(),
+            f"{prefix}cv_rmse": rmse.mean((0, 1)).tolist()}
+
+
+def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig, cache: _FitCache,
+              seeds: list[int]) -> dict:
     """Baseline figures, reusing cached fits; parts not in bench.baseline_parts and not cached stay missing.
     Fold parts run for every CV seed (named ``<seed>/<fold>`` in baseline_parts_done), ``full`` for the first."""
     from gpmpc.stages.cv import cross_validate_fold, fit_from_config, time_block_folds
 
-    b = cfg.bench
-    seeds, K = _seeds(b, int(cfg.seed)), int(b.folds)
+    b, K = cfg.bench, int(cfg.bench.folds)
     allowed = _parts(b, K)
-    todo = [(seeds[0], "full")]
-    if bool(b.baseline_cv):
-        todo += [(s, str(k)) for s in seeds for k in range(K)]
+    cv_parts = [(s, str(k)) for s in seeds for k in range(K)] if bool(b.baseline_cv) else []
+    todo = [(seeds[0], "full"), *cv_parts]
     folds = time_block_folds(data.num_samples, K)
     got: dict[tuple[int, str], dict] = {}
     for seed, part in todo:
@@ -179,8 +184,7 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
             cache.put(path, hit)
         if hit is not None:
             got[(seed, part)] = hit
-    cv_parts = [(s, str(k)) for s in seeds for k in range(K)]
-    have_cv = bool(b.baseline_cv) and all(p in got for p in cv_parts)
+    have_cv = bool(cv_parts) and all(p in got for p in cv_parts)
     full = got.get((seeds[0], "full"))
     out = {"baseline_cv_rmse_folds": None, "baseline_cv_rmse_seeds": None, "baseline_cv_rmse": None,
            "baseline_cv_train_s_mean": None,
@@ -189,8 +193,7 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
            "baseline_parts_done": ["full"] * bool(full) + [f"{s}/{p}" for s, p in cv_parts if (s, p) in got]}
     if have_cv:
         rmse = np.array([[got[(s, str(k))]["rmse"] for k in range(K)] for s in seeds])  # (S, K, P)
-        out.update(baseline_cv_rmse_folds=rmse.tolist(), baseline_cv_rmse_seeds=rmse.mean(1).tolist(),
-                   baseline_cv_rmse=rmse.mean((0, 1)).tolist(),
+        out.update(_cv_summary(rmse, "baseline_"),
                    baseline_cv_train_s_mean=float(np.mean([got[p]["train_s"] for p in cv_parts])))
     return out
 
@@ -220,8 +223,7 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
     model, train_s = fit_from_config(data, g, seeds[0])
     cv = [cross_validate(data, g, int(b.folds), s) for s in seeds]
     rmse = np.array([[f["rmse"] for f in folds] for folds in cv])  # (S, K, P)
-    return {"train_s": train_s, "cv_rmse": rmse.mean((0, 1)).tolist(), "cv_rmse_folds": rmse.tolist(),
-            "cv_rmse_seeds": rmse.mean(1).tolist(), "objective": _objective(model),
+    return {"train_s": train_s, **_cv_summary(rmse, ""), "objective": _objective(model),
             "iterations_run": int(model.metadata.get("iterations_run", -1)),
             "stop_reason": model.metadata.get("stop_reason"), "cv_folds": int(b.folds),
             "cv_train_s_mean": float(np.mean([f["train_s"] for folds in cv for f in folds])),
@@ -259,7 +261,7 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
                        baseline_learning_rate=float(b.baseline_learning_rate), machine=_machine())
             if int(b.baseline_iterations) > 0:
                 rec.update(_baseline(cfg, data, str(ds_name), str(method), _baseline_config(b, str(method), g),
-                                     cache))
+                                     cache, seeds))
                 base_cv = rec["baseline_cv_rmse"]
                 common.progress(f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: "
                                 f"{rec['baseline_train_s']} s, CV RMSE "
