@@ -6,21 +6,29 @@ optimizer: lbfgs        # lbfgs (strong-Wolfe line search, stops by the rules be
                         # `iterations` steps; use ~2000+ iterations and learning_rate ~0.01-0.05)
 iterations: 1000        # CAP on L-BFGS iterations (a safety net; the run normally ends by `tolerance`)
 learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
-# L-BFGS stopping rules (gpmpc/gp/optimise.py), on the summed objective f (log marginal likelihood / bound, nats):
-#   tolerance: stop when the mean relative gain per iteration over the last `tolerance_window` iterations is
-#     <= tolerance, i.e. |f_k - f_(k-w)| <= w * tolerance * max(1, |f_k|). The joint problem (hyperparameters +
-#     M x D inducing coordinates per output) has no sharp optimum: on the real UR10e log (N 2700, D 18, P 6,
-#     M~ 20) the bound keeps creeping up for thousands of iterations (~21 180 nat at 500, 21 400 at 1000, 21 495
-#     at 2500 iterations; Adam-40 000: 21 575, measured). 3e-5 (~0.6 nat per iteration there) stops it after 513
-#     iterations, 9.1 s for all outputs on one core (1e-5: 882 iterations), planar2_train after 67 (0.4 s). The
-#     longer run did not lower the 5-fold CV RMSE there: each of the two was lower on 3 of the 6 outputs. The
+lbfgs_outputs: separate # separate: one L-BFGS per output (its own curvature memory, Armijo line search and stopping
+                        # rule; all outputs still running evaluated in one batched call; gpmpc/gp/lbfgs_batched.py) |
+                        # summed: one L-BFGS (torch, strong Wolfe) on the sum of the outputs' objectives. On the real
+                        # UR10e log (N 2700, D 18, P 6, M~ 20; measured on the 2-core machine, same session) separate
+                        # reached a bound of 21 449 nat in 8.4-9.1 s (outputs stopped after 98..635 iterations),
+                        # summed 21 173 nat in 10.4 s (513 iterations; Adam-40 000: 21 575): one shared step length
+                        # and stopping rule leave the outputs with small |f| (outputs 4-6 there) under-fitted.
+# L-BFGS stopping rules, per output p with `separate` (on f_p) and on the sum f with `summed` (nats):
+#   tolerance: stop when the mean relative gain per iteration over the last `tolerance_window` (w) iterations is
+#     <= tolerance: separate: |f_k - f_(k-w)| <= w * tolerance * max(N, |f_k|) (N samples: one nat per sample
+#     is the floor of the scale); summed: <= w * tolerance * max(1, |f_k|) (gpmpc/gp/optimise.py). The joint
+#     problem (hyperparameters + M x D inducing coordinates per output) has no sharp optimum: the bound keeps
+#     creeping up for thousands of iterations (summed on the UR10e log: ~21 180 nat at 500, 21 400 at 1000,
+#     21 495 at 2500 iterations). With summed, 3e-5 stopped there after 513 iterations and 1e-5 after 882 without
+#     lowering the 5-fold CV RMSE (each was lower on 3 of the 6 outputs); planar2_train stops after ~70. The
 #     window (20) keeps one short line-search step from ending a run that is still moving.
 #   grad_tolerance: stop when max |d(-f/N)/d theta| <= grad_tolerance (per-sample loss gradient; 0 = off).
 tolerance: 3.0e-5
 tolerance_window: 20
 grad_tolerance: 1.0e-6
-history_size: 50        # L-BFGS curvature pairs. Each costs two vector ops per iteration: with 100 pairs they were
-                        # ~20 % of the training time on the UR10e set, which took more iterations than 50 (552 vs 513)
+history_size: 50        # L-BFGS curvature pairs (per output with separate). summed on the UR10e set: 100 pairs took
+                        # ~20 % of the training time and more iterations than 50 (552 vs 513); separate: 20 and 30
+                        # pairs ended 7-44 nat lower, 10 pairs 349 nat lower (measured)
 batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance

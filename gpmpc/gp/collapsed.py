@@ -12,8 +12,9 @@ posterior of the whitened inducing values v = L^{-1} u is q(v) = N(B^{-1} A Lamb
 gives the prediction (4.24) / (4.28-4.29) in the shared inducing-point form of :mod:`gpmpc.gp.base`:
 alpha = L^{-T} B^{-1} A Lambda^{-1} y, R = L_B^{-1} (so ||R a||^2 = a^T B^{-1} a = k^T Gamma^{-1} k).
 
-Hyperparameters AND inducing inputs are trained jointly (all P outputs in one batched torch objective)
-by L-BFGS with a strong-Wolfe line search and a relative-change stopping rule, or by Adam.
+Hyperparameters AND inducing inputs are trained jointly (all P outputs in one batched torch objective) by
+L-BFGS, one per output (:mod:`gpmpc.gp.lbfgs_batched`) or one on the summed objective (strong-Wolfe line search,
+:mod:`gpmpc.gp.optimise`), with a relative-change stopping rule, or by Adam.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, NumericalError
 from gpmpc.gp.base import (
     InducingPointGP,
     PredictiveTerms,
@@ -50,12 +51,14 @@ from gpmpc.gp.kernels import (
     inv_positive_np,
     with_torch_threads,
 )
+from gpmpc.gp.lbfgs_batched import minimise_batched
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.optimise import maximise_full_batch
 from gpmpc.gp.svgp import initial_inducing_inputs
 
 log = logging.getLogger(__name__)
 
+LBFGS_OUTPUTS = ("summed", "separate")
 LogFn = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
 
@@ -244,6 +247,7 @@ def train_collapsed(
     on_log: LogFn | None = None,
     warm_start_steps: int = 0,
     warm_start_learning_rate: float = 0.05,
+    lbfgs_outputs: str = "separate",
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
@@ -257,6 +261,10 @@ def train_collapsed(
     when the largest gradient entry of the
     per-sample loss is <= ``grad_tolerance`` (0: off), or at the ``iterations`` cap; see
     :mod:`gpmpc.gp.optimise`) or "adam" (exactly ``iterations`` steps of size ``learning_rate``).
+    ``lbfgs_outputs``: "summed" (one L-BFGS on the sum of the P objectives, torch's strong-Wolfe line search) or
+    "separate" (one L-BFGS per output, each with its own memory, line search and stopping rule, all evaluated in
+    one batched call: :mod:`gpmpc.gp.lbfgs_batched`; its relative tolerance is per output, on the per-sample
+    objective).
     ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
     iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
     while training (None: all available cores; restored afterwards).
@@ -264,6 +272,8 @@ def train_collapsed(
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}",
                           "use 'lbfgs' or 'adam'")
+    if lbfgs_outputs not in LBFGS_OUTPUTS:
+        raise ConfigError("gp.lbfgs_outputs", f"unknown choice {lbfgs_outputs!r}", f"use one of {LBFGS_OUTPUTS}")
     xs, ys = model.standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation
@@ -307,13 +317,70 @@ def train_collapsed(
             return float("nan")
         return emit(it + offset, obj_s, mean_fn)
 
-    it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
-                                        learning_rate=learning_rate, iterations=iterations, **shared)
+    if optimizer == "lbfgs" and lbfgs_outputs == "separate":
+        it, f, reason = _separate_lbfgs(model, params, xs, ys, y_std, emit_after, learning_rate=learning_rate,
+                                        iterations=iterations, **shared)
+    else:
+        it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
+                                            learning_rate=learning_rate, iterations=iterations, **shared)
     it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
     out.metadata = {**out.metadata, "stop_reason": reason}
     return out
+
+
+def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterations, n_samples, log_y_std,
+                    log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance, what,
+                    cache_size) -> tuple[int, float, str]:
+    """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
+
+    ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
+    flattened per output into x (P, n) and written back at the end. Returns (iterations of the longest run,
+    summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
+    by commas)."""
+    del cache_size  # the summed loop's memo; every batched evaluation here is at a new point
+    P = ys.shape[1]
+    sizes = [p[0].numel() for p in params]
+    fixed_zu = None if len(params) == 4 else torch.as_tensor(model.inducing, dtype=xs.dtype, device=xs.device)
+
+    def unpack(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        parts = torch.split(x, sizes, dim=1)
+        out = [part.reshape(rows.numel(), *p.shape[1:]) for part, p in zip(parts, params, strict=True)]
+        return (*out, fixed_zu[rows]) if fixed_zu is not None else tuple(out)
+
+    def objective(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, MeanFn]:
+        raw_ls, raw_sf2, raw_noise, zu = unpack(x, rows)
+        ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std[rows])
+        return collapsed_objective(model.method, xs, ys[:, rows], zu, ls, sf2, nv, model.jitter)
+
+    def evaluate(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = x.detach().requires_grad_(True)
+        with torch.enable_grad():
+            obj_s, mean_fn = objective(rows, x)
+            (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
+        return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
+
+    def on_step(it: int, x: torch.Tensor, loss: torch.Tensor, mean: torch.Tensor, last: bool) -> None:
+        if it % log_every == 0 or last:
+            emit(it, -n_samples * loss, lambda: mean)
+
+    x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
+    try:
+        res = minimise_batched(evaluate, x0, iterations=iterations, tolerance=tolerance,
+                               tolerance_window=tolerance_window, grad_tolerance=grad_tolerance,
+                               history_size=history_size, learning_rate=learning_rate,
+                               max_line_search=max_line_search,
+                               offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device), on_step=on_step)
+    except ValueError as exc:
+        raise NumericalError(f"{what} training objective", str(exc),
+                             "raise gp.noise_std_floor or gp.jitter") from exc
+    with torch.no_grad():
+        for p, part in zip(params, unpack(res.x, torch.arange(P, device=xs.device)), strict=False):
+            p.copy_(part)
+    f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
+    reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
+    return max(res.iterations), f, reason
 
 
 def collapsed_class(method: str) -> type[CollapsedSparseGP]:

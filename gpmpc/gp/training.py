@@ -197,6 +197,7 @@ def fit_gp(
     restarts: int = 1,
     warm_start_steps: int = 0,
     warm_start_learning_rate: float = 0.05,
+    lbfgs_outputs: str = "separate",
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -217,6 +218,8 @@ def fit_gp(
     ``warm_start_steps`` / ``warm_start_learning_rate``: full-batch Adam steps before L-BFGS; ``restarts``: fits
     from ``init_inducing`` and from restarts - 1 further seeded random subsets (seeds seed+1, ...), keeping per
     output the fit with the highest objective (log marginal likelihood / bound); the history is the first fit's.
+    ``lbfgs_outputs``: "summed" (one L-BFGS on the summed objective) or "separate" (one L-BFGS per output, batched;
+    see :func:`gpmpc.gp.collapsed.train_collapsed`).
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -317,9 +320,12 @@ def fit_gp(
                                             log_every=int(log_every), device=dev,
                                             num_threads=num_threads, on_log=rec if r == 0 else None,
                                             warm_start_steps=int(warm_start_steps),
-                                            warm_start_learning_rate=float(warm_start_learning_rate)))
+                                            warm_start_learning_rate=float(warm_start_learning_rate),
+                                            lbfgs_outputs=str(lbfgs_outputs)))
             model = best_per_output(fits)
             settings.update(restarts=int(restarts))
+            if optimizer == "lbfgs":
+                settings.update(lbfgs_outputs=str(lbfgs_outputs))
             if optimizer == "lbfgs" and warm_start_steps > 0:
                 settings.update(warm_start_steps=int(warm_start_steps),
                                 warm_start_learning_rate=float(warm_start_learning_rate))

@@ -81,7 +81,7 @@ def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:
 
 
 LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_size", "warm_start_steps",
-                   "warm_start_learning_rate")
+                   "warm_start_learning_rate", "lbfgs_outputs")
 #: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
 NEUTRAL_VALUES = {"restarts": 1}
 

@@ -10,6 +10,7 @@ import torch
 from gpmpc.errors import ConfigError, NumericalError
 from gpmpc.gp import FITC, SVGP, VFE, ExactGP, GPDataset, fit_gp, load_gp
 from gpmpc.gp.collapsed import collapsed_objective_std
+from gpmpc.gp.optimise import STOP_REASONS
 
 HYP = {"lengthscales": [[0.8, 1.5], [1.2, 0.7]], "signal_var": [1.0, 0.5], "noise_var": [0.01, 0.004]}
 CLASSES = {"fitc": FITC, "vfe": VFE}
@@ -152,6 +153,43 @@ def test_adam_warm_start_then_lbfgs_continues_from_the_adam_end_point(small):
 
 
 @pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_separate_lbfgs_fits_each_output_as_if_alone(small, method):
+    """lbfgs_outputs="separate": one L-BFGS per output, batched; output p's fit equals fitting output p alone (20
+    iterations: the rounding differences of batched and single GEMMs grow along a non-convex run, ~1e-6 by 60)."""
+    ds, _ = small
+    both, hist = fit_gp(ds, method, num_inducing=6, iterations=20, log_every=5, lbfgs_outputs="separate")
+    assert both.metadata["lbfgs_outputs"] == "separate"
+    assert np.all(np.diff(hist.objective) >= -1e-9)  # Armijo steps: monotone per output, so also summed
+    assert hist.objective[-1] > hist.objective[0] + 1.0
+    np.testing.assert_allclose(both.objective().sum(), hist.objective[-1], rtol=1e-10)
+    for p in range(2):
+        alone, _ = fit_gp(GPDataset(ds.Z, ds.Y[:, [p]]), method, num_inducing=6, iterations=20,
+                          lbfgs_outputs="separate")
+        np.testing.assert_allclose(alone.objective(), both.objective()[p], rtol=1e-10)
+        np.testing.assert_allclose(alone.inducing[0], both.inducing[p], rtol=1e-8, atol=1e-10)
+
+
+def test_summed_lbfgs_option(small):
+    """lbfgs_outputs="summed": torch's strong-Wolfe L-BFGS on the summed objective (monotone in the sum)."""
+    ds, _ = small
+    model, hist = fit_gp(ds, "vfe", num_inducing=6, iterations=40, lbfgs_outputs="summed")
+    assert model.metadata["lbfgs_outputs"] == "summed" and model.metadata["stop_reason"] in STOP_REASONS
+    assert np.all(np.diff(hist.objective) >= -1e-9) and hist.objective[-1] > hist.objective[0] + 1.0
+    separate, _ = fit_gp(ds, "vfe", num_inducing=6, iterations=40)
+    assert not np.array_equal(separate.raw_lengthscale, model.raw_lengthscale)  # the option reaches the optimiser
+
+
+def test_separate_lbfgs_with_fixed_inducing_inputs_and_bad_choice(small):
+    ds, _ = small
+    init = VFE.initial(ds, 5)
+    model, _ = fit_gp(ds, "vfe", num_inducing=5, iterations=30, train_inducing=False, lbfgs_outputs="separate")
+    np.testing.assert_array_equal(model.inducing, init.inducing)
+    assert np.all(model.objective() > init.objective())
+    with pytest.raises(ConfigError, match="lbfgs_outputs"):
+        fit_gp(ds, "vfe", num_inducing=5, lbfgs_outputs="joint")
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
 def test_save_load_round_trip(small, trained, method, tmp_path):
     ds, Xs = small
     model = trained[method]
@@ -169,7 +207,8 @@ def test_casadi_export_equals_torch(small, trained, method):
     mean, var = f.map(Xs.shape[0])(Xs.T)[:2]
     m, v = model.predict(Xs)
     np.testing.assert_allclose(np.array(mean).T, m, rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(np.array(var).T, v, rtol=1e-9, atol=1e-11)
+    # variance: a difference of two O(sf2) terms; the FITC fit's K_uu (cond ~1e6, sf2 ~2) costs ~1e-11 of it in rounding
+    np.testing.assert_allclose(np.array(var).T, v, rtol=1e-9, atol=1e-10)
     z = ca.SX.sym("z", 2)
     jac = ca.Function("j", [z], [ca.jacobian(f(z)[0], z)])
     assert np.all(np.isfinite(np.array(jac(Xs[0]))))
