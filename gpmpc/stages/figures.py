@@ -174,11 +174,11 @@ def make_all(cfg: DictConfig, logs: dict[tuple[str, str], LogData], out: Path) -
 
 
 def gp_heldout(train_exp: str, test_exp: str, method: str, t: np.ndarray, y: np.ndarray, mean: np.ndarray,
-               std: np.ndarray, out: Path) -> Path:
+               std: np.ndarray, out: Path, variant: str = "") -> Path:
     """Fig. 6.13: GP predicted disturbance (mean ±2σ) vs the true one on another experiment's data.
 
     t (n,) [s]; y, mean, std (n, P) with std the predictive std of an observation (latent + noise).
-    Writes ``gp_heldout_<method>_<train>_on_<test>.png``.
+    Writes ``gp_heldout_<method><variant>_<train>_on_<test>.png`` (variant: ``paths.variant``).
     """
     P = y.shape[1]
     fig, axes = plt.subplots(P, 1, sharex=True, figsize=(7, 2.2 * P))
@@ -193,7 +193,7 @@ def gp_heldout(train_exp: str, test_exp: str, method: str, t: np.ndarray, y: np.
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
     np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7)
     fig.suptitle(f"{method} GP trained on {train_exp}, evaluated on {test_exp}")
-    return _save(fig, out / f"gp_heldout_{method}_{train_exp}_on_{test_exp}.png")
+    return _save(fig, out / f"gp_heldout_{method}{variant}_{train_exp}_on_{test_exp}.png")
 
 
 def cv_inducing(exp: str, summary, out: Path) -> Path:

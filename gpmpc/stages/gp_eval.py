@@ -20,9 +20,13 @@ from gpmpc.logs.reader import read_log
 from gpmpc.stages import common
 
 
+def _variant(cfg: DictConfig) -> str:
+    return str(cfg.paths.get("variant", "") or "")
+
+
 def eval_csv_path(cfg: DictConfig, other: str) -> Path:
     """results/<experiment>/gp_<method><variant>_eval_<other>.csv"""
-    variant = str(cfg.paths.get("variant", "") or "")
+    variant = _variant(cfg)
     return Path(cfg.paths.results_dir) / str(cfg.experiment.name) / f"gp_{cfg.gp.method}{variant}_eval_{other}.csv"
 
 
@@ -71,5 +75,6 @@ def evaluate_on(cfg: DictConfig, model: GPModel, other: str) -> dict[str, Any]:
     fig_dir = Path(cfg.paths.results_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     t = np.arange(data.num_samples) * ts
-    fig = gp_heldout(str(cfg.experiment.name), other, str(cfg.gp.method), t, data.Y, mean, std, fig_dir)
+    fig = gp_heldout(str(cfg.experiment.name), other, str(cfg.gp.method), t, data.Y, mean, std, fig_dir,
+                     variant=_variant(cfg))
     return {"experiment": other, **res, "csv": str(csv), "figure": str(fig)}

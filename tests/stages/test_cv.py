@@ -112,6 +112,17 @@ def test_train_eval_on_reports_heldout_rmse(collected, method):
     assert (tmp / f"results/figures/gp_heldout_{method}_planar2_train_on_planar2_test.png").exists()
 
 
+def test_heldout_figure_is_keyed_by_variant(tmp_path):
+    """Two variants of one training (paths.variant) must not overwrite each other's Fig. 6.13."""
+    from gpmpc.stages.figures import gp_heldout
+
+    t, y = np.arange(5) * 0.1, np.zeros((5, 2))
+    a = gp_heldout("tr", "te", "vfe", t, y, y, y + 1.0, tmp_path)
+    b = gp_heldout("tr", "te", "vfe", t, y, y, y + 1.0, tmp_path, variant="_s1")
+    assert a.name == "gp_heldout_vfe_tr_on_te.png" and b.name == "gp_heldout_vfe_s1_tr_on_te.png"
+    assert a.exists() and b.exists()
+
+
 def test_eval_on_missing_experiment_fails_clearly(collected):
     cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", "eval_on=planar2_nowhere", *TINY, *TINY_GP], collected)
     with pytest.raises(MissingInputError, match="gpmpc collect experiment=planar2_nowhere"):
