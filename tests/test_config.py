@@ -50,3 +50,18 @@ def test_thesis_values_of_tables_6_1_to_6_4():
     assert list(train.experiment.q0_deg) == [10, 75] and list(test.experiment.q0_deg) == [30, 90]
     assert train.trajectory.name == "trefoil" and test.trajectory.name == "lissajous"
     assert test.gp.num_inducing == 20 and test.gp.batch_size == 128 and test.gp.noise_std_floor == 1e-4
+
+
+@pytest.mark.parametrize("method", ["fitc", "vfe"])
+def test_collapsed_gp_configs_set_every_lbfgs_knob(method):
+    """conf/gp/<method>.yaml sets each L-BFGS knob itself, so a run never falls back to fit_gp's generic defaults
+    (tolerance 1e-9, window 1: the run goes to the iteration cap) because an edit dropped a line."""
+    from gpmpc.stages.cv import OPTIONAL_GP_KEYS
+
+    g = compose_cfg([f"gp={method}"]).gp
+    lbfgs_keys = ("optimizer", "tolerance", "tolerance_window", "grad_tolerance", "history_size", "lbfgs_outputs",
+                  "warm_start_steps", "warm_start_learning_rate", "restarts", "jitter", "num_threads")
+    assert set(lbfgs_keys) <= set(OPTIONAL_GP_KEYS)
+    missing = [k for k in lbfgs_keys if k not in g]
+    assert not missing, f"conf/gp/{method}.yaml lacks {missing}"
+    assert 0 < g.tolerance < 1e-3 and g.tolerance_window > 1 and g.lbfgs_outputs in ("separate", "summed")

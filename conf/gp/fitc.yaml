@@ -2,20 +2,23 @@
 # Kernel hyperparameters AND inducing inputs maximise the FITC log marginal likelihood (collapsed: no q(u) parameters).
 method: fitc
 num_inducing: 20        # M~, number of inducing points per output
-optimizer: lbfgs        # lbfgs (strong-Wolfe line search, stops by the rules below) | adam (thesis-style, exactly
+optimizer: lbfgs        # lbfgs (see lbfgs_outputs; stops by the rules below) | adam (thesis-style, exactly
                         # `iterations` steps; use ~2000+ iterations and learning_rate ~0.01-0.05)
 iterations: 500         # CAP on L-BFGS iterations (FITC costs ~2x VFE per iteration and creeps on longer than
                         # VFE: at 1000 it still had not met `tolerance` on the UR10e-sized set, 48 s)
 learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
 lbfgs_outputs: separate # separate: one L-BFGS per output, batched | summed: one L-BFGS on the summed objective (see
-                        # conf/gp/vfe.yaml). Measured (bench gp, seed 0): separate reached 4 247.6 nat on planar2_train
-                        # (summed 4 240.8) and 26 242 nat on the UR10e log (summed 26 027; higher on 5 of 6 outputs)
+                        # conf/gp/vfe.yaml). Measured (seed 0, same session): planar2_train 4 247.6 nat in 1.7 s, 211
+                        # iterations (summed: 4 240.8 nat in 3.4 s, 221); UR10e log 26 249 nat in 12.6 s, 3 outputs at
+                        # the 500 cap (summed: 26 027 nat in 17.3 s at the cap; separate higher on 5 of the 6 outputs)
 # L-BFGS stopping rules, per output with `separate`, on the sum with `summed` (as in conf/gp/vfe.yaml):
 #   tolerance: stop when the mean relative gain per iteration over the last `tolerance_window` iterations is
 #     <= tolerance (relative to max(N, |f|) per output with separate, max(1, |f|) summed). float64 itself resolves
 #     ~1e-16, but the joint problem (hyperparameters + M x D inducing coordinates per output) keeps creeping up
 #     for thousands of iterations; 2e-5 with a window of 20 stops planar2_train after ~210-225 iterations.
 #   grad_tolerance: stop when max |d(-f/N)/d theta| <= grad_tolerance (per-sample loss gradient; 0 = off).
+tolerance: 2.0e-5
+tolerance_window: 20
 grad_tolerance: 1.0e-6
 history_size: 100       # L-BFGS curvature pairs (20 -> 100: ~25% fewer iterations to the same bound here)
 batch_size: 128         # unused (full-batch objective)

@@ -2,7 +2,7 @@
 # Kernel hyperparameters AND inducing inputs maximise the collapsed ELBO (q(u) at its analytic optimum, 4.29).
 method: vfe 
 num_inducing: 20        # M~, number of inducing points per output
-optimizer: lbfgs        # lbfgs (strong-Wolfe line search, stops by the rules below) | adam (thesis-style, exactly
+optimizer: lbfgs        # lbfgs (see lbfgs_outputs; stops by the rules below) | adam (thesis-style, exactly
                         # `iterations` steps; use ~2000+ iterations and learning_rate ~0.01-0.05)
 iterations: 1000        # CAP on L-BFGS iterations (a safety net; the run normally ends by `tolerance`)
 learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
@@ -34,9 +34,11 @@ noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target 
 jitter: 1.0e-6          # added to K_uu, relative to the signal variance
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
-                        # On ur10e_joint, 300 steps raised the bound from 21 173 to 21 241 nat (Adam-40 000: 21 575)
-                        # and moved the 3-seed 5-fold CV RMSE by -18 % (output 6) to +12 % (output 5), at ~2x the
-                        # training time (measured), so it is not the default
+                        # On ur10e_joint (measured): with summed L-BFGS, 300 steps raised the bound from 21 173 to
+                        # 21 241 nat; with separate, 300 steps ended at 21 449 nat (as without them) in 11.5-13 s
+                        # instead of 8.3-9 s, and 100 steps moved the 3-seed CV RMSE by -17 % .. +5 % per output
+                        # (one seed to another moved one output by up to 57 %, conf/bench/gp.yaml). Not the default:
+                        # it costs time and buys no bound
 warm_start_learning_rate: 0.05
 restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
                         # one with the highest objective is kept (costs restarts x the training time)
