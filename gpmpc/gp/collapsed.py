@@ -317,28 +317,30 @@ def train_collapsed(
             return float("nan")
         return emit(it + offset, obj_s, mean_fn)
 
+    extra: dict = {}
     if optimizer == "lbfgs" and lbfgs_outputs == "separate":
-        it, f, reason = _separate_lbfgs(model, params, xs, ys, y_std, emit_after, learning_rate=learning_rate,
-                                        iterations=iterations, **shared)
+        it, f, reason, per_output = _separate_lbfgs(model, params, xs, ys, y_std, emit_after,
+                                                    learning_rate=learning_rate, iterations=iterations, **shared)
+        extra["iterations_per_output"] = [i + offset for i in per_output]
     else:
         it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
                                             learning_rate=learning_rate, iterations=iterations, **shared)
     it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
-    out.metadata = {**out.metadata, "stop_reason": reason}
+    out.metadata = {**out.metadata, "stop_reason": reason, **extra}
     return out
 
 
 def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterations, n_samples, log_y_std,
                     log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance, what,
-                    cache_size) -> tuple[int, float, str]:
+                    cache_size) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
     flattened per output into x (P, n) and written back at the end. Returns (iterations of the longest run,
     summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
-    by commas)."""
+    by commas, the iterations of each output)."""
     del cache_size  # the summed loop's memo; every batched evaluation here is at a new point
     P = ys.shape[1]
     sizes = [p[0].numel() for p in params]
@@ -380,7 +382,7 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
             p.copy_(part)
     f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
     reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
-    return max(res.iterations), f, reason
+    return max(res.iterations), f, reason, res.iterations
 
 
 def collapsed_class(method: str) -> type[CollapsedSparseGP]:

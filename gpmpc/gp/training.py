@@ -333,10 +333,12 @@ def fit_gp(
                 settings.update(restart_objectives=model.metadata["restart_objectives"],
                                 restart_chosen=model.metadata["restart_chosen"])
             settings.update(num_inducing=int(model.num_inducing), optimizer=optimizer, tolerance=tolerance,
-                            grad_tolerance=grad_tolerance,
-                tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"),
-                            jitter=jitter, train_inducing=bool(train_inducing),
+                            grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
+                            stop_reason=model.metadata.get("stop_reason"), jitter=jitter,
+                            train_inducing=bool(train_inducing),
                             init_inducing=init_inducing if isinstance(init_inducing, str) else "array")
+            if "iterations_per_output" in model.metadata:  # separate L-BFGS (of the first fit with restarts)
+                settings.update(iterations_per_output=model.metadata["iterations_per_output"])
         else:
             _positive("gp.num_inducing", num_inducing, integer=True)
             svgp = SVGP.initial(

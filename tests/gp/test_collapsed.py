@@ -159,6 +159,8 @@ def test_separate_lbfgs_fits_each_output_as_if_alone(small, method):
     ds, _ = small
     both, hist = fit_gp(ds, method, num_inducing=6, iterations=20, log_every=5, lbfgs_outputs="separate")
     assert both.metadata["lbfgs_outputs"] == "separate"
+    per_output = both.metadata["iterations_per_output"]
+    assert len(per_output) == 2 and max(per_output) == both.metadata["iterations_run"] == hist.iteration[-1]
     assert np.all(np.diff(hist.objective) >= -1e-9)  # Armijo steps: monotone per output, so also summed
     assert hist.objective[-1] > hist.objective[0] + 1.0
     np.testing.assert_allclose(both.objective().sum(), hist.objective[-1], rtol=1e-10)
