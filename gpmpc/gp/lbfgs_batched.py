@@ -212,13 +212,13 @@ def minimise_batched(
         loss[moved], g[moved] = new_loss[accepted], new_g[accepted]
         stuck = rows[~accepted]  # no acceptable step: restart from -g once; a second time in a row ends the run
         memory.clear(stuck)
-        was = torch.zeros(P, dtype=torch.bool, device=dev)
-        was[stuck] = True
+        stalled = torch.zeros(P, dtype=torch.bool, device=dev)
+        stalled[stuck] = True
         for p in rows.tolist():
             iters[p] = it
         recent.append(loss.clone())
-        stop(was & restarted, "tolerance")
-        restarted = was
+        stop(stalled & restarted, "tolerance")
+        restarted = stalled
         if len(recent) == w + 1:
             change = (recent[-1] - recent[0]).abs()
             stop(change <= w * tolerance * torch.clamp((loss + offset).abs(), min=1.0), "tolerance")
