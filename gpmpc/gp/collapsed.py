@@ -256,7 +256,7 @@ def train_collapsed(
     ``warm_start_learning_rate`` run first and L-BFGS continues from where they end (iterations are counted on
     across both; ``iterations`` caps the L-BFGS part).
 
-    optimizer "lbfgs" (strong-Wolfe line search; ``learning_rate`` = initial step; stops when the relative
+    optimizer "lbfgs" (``learning_rate`` = initial step; stops when the relative
     change of the objective per iteration over the last ``tolerance_window`` iterations is <= ``tolerance``,
     when the largest gradient entry of the
     per-sample loss is <= ``grad_tolerance`` (0: off), or at the ``iterations`` cap; see
@@ -291,8 +291,7 @@ def train_collapsed(
 
     def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
-            ls, sf2, nv = constrained_hyperparameters(*hyp, model.noise_std_floor, y_std)
-            return collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+            return _objective_of_raw(model, xs, ys, y_std, *hyp, zu)
 
     def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         obj = obj_s.detach().cpu().numpy() - N * log_y_std
@@ -304,13 +303,13 @@ def train_collapsed(
         return float(obj.sum())
 
     shared = dict(n_samples=N, log_y_std=log_y_std, log_every=log_every, history_size=history_size,
-                  max_line_search=max_line_search, cache_size=cache_size, what=model.method,
+                  max_line_search=max_line_search, what=model.method,
                   grad_tolerance=grad_tolerance, tolerance_window=tolerance_window, tolerance=tolerance)
     offset = 0
     if optimizer == "lbfgs" and warm_start_steps > 0:
         offset, _, _ = maximise_full_batch(params, evaluate, emit, optimizer="adam",
                                            learning_rate=warm_start_learning_rate, iterations=warm_start_steps,
-                                           **shared)
+                                           cache_size=cache_size, **shared)
 
     def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         if offset and it == 0:  # the point the Adam steps ended at: already recorded as their last step
@@ -324,7 +323,8 @@ def train_collapsed(
         extra["iterations_per_output"] = [i + offset for i in per_output]
     else:
         it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
-                                            learning_rate=learning_rate, iterations=iterations, **shared)
+                                            learning_rate=learning_rate, iterations=iterations,
+                                            cache_size=cache_size, **shared)
     it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
@@ -332,16 +332,22 @@ def train_collapsed(
     return out
 
 
+def _objective_of_raw(model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu) -> tuple[torch.Tensor, MeanFn]:
+    """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters; ys / y_std may be a subset
+    of the outputs (columns / entries matching the leading dimension of the raw parameters and zu)."""
+    ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std)
+    return collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+
+
 def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterations, n_samples, log_y_std,
-                    log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance, what,
-                    cache_size) -> tuple[int, float, str, list[int]]:
+                    log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance,
+                    what) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
     flattened per output into x (P, n) and written back at the end. Returns (iterations of the longest run,
     summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
     by commas, the iterations of each output)."""
-    del cache_size  # the summed loop's memo; every batched evaluation here is at a new point
     P = ys.shape[1]
     sizes = [p[0].numel() for p in params]
     fixed_zu = None if len(params) == 4 else torch.as_tensor(model.inducing, dtype=xs.dtype, device=xs.device)
@@ -351,15 +357,10 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
         out = [part.reshape(rows.numel(), *p.shape[1:]) for part, p in zip(parts, params, strict=True)]
         return (*out, fixed_zu[rows]) if fixed_zu is not None else tuple(out)
 
-    def objective(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, MeanFn]:
-        raw_ls, raw_sf2, raw_noise, zu = unpack(x, rows)
-        ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std[rows])
-        return collapsed_objective(model.method, xs, ys[:, rows], zu, ls, sf2, nv, model.jitter)
-
     def evaluate(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         x = x.detach().requires_grad_(True)
         with torch.enable_grad():
-            obj_s, mean_fn = objective(rows, x)
+            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows], y_std[rows], *unpack(x, rows))
             (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
         return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
 

@@ -34,26 +34,27 @@ SIMULATORS = ("erk4", "pybullet", "pybullet_velocity", "ur_rtde")
 
 
 # ---- paths (deterministic, keyed by experiment / method / controller / variant) ------------------
-def _variant(cfg: DictConfig) -> str:
+def path_variant(cfg: DictConfig) -> str:
+    """``paths.variant``: the suffix of every file stem a stage reads and writes ("" when unset)."""
     return str(cfg.paths.get("variant", "") or "")
 
 
 def collect_log_path(cfg: DictConfig, experiment: str | None = None) -> Path:
-    return Path(cfg.paths.data_dir) / (experiment or cfg.experiment.name) / f"collect{_variant(cfg)}.mcap"
+    return Path(cfg.paths.data_dir) / (experiment or cfg.experiment.name) / f"collect{path_variant(cfg)}.mcap"
 
 
 def gp_artifact_path(cfg: DictConfig, experiment: str | None = None) -> Path:
-    return Path(cfg.paths.data_dir) / (experiment or cfg.experiment.name) / f"gp_{cfg.gp.method}{_variant(cfg)}.npz"
+    return Path(cfg.paths.data_dir) / (experiment or cfg.experiment.name) / f"gp_{cfg.gp.method}{path_variant(cfg)}.npz"
 
 
 def gp_training_log_path(cfg: DictConfig, experiment: str | None = None) -> Path:
     exp = experiment or cfg.experiment.name
-    return Path(cfg.paths.data_dir) / exp / f"gp_{cfg.gp.method}{_variant(cfg)}_training.mcap"
+    return Path(cfg.paths.data_dir) / exp / f"gp_{cfg.gp.method}{path_variant(cfg)}_training.mcap"
 
 
 def evaluation_log_path(cfg: DictConfig, experiment: str | None = None, controller: str | None = None) -> Path:
     exp = experiment or cfg.experiment.name
-    return Path(cfg.paths.results_dir) / exp / f"{controller or cfg.controller.name}{_variant(cfg)}.mcap"
+    return Path(cfg.paths.results_dir) / exp / f"{controller or cfg.controller.name}{path_variant(cfg)}.mcap"
 
 
 # ---- construction ----------------------------------------------------------------------------

@@ -20,14 +20,10 @@ from gpmpc.logs.reader import read_log
 from gpmpc.stages import common
 
 
-def _variant(cfg: DictConfig) -> str:
-    return str(cfg.paths.get("variant", "") or "")
-
-
 def eval_csv_path(cfg: DictConfig, other: str) -> Path:
     """results/<experiment>/gp_<method><variant>_eval_<other>.csv"""
-    variant = _variant(cfg)
-    return Path(cfg.paths.results_dir) / str(cfg.experiment.name) / f"gp_{cfg.gp.method}{variant}_eval_{other}.csv"
+    return (Path(cfg.paths.results_dir) / str(cfg.experiment.name)
+            / f"gp_{cfg.gp.method}{common.path_variant(cfg)}_eval_{other}.csv")
 
 
 def heldout_metrics(model: GPModel, data: GPDataset) -> dict[str, Any]:
@@ -76,5 +72,5 @@ def evaluate_on(cfg: DictConfig, model: GPModel, other: str) -> dict[str, Any]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     t = np.arange(data.num_samples) * ts
     fig = gp_heldout(str(cfg.experiment.name), other, str(cfg.gp.method), t, data.Y, mean, std, fig_dir,
-                     variant=_variant(cfg))
+                     variant=common.path_variant(cfg))
     return {"experiment": other, **res, "csv": str(csv), "figure": str(fig)}
