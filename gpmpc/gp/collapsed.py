@@ -364,8 +364,14 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
             (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
         return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
 
+    def write_back(x: torch.Tensor) -> None:  # into params: emit (the training log) and the caller read them
+        with torch.no_grad():
+            for p, part in zip(params, unpack(x, torch.arange(P, device=xs.device)), strict=False):
+                p.copy_(part)
+
     def on_step(it: int, x: torch.Tensor, loss: torch.Tensor, mean: torch.Tensor, last: bool) -> None:
         if it % log_every == 0 or last:
+            write_back(x)
             emit(it, -n_samples * loss, lambda: mean)
 
     x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
@@ -378,9 +384,7 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
     except ValueError as exc:
         raise NumericalError(f"{what} training objective", str(exc),
                              "raise gp.noise_std_floor or gp.jitter") from exc
-    with torch.no_grad():
-        for p, part in zip(params, unpack(res.x, torch.arange(P, device=xs.device)), strict=False):
-            p.copy_(part)
+    write_back(res.x)
     f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
     reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
     return max(res.iterations), f, reason, res.iterations

@@ -181,6 +181,19 @@ def test_summed_lbfgs_option(small):
     assert not np.array_equal(separate.raw_lengthscale, model.raw_lengthscale)  # the option reaches the optimiser
 
 
+@pytest.mark.parametrize("lbfgs_outputs", ["separate", "summed"])
+def test_training_log_follows_the_hyperparameters(small, lbfgs_outputs):
+    """The logged hyperparameter trajectory (Fig. 6.12) moves with the fit and ends at the trained model's values
+    (the separate L-BFGS once logged its starting values at every step)."""
+    ds, _ = small
+    model, hist = fit_gp(ds, "vfe", num_inducing=6, iterations=30, log_every=1, lbfgs_outputs=lbfgs_outputs)
+    assert not np.allclose(hist.lengthscales[0], hist.lengthscales[-1])
+    assert not np.allclose(hist.noise_var[1], hist.noise_var[-1])
+    np.testing.assert_allclose(hist.lengthscales[-1], model.lengthscales, rtol=1e-12)
+    np.testing.assert_allclose(hist.signal_var[-1], model.signal_variance, rtol=1e-12)
+    np.testing.assert_allclose(hist.noise_var[-1], model.noise_variance, rtol=1e-12)
+
+
 def test_separate_lbfgs_with_fixed_inducing_inputs_and_bad_choice(small):
     ds, _ = small
     init = VFE.initial(ds, 5)
