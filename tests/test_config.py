@@ -60,7 +60,8 @@ def test_collapsed_gp_configs_set_every_lbfgs_knob(method):
 
     g = compose_cfg([f"gp={method}"]).gp
     lbfgs_keys = ("optimizer", "tolerance", "tolerance_window", "grad_tolerance", "history_size", "lbfgs_outputs",
-                  "warm_start_steps", "warm_start_learning_rate", "restarts", "jitter", "num_threads")
+                  "warm_start_steps", "warm_start_learning_rate", "restarts", "jitter", "num_threads",
+                  "lengthscale_prior_std", "lengthscale_prior_median")
     assert set(lbfgs_keys) <= set(OPTIONAL_GP_KEYS)
     missing = [k for k in lbfgs_keys if k not in g]
     assert not missing, f"conf/gp/{method}.yaml lacks {missing}"

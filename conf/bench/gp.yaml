@@ -31,9 +31,11 @@ baseline_log_every: 1000    # training-curve points of a baseline fit (only logg
 baseline_cv: true           # also cross-validate the baseline (K more baseline fits per method and dataset)
 # The baseline is the thesis' training: plain Adam on everything. exact/fitc/vfe: full-batch Adam on the same
 # objective; svgp: Adam on hyperparameters, inducing inputs AND q(u) on minibatches of batch_size (128), constant
-# step, no closed-form q(u) at the end.
+# step, no closed-form q(u) at the end; fitc/vfe: maximum likelihood, no lengthscale prior.
 baseline_overrides:
   svgp: {q_update: adam, final_lr_fraction: 1.0, final_q: none}
+  vfe: {lengthscale_prior_std: null}
+  fitc: {lengthscale_prior_std: null}
 # A 40 000-step baseline with K-fold CV is cv_seeds x K + 1 long fits per (dataset, method). Measured on the 2-core
 # machine, one fit per core (two invocations in parallel): vfe ~8.5 min on ur10e_joint and ~5 min on planar2_train,
 # svgp ~3 resp. ~2 min, fitc ~21 min on ur10e_joint -- i.e. ~2 h of fits for vfe on ur10e_joint with 3 seeds, ~6 h

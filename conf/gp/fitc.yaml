@@ -28,6 +28,12 @@ init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
                         # (see conf/gp/vfe.yaml for what it did on the UR10e data)
 warm_start_learning_rate: 0.05
+lengthscale_prior_std: 2.0     # type-II MAP with a log-normal lengthscale prior as in gp/vfe.yaml (null = maximum
+                               # likelihood). Measured (1 seed, 5-fold time-block CV, 2-core machine), CV RMSE vs the
+                               # Adam-40 000 baseline per output: ur10e_joint -23/+17/+10/+1.1/-27/+0.7 % without the
+                               # prior, -23/+11/-12/-2.6/-23/+2.8 % with it (13.4 s vs 14.1 s training); planar2_train
+                               # -6.1/+0.4 % without, -1.0/-3.7 % with
+lengthscale_prior_median: 3.0  # median of that prior (standardised input units; = the initial lengthscale)
 restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
                         # one with the highest objective is kept (costs restarts x the training time)
 log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many

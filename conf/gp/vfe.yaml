@@ -40,6 +40,14 @@ warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) 
                         # (one seed to another moved one output by up to 57 %, conf/bench/gp.yaml). Not the default:
                         # it costs time and buys no bound
 warm_start_learning_rate: 0.05
+lengthscale_prior_std: 2.0     # type-II MAP: log-normal prior log l ~ N(log median, std^2) on every lengthscale l
+                               # (standardised input units; gpmpc/gp/hyperprior.py); null = type-II maximum likelihood.
+                               # Without it, L-BFGS switched inputs off early (lengthscale -> 1e2..1e5 while the inducing
+                               # inputs were still poorly placed) that Adam-40 000 keeps; measured on ur10e_joint (5-fold
+                               # time-block CV, 3 seeds, 2-core machine): RMSE vs the Adam baseline per output went from
+                               # -0.8/+10.1/-6.5/+4.0/-13.3/+9.7 % to -17/-4.9/-5.3/+4.2/-17/+3.8 % at the same training
+                               # time (8.7 s; std 1.0: -13/-20/-8.8/+1.7/-15/+12 %); the bound itself moved by < 5 nat
+lengthscale_prior_median: 3.0  # median of that prior (standardised input units; = the initial lengthscale)
 restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
                         # one with the highest objective is kept (costs restarts x the training time)
 log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many

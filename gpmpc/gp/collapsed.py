@@ -45,6 +45,7 @@ from gpmpc.gp.collapsed_objective import (  # noqa: F401  (re-exported)
     collapsed_objective_std,
 )
 from gpmpc.gp.dataset import GPDataset, Standardisation
+from gpmpc.gp.hyperprior import LengthscalePrior
 from gpmpc.gp.kernels import (
     DTYPE,
     constrained_hyperparameters,
@@ -248,6 +249,7 @@ def train_collapsed(
     warm_start_steps: int = 0,
     warm_start_learning_rate: float = 0.05,
     lbfgs_outputs: str = "separate",
+    lengthscale_prior: LengthscalePrior | None = None,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
@@ -264,7 +266,8 @@ def train_collapsed(
     ``lbfgs_outputs``: "summed" (one L-BFGS on the sum of the P objectives, torch's strong-Wolfe line search) or
     "separate" (one L-BFGS per output, each with its own memory, line search and stopping rule, all evaluated in
     one batched call: :mod:`gpmpc.gp.lbfgs_batched`; its relative tolerance is per output, on the per-sample
-    objective).
+    objective). ``lengthscale_prior`` (:mod:`gpmpc.gp.hyperprior`; None: maximum likelihood): maximise
+    objective + log prior instead (the logged objective is that sum; ``objective()`` of the result is not).
     ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
     iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
     while training (None: all available cores; restored afterwards).
@@ -291,7 +294,7 @@ def train_collapsed(
 
     def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
-            return _objective_of_raw(model, xs, ys, y_std, *hyp, zu)
+            return _objective_of_raw(model, xs, ys, y_std, *hyp, zu, lengthscale_prior)
 
     def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         obj = obj_s.detach().cpu().numpy() - N * log_y_std
@@ -319,7 +322,8 @@ def train_collapsed(
     extra: dict = {}
     if optimizer == "lbfgs" and lbfgs_outputs == "separate":
         it, f, reason, per_output = _separate_lbfgs(model, params, xs, ys, y_std, emit_after,
-                                                    learning_rate=learning_rate, iterations=iterations, **shared)
+                                                    learning_rate=learning_rate, iterations=iterations,
+                                                    prior=lengthscale_prior, **shared)
         extra["iterations_per_output"] = [i + offset for i in per_output]
     else:
         it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
@@ -332,16 +336,19 @@ def train_collapsed(
     return out
 
 
-def _objective_of_raw(model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu) -> tuple[torch.Tensor, MeanFn]:
-    """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters; ys / y_std may be a subset
-    of the outputs (columns / entries matching the leading dimension of the raw parameters and zu)."""
+def _objective_of_raw(model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu,
+                      prior: LengthscalePrior | None) -> tuple[torch.Tensor, MeanFn]:
+    """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters, plus the log prior density
+    of the lengthscales when ``prior`` is set; ys / y_std may be a subset of the outputs (columns / entries matching
+    the leading dimension of the raw parameters and zu)."""
     ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std)
-    return collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+    obj, mean = collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+    return (obj if prior is None else obj + prior.log_density(raw_ls)), mean
 
 
 def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterations, n_samples, log_y_std,
                     log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance,
-                    what) -> tuple[int, float, str, list[int]]:
+                    what, prior) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
@@ -360,7 +367,7 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
     def evaluate(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         x = x.detach().requires_grad_(True)
         with torch.enable_grad():
-            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows], y_std[rows], *unpack(x, rows))
+            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows], y_std[rows], *unpack(x, rows), prior)
             (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
         return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
 

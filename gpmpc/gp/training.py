@@ -15,6 +15,7 @@ from gpmpc.gp.base import GPModel
 from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
 from gpmpc.gp.dataset import GPDataset
 from gpmpc.gp.exact import ExactGP, train_exact
+from gpmpc.gp.hyperprior import LengthscalePrior, lengthscale_prior
 from gpmpc.gp.kernels import resolve_threads, torch_threads
 from gpmpc.gp.svgp import SVGP, train_svgp
 
@@ -143,12 +144,15 @@ def _positive(field: str, value, integer: bool = False, allow_zero: bool = False
         )
 
 
-def best_per_output(fits: list) -> GPModel:
+def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPModel:
     """One collapsed model taking, for each output, the parameters of the fit in ``fits`` with the highest
-    objective (outputs are independent GPs). The choice and every fit's objective go into the metadata."""
+    objective (plus the log prior density of its lengthscales when ``prior`` is set; outputs are independent GPs).
+    The choice and every fit's score go into the metadata."""
     if len(fits) == 1:
         return fits[0]
     obj = np.stack([f.objective() for f in fits])  # (R, P)
+    if prior is not None:
+        obj = obj + np.stack([prior.log_density(torch.as_tensor(f.raw_lengthscale)).numpy() for f in fits])
     pick = np.argmax(obj, axis=0)
     rows = np.arange(obj.shape[1])
 
@@ -198,6 +202,8 @@ def fit_gp(
     warm_start_steps: int = 0,
     warm_start_learning_rate: float = 0.05,
     lbfgs_outputs: str = "separate",
+    lengthscale_prior_std: float | None = None,
+    lengthscale_prior_median: float = 3.0,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -219,7 +225,9 @@ def fit_gp(
     from ``init_inducing`` and from restarts - 1 further seeded random subsets (seeds seed+1, ...), keeping per
     output the fit with the highest objective (log marginal likelihood / bound); the history is the first fit's.
     ``lbfgs_outputs``: "summed" (one L-BFGS on the summed objective) or "separate" (one L-BFGS per output, batched;
-    see :func:`gpmpc.gp.collapsed.train_collapsed`).
+    see :func:`gpmpc.gp.collapsed.train_collapsed`). ``lengthscale_prior_std`` (None: type-II maximum likelihood) /
+    ``lengthscale_prior_median``: log-normal prior on the standardised lengthscales, type-II MAP
+    (:mod:`gpmpc.gp.hyperprior`); restarts are then compared by objective + log prior.
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -232,6 +240,10 @@ def fit_gp(
     """
     if method not in METHODS:
         raise ConfigError("gp.method", f"unknown GP method {method!r}", f"use one of {list(METHODS)}")
+    prior = lengthscale_prior(lengthscale_prior_median, lengthscale_prior_std)
+    if prior is not None and method not in COLLAPSED_METHODS:
+        raise ConfigError("gp.lengthscale_prior_std", f"a lengthscale prior is only implemented for "
+                          f"{list(COLLAPSED_METHODS)}, not {method!r}", "set gp.lengthscale_prior_std=null")
     if not isinstance(dataset, GPDataset):
         raise ConfigError(
             "gp.dataset",
@@ -321,9 +333,9 @@ def fit_gp(
                                             num_threads=num_threads, on_log=rec if r == 0 else None,
                                             warm_start_steps=int(warm_start_steps),
                                             warm_start_learning_rate=float(warm_start_learning_rate),
-                                            lbfgs_outputs=str(lbfgs_outputs)))
-            model = best_per_output(fits)
-            settings.update(restarts=int(restarts))
+                                            lbfgs_outputs=str(lbfgs_outputs), lengthscale_prior=prior))
+            model = best_per_output(fits, prior)
+            settings.update(restarts=int(restarts), **(prior.settings() if prior is not None else {}))
             if optimizer == "lbfgs":
                 settings.update(lbfgs_outputs=str(lbfgs_outputs))
             if optimizer == "lbfgs" and warm_start_steps > 0:

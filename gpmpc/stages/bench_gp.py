@@ -84,6 +84,8 @@ LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_s
                    "warm_start_learning_rate", "lbfgs_outputs")
 #: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
 NEUTRAL_VALUES = {"restarts": 1}
+#: the lengthscale-prior keys, left out of a cached fit's identity when the prior is off
+PRIOR_KEYS = ("lengthscale_prior_std", "lengthscale_prior_median")
 
 
 class _FitCache:
@@ -102,6 +104,8 @@ class _FitCache:
         if gp.get("optimizer") == "adam":  # L-BFGS-only settings do not affect an Adam fit
             gp = {k: v for k, v in gp.items() if k not in LBFGS_ONLY_KEYS}
         gp = {k: v for k, v in gp.items() if not (k in NEUTRAL_VALUES and v == NEUTRAL_VALUES[k])}
+        if gp.get("lengthscale_prior_std", None) is None:  # no prior (ML-II): as fitted before the prior existed
+            gp = {k: v for k, v in gp.items() if k not in PRIOR_KEYS}
         revision = OBJECTIVE_REVISIONS.get(method, 1)
         if revision != 1:  # revision 1 predates the field: its fits keep their identity
             gp["objective_revision"] = revision

@@ -39,7 +39,8 @@ def time_block_folds(n: int, k: int) -> list[np.ndarray]:
 OPTIONAL_GP_KEYS = ("optimizer", "tolerance", "grad_tolerance", "tolerance_window", "history_size", "jitter",
                     "num_threads", "train_inducing", "init_lengthscale", "init_signal_var", "init_noise_var",
                     "init_q", "q_update", "natgrad_step", "final_lr_fraction", "final_q", "restarts",
-                    "warm_start_steps", "warm_start_learning_rate", "lbfgs_outputs")
+                    "warm_start_steps", "warm_start_learning_rate", "lbfgs_outputs", "lengthscale_prior_std",
+                    "lengthscale_prior_median")
 
 
 def optional_gp_args(g: DictConfig) -> dict[str, Any]:

@@ -126,4 +126,14 @@ def test_baseline_cache_key_ignores_neutral_new_knobs_only(tmp_path):
         return cache.path(data, "d", "vfe", OmegaConf.merge(g, extra), 0, "full")
 
     assert key() == key(restarts=1) == key(tolerance=1e-3)  # neutral value / L-BFGS-only knob under Adam
-    assert len({key(), key(restarts=2), key(learning_rate=0.02)}) == 3
+    assert key() == key(lengthscale_prior_std=None, lengthscale_prior_median=3.0)  # no prior: maximum likelihood
+    assert len({key(), key(restarts=2), key(learning_rate=0.02), key(lengthscale_prior_std=2.0)}) == 4
+
+
+def test_baseline_is_maximum_likelihood_while_vfe_uses_the_lengthscale_prior():
+    """The Adam baseline is the thesis' training (no hyperprior, conf/bench/gp.yaml baseline_overrides); the method
+    under test keeps conf/gp/vfe.yaml's prior."""
+    b = compose_cfg(["bench=gp"]).bench
+    assert b.methods.vfe.lengthscale_prior_std > 0
+    for method in ("vfe", "fitc"):
+        assert bench_gp._baseline_config(b, method, b.methods[method]).lengthscale_prior_std is None
