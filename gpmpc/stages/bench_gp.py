@@ -286,8 +286,12 @@ MAIN_KEYS = ("train_s", "cv_rmse", "cv_rmse_folds", "cv_rmse_seeds", "objective"
 def _verdict(rec: dict, noise_sems: float) -> dict:
     """Per output: CV RMSE / baseline CV RMSE (both averaged over seeds and folds) and whether it is no worse
     (<= 1); the paired difference d_k = mean over seeds of (ours - baseline) on fold k, its mean and standard error
-    over the K folds, and whether the mean is within ``noise_sems`` standard errors of no difference or below."""
-    keys = ("cv_rmse_ratio", "cv_no_worse", "cv_diff_mean", "cv_diff_sem", "cv_no_worse_within_noise")
+    over the K folds, and whether the mean is within ``noise_sems`` standard errors of no difference or below. With
+    two or more seeds also the baseline's spread against itself: the largest ratio of one seed's CV RMSE (mean over
+    the folds) to the other seeds' (``baseline_seed_ratio_max``), i.e. how much worse the baseline is than itself
+    with another k-means start -- the resolution of any per-output comparison with it."""
+    keys = ("cv_rmse_ratio", "cv_no_worse", "cv_diff_mean", "cv_diff_sem", "cv_no_worse_within_noise",
+            "baseline_seed_ratio_max")
     if rec.get("cv_rmse") is None or rec.get("baseline_cv_rmse") is None:
         return dict.fromkeys(keys)
     ours, base = np.asarray(rec["cv_rmse"]), np.asarray(rec["baseline_cv_rmse"])
@@ -298,6 +302,10 @@ def _verdict(rec: dict, noise_sems: float) -> dict:
         mean, sem = d.mean(0), d.std(0, ddof=1) / np.sqrt(len(d))
         out.update(cv_diff_mean=mean.tolist(), cv_diff_sem=sem.tolist(),
                    cv_no_worse_within_noise=(mean <= noise_sems * sem).tolist())
+    if c.ndim == 3 and c.shape[0] > 1:
+        per_seed = c.mean(1)  # (S, P)
+        others = (per_seed.sum(0) - per_seed) / (len(per_seed) - 1)
+        out["baseline_seed_ratio_max"] = (per_seed / others).max(0).tolist()
     return out
 
 

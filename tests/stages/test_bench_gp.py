@@ -98,6 +98,15 @@ def test_verdict_strict_and_within_noise():
     np.testing.assert_allclose(v["cv_diff_sem"], [0.0, 0.2], atol=1e-12)
     assert v["cv_no_worse_within_noise"] == [False, True]
     assert bench_gp._verdict({**rec, "baseline_cv_rmse": None}, 2.0)["cv_no_worse"] is None
+    assert v["baseline_seed_ratio_max"] is None  # one seed: no spread to measure
+
+
+def test_verdict_reports_the_baselines_spread_over_seeds():
+    """Three seeds, two folds, one output: baseline 1.0 / 1.2 / 0.8; seed 1 against the others' mean 0.9 is the
+    worst."""
+    rec = {"cv_rmse": [1.0], "baseline_cv_rmse": [1.0], "cv_rmse_folds": [[[1.0], [1.0]]] * 3,
+           "baseline_cv_rmse_folds": [[[1.0], [1.0]], [[1.1], [1.3]], [[0.8], [0.8]]]}
+    np.testing.assert_allclose(bench_gp._verdict(rec, 2.0)["baseline_seed_ratio_max"], [1.2 / 0.9])
 
 
 def test_cv_seeds_below_one_is_a_config_error(tmp_path):
