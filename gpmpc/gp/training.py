@@ -37,7 +37,7 @@ class TrainingHistory:
     """Logged training trajectory (K logged steps; original units throughout).
 
     iteration (K,), objective (K,) = ELBO (svgp) / log marginal likelihood (exact, fitc) / collapsed bound
-    (vfe) summed over outputs,
+    (vfe) summed over outputs (plus the log lengthscale prior density for fitc / vfe with a prior),
     objective_per_output (K, P), rmse (K, P) of the mean on the full training set, noise_var (K, P),
     signal_var (K, P), lengthscales (K, P, D), wall_s (K,) seconds since training start.
     """

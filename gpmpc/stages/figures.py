@@ -100,7 +100,7 @@ def training_curve(exp: str, log: LogData, out: Path) -> Path:
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3))
     a1.plot(df["iteration"], df["objective"])
     a1.set_xlabel("iteration")
-    a1.set_ylabel("objective (ELBO / log ML)")
+    a1.set_ylabel("objective (ELBO / log ML\n+ log prior when set)", fontsize=8)
     for j in range(rmse.shape[1]):
         a2.plot(df["iteration"], rmse[:, j], label=f"output {j + 1}")
     a2.set_xlabel("iteration")
