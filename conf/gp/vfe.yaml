@@ -45,8 +45,9 @@ lengthscale_prior_std: 2.0     # type-II MAP: log-normal prior log l ~ N(log med
                                # Without it, L-BFGS switched inputs off early (lengthscale -> 1e2..1e5 while the inducing
                                # inputs were still poorly placed) that Adam-40 000 keeps; measured on ur10e_joint (5-fold
                                # time-block CV, 3 seeds, 2-core machine): RMSE vs the Adam baseline per output went from
-                               # -0.8/+10.1/-6.5/+4.0/-13.3/+9.7 % to -17/-4.9/-5.3/+4.2/-17/+3.8 % at the same training
-                               # time (8.7 s; std 1.0: -13/-20/-8.8/+1.7/-15/+12 %); the bound itself moved by < 5 nat
+                               # -0.8/+10.1/-6.5/+4.0/-13.3/+9.7 % to -17.0/-4.8/-5.4/+4.1/-16.0/+3.9 % (`gpmpc bench gp`)
+                               # at the same training time (8.7 s; std 1.0 in a side study: -13/-20/-8.8/+1.7/-15/+12 %);
+                               # the bound itself moved by < 2 nat (21 447 vs 21 448)
 lengthscale_prior_median: 3.0  # median of that prior (standardised input units; = the initial lengthscale)
 restarts: 1             # fits from init_inducing and restarts-1 more seeded random subsets (seed+1, ...); per output the
                         # one with the highest objective is kept (costs restarts x the training time)
