@@ -16,7 +16,7 @@ LAUNCHER ?= hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
 TRAINED  := ur10e_lab_joint,ur10e_lab_task,ur10e_task,space_task,space_joint,ur10e_joint,planar2_train
 TORQUE3  := ur10e_lab_joint,ur10e_lab_task,ur10e_task,space_task,space_joint,ur10e_joint
 
-.PHONY: all venv test test-all test-distributed lint bench bench-gp cv reproduce-tables clean-results
+.PHONY: all venv test test-all test-distributed lint bench bench-gp cv study reproduce-tables clean-results
 
 all: reproduce-tables
 
@@ -39,16 +39,20 @@ test-distributed: $(STAMP)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,ray,slurm]'
 	$(BIN)/python -m pytest -q -m distributed
 
+# Lint and formatting (`ruff format gpmpc pipeline tests tools` applies the formatting this checks).
 lint: $(STAMP)
-	$(BIN)/ruff check gpmpc pipeline tests
+	$(BIN)/ruff check gpmpc pipeline tests tools
+	$(BIN)/ruff format --check gpmpc pipeline tests tools
 
 # Every stage over all experiments as one sweep each (independent experiments in parallel, see LAUNCHER), in the
 # order the stages depend on each other: collect -> train -> evaluate -> tabulate (+ the planar arm's CV).
+# An evaluation above max_qp_failure_share exits 3 but keeps its log, so the chain goes on ("-") and the tables show
+# its qp_failure_share; a run that wrote no log makes tabulate refuse (exit 2), so real breakage still stops make.
 reproduce-tables: $(STAMP)
 	$(GPMPC) collect -m experiment=$(TRAINED),planar2_test $(LAUNCHER) $(ARGS)
 	$(GPMPC) train -m experiment=$(TRAINED) $(LAUNCHER) $(ARGS)
-	$(GPMPC) evaluate -m experiment=$(TORQUE3) controller=linear_mpc,gp_mpc,nmpc $(LAUNCHER) $(ARGS)
-	$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(LAUNCHER) $(ARGS)
+	-$(GPMPC) evaluate -m experiment=$(TORQUE3) controller=linear_mpc,gp_mpc,nmpc $(LAUNCHER) $(ARGS)
+	-$(GPMPC) evaluate -m experiment=planar2_train,planar2_test controller=linear_mpc,gp_mpc $(LAUNCHER) $(ARGS)
 	$(GPMPC) cv experiment=planar2_train $(ARGS)
 	$(GPMPC) tabulate $(ARGS)
 	@echo "tables: results/tables.md (and results/tables.csv); figures: results/figures/"
@@ -64,6 +68,10 @@ data/ur10e_joint/gp_vfe.npz: | $(STAMP)
 data/space_joint/gp_svgp.npz: | $(STAMP)
 	$(GPMPC) collect experiment=space_joint $(ARGS)
 	$(GPMPC) train experiment=space_joint $(ARGS)
+
+data/ur10e_task/gp_svgp.npz: | $(STAMP)
+	$(GPMPC) collect experiment=ur10e_task $(ARGS)
+	$(GPMPC) train experiment=ur10e_task $(ARGS)
 
 # Solver timing of linear MPC, GP-MPC and NMPC on the planar arm (N = 24), the UR10e and the space manipulator
 # (N = 20), one JSON file.
@@ -87,6 +95,24 @@ cv: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 	$(GPMPC) cv experiment=planar2_train $(ARGS)
 	$(GPMPC) cv experiment=ur10e_joint 'cv.studies=[methods]' $(ARGS)
 
+# Generalisation study (issue 21): on STUDY_K seeded random held-out references per system (conf/experiment/study_*.yaml,
+# the robot starting on each at rest) GP-MPC with the GP trained on the system's single training trajectory (as the
+# thesis), linear MPC and NMPC; one sweep on LAUNCHER (runs keyed by the reference seed, paths.variant=_r<seed>), then
+# `gpmpc study` -> results/study/{runs,summary,missing}.csv and the ratio figures. A run above max_qp_failure_share
+# exits 3 but keeps its log ("-"): `gpmpc study` reports its qp_failure_share; a run without a log is listed as missing.
+# It needs the trained GPs of the four training experiments (made here when missing, as for `make bench`).
+STUDY_K       ?= 20
+STUDY_SYSTEMS := study_ur10e_task,study_ur10e_joint,study_space_joint,study_planar2
+STUDY_GPS     := data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/ur10e_task/gp_svgp.npz \
+	data/space_joint/gp_svgp.npz
+
+study: $(STAMP) $(STUDY_GPS)
+	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
+		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
+		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
+	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
+	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
+
 clean-results:
 	rm -rf results/planar2_* results/ur10e_* results/space_* results/figures results/bench results/multirun \
-		results/aggregate
+		results/aggregate results/study_* results/study

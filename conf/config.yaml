@@ -2,6 +2,7 @@
 # Override any knob on the command line, e.g. `gpmpc evaluate experiment=planar2_test controller=gp_mpc seed=3`.
 # Groups mirror the code: robot/ trajectory/ controller/ gp/ sim/ experiment/.
 defaults:
+  - gpmpc_schema            # types of the settings below (gpmpc/config_schema.py): a wrong type or key fails at once
   - robot: planar2          # robot model (true + prior parameters, limits)
   - trajectory: trefoil     # task-space reference curve
   - controller: linear_mpc  # controller used by `collect` and `evaluate`
@@ -11,8 +12,10 @@ defaults:
   - bench: solver           # what `gpmpc bench` measures
   - cv: default             # what `gpmpc cv` cross-validates (methods compared, M~ sweep, folds)
   - aggregate: default      # what `gpmpc aggregate` reads (a sweep folder or a glob of logs) and groups by
+  - study: default          # what `gpmpc study` reads: the generalisation study's systems, controllers, seeds
   - tuning: planar2         # controller weights/horizon of the scenario (set by the experiment file)
   - experiment: planar2_train  # global override file selecting the scenario
+  - override hydra/help: gpmpc      # `gpmpc <stage> --help`: what the stage does, its groups (conf/hydra/help/)
   - override hydra/job_logging: stdout  # log to the console only: no <stage>.log files in the working directory
   - _self_
 
@@ -75,6 +78,12 @@ hydra:
   job_logging:
     root:
       level: WARNING
+    loggers:
+      gpmpc.ocp.build_cache:  # one line before and after every compile of generated code (what, how long)
+        level: INFO
+    handlers:
+      console:
+        stream: ext://sys.stderr  # messages beside the progress lines, stdout left to --cfg and tables
   hydra_logging:
     root:
       level: WARNING

@@ -38,7 +38,6 @@ T_SOLVER = "/solver/stats"
 T_MARGIN = "/solver/margins"
 
 
-
 @dataclass
 class ClosedLoopSummary:
     steps: int
@@ -90,14 +89,20 @@ def run_closed_loop(
     torque_input = getattr(controller, "input_kind", "acceleration") == "torque"
     velocity_cmd = _command_kind(sim) == "velocity"
     if velocity_cmd and torque_input and excitation is not None:
-        raise GpmpcError("excitation with a velocity back end needs an acceleration-input controller",
-                         "collect with controller=linear_mpc or set collect.excitation_std=0")
+        raise GpmpcError(
+            "excitation with a velocity back end needs an acceleration-input controller",
+            "collect with controller=linear_mpc or set collect.excitation_std=0",
+        )
     ref_msg = _pose_message if getattr(controller, "reference_kind", "joint") == "pose" else _joint_message(nq)
     floating = not getattr(sim, "fixed_base", True) and hasattr(sim, "base_state")
     base_params = int(getattr(controller, "base_params", 0) or 0)
     if base_params and not floating:
-        raise ConfigError("sim.name", f"the controller needs the base pose ({base_params} stage parameters) but "
-                          f"{type(sim).__name__} has a fixed base", "simulate the floating-base robot in PyBullet")
+        raise ConfigError(
+            "sim.name",
+            f"the controller needs the base pose ({base_params} stage parameters) but "
+            f"{type(sim).__name__} has a fixed base",
+            "simulate the floating-base robot in PyBullet",
+        )
     sim.reset(q0, qd0)
     controller.reset(np.concatenate([q0, qd0]))
     times = np.zeros(steps)
@@ -134,11 +139,18 @@ def run_closed_loop(
             if not velocity_cmd:
                 writer.write(T_TAU, t, {"tau": tau})
             writer.write(T_PRED, t, {"x": res.x_plan[1]})
-            writer.write(T_SOLVER, t, {
-                "t_prep_ms": res.t_prep_ms, "t_feedback_ms": res.t_feedback_ms,
-                "t_total_ms": res.t_prep_ms + res.t_feedback_ms, "qp_iter": int(res.qp_iter),
-                "status": str(res.status), "failed": bool(res.failed),
-            })
+            writer.write(
+                T_SOLVER,
+                t,
+                {
+                    "t_prep_ms": res.t_prep_ms,
+                    "t_feedback_ms": res.t_feedback_ms,
+                    "t_total_ms": res.t_prep_ms + res.t_feedback_ms,
+                    "qp_iter": int(res.qp_iter),
+                    "status": str(res.status),
+                    "failed": bool(res.failed),
+                },
+            )
             if res.margins is not None:
                 writer.write(T_MARGIN, t, {"q": res.margins[1, :nq], "qd": res.margins[1, nq:]})
             if gp_eval is not None:
@@ -172,8 +184,11 @@ def _base_message(base) -> dict:
 def _command_kind(sim: Simulator) -> str:
     kind = getattr(sim, "command_kind", "torque")
     if kind not in ("torque", "velocity"):
-        raise ConfigError("sim.name", f"back end {type(sim).__name__} has command_kind '{kind}'",
-                          "a back end takes 'torque' or 'velocity' commands")
+        raise ConfigError(
+            "sim.name",
+            f"back end {type(sim).__name__} has command_kind '{kind}'",
+            "a back end takes 'torque' or 'velocity' commands",
+        )
     return kind
 
 

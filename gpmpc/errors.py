@@ -82,10 +82,12 @@ class RunFailedError(GpmpcError):
 
     def __init__(self, path: str | Path, share: float, steps: int, limit: float) -> None:
         self.path, self.share, self.steps, self.limit = Path(path), share, steps, limit
-        super().__init__(f"{100 * share:.1f} % of the {steps} QP steps failed (limit {100 * limit:.1f} %, "
-                         f"max_qp_failure_share); the run is logged to {self.path}",
-                         "see /solver/stats in the log (status per step): infeasible bounds or tightening, or "
-                         "raise max_qp_failure_share to accept the run")
+        super().__init__(
+            f"{100 * share:.1f} % of the {steps} QP steps failed (limit {100 * limit:.1f} %, "
+            f"max_qp_failure_share); the run is logged to {self.path}",
+            "see /solver/stats in the log (status per step): infeasible bounds or tightening, or "
+            "raise max_qp_failure_share to accept the run",
+        )
 
 
 class SolverError(GpmpcError):

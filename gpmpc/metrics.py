@@ -24,8 +24,12 @@ def rmse_prediction(x_pred: np.ndarray, x_meas: np.ndarray) -> float:
 
 def timing_stats(t_ms: np.ndarray) -> dict[str, float]:
     t = np.asarray(t_ms, float)
-    return {"mean": float(np.mean(t)), "median": float(np.median(t)), "p99": float(np.percentile(t, 99)),
-            "max": float(np.max(t))}
+    return {
+        "mean": float(np.mean(t)),
+        "median": float(np.median(t)),
+        "p99": float(np.percentile(t, 99)),
+        "max": float(np.max(t)),
+    }
 
 
 def wrap_deg(a: np.ndarray) -> np.ndarray:

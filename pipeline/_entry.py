@@ -13,6 +13,7 @@ marks the job FAILED, runs the others and records it in the sweep index (gpmpc/s
 from __future__ import annotations
 
 import errno
+import importlib
 import signal
 import sys
 from collections.abc import Callable
@@ -20,8 +21,11 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+from gpmpc.config_schema import register_schema
 from gpmpc.errors import GpmpcError
 from gpmpc.stages.config_check import check_cli_config
+
+register_schema()  # before @hydra.main composes conf/config.yaml, whose first default is the schema
 
 FS_FIXES = {
     errno.EROFS: "the file system is read-only: choose writable paths.data_dir / paths.results_dir",
@@ -53,11 +57,17 @@ def _on_sigterm(signum: int, _frame: Any) -> None:
     raise Terminated(signum)
 
 
-def run_stage(stage: str, fn: Callable[[DictConfig], Any], cfg: DictConfig) -> Any:
+def run_stage(stage: str, target: str | Callable[[DictConfig], Any], cfg: DictConfig) -> Any:
+    """Check ``cfg``, then run the stage function ``target`` (a callable, or "module:function", imported after the
+    check so that a bad value fails before the heavy imports), every failure turned into a message and an exit code
+    (see the module docstring)."""
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         check_cli_config(cfg)
-        return fn(cfg)
+        if isinstance(target, str):
+            module, function = target.split(":")
+            target = getattr(importlib.import_module(module), function)
+        return target(cfg)
     except GpmpcError as err:
         _fail(stage, str(err), err.exit_code)
     except OSError as err:

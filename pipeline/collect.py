@@ -1,16 +1,16 @@
-"""`gpmpc collect`: Hydra entry point around `gpmpc.stages.rollout.run_collect`."""
+"""`gpmpc collect`: Hydra entry point around `gpmpc.stages.rollout.run_collect`
+(imported after the config is composed and checked, so that a bad value fails at once)."""
 
 import hydra
 from omegaconf import DictConfig
 
-from gpmpc.cli import conf_dir
-from gpmpc.stages.rollout import run_collect
+from gpmpc.resources import conf_dir
 from pipeline._entry import run_stage
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> object:
-    return run_stage("collect", run_collect, cfg)
+    return run_stage("collect", "gpmpc.stages.rollout:run_collect", cfg)
 
 
 if __name__ == "__main__":

@@ -1,16 +1,16 @@
-"""`gpmpc cv`: Hydra entry point around `gpmpc.stages.cv.run`."""
+"""`gpmpc cv`: Hydra entry point around `gpmpc.stages.cv.run` (imported after the config is composed and
+checked, so that a bad value fails at once)."""
 
 import hydra
 from omegaconf import DictConfig
 
-from gpmpc.cli import conf_dir
-from gpmpc.stages.cv import run
+from gpmpc.resources import conf_dir
 from pipeline._entry import run_stage
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> object:
-    return run_stage("cv", run, cfg)
+    return run_stage("cv", "gpmpc.stages.cv:run", cfg)
 
 
 if __name__ == "__main__":

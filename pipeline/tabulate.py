@@ -1,16 +1,16 @@
-"""`gpmpc tabulate`: Hydra entry point around `gpmpc.stages.tabulate.run`."""
+"""`gpmpc tabulate`: Hydra entry point around `gpmpc.stages.tabulate.run` (imported after the config is composed and
+checked, so that a bad value fails at once)."""
 
 import hydra
 from omegaconf import DictConfig
 
-from gpmpc.cli import conf_dir
-from gpmpc.stages.tabulate import run
+from gpmpc.resources import conf_dir
 from pipeline._entry import run_stage
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> object:
-    return run_stage("tabulate", run, cfg)
+    return run_stage("tabulate", "gpmpc.stages.tabulate:run", cfg)
 
 
 if __name__ == "__main__":

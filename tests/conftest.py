@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 
-from gpmpc.cli import conf_dir
+from gpmpc.resources import conf_dir
+from gpmpc.stages.variants import compose_config
 
 CONF = conf_dir()
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
@@ -30,8 +30,7 @@ def tabulate_only(*experiments: str) -> list[str]:
 def compose_cfg(overrides: list[str], tmp: Path | None = None):
     GlobalHydra.instance().clear()
     extra = [f"paths.data_dir={tmp / 'data'}", f"paths.results_dir={tmp / 'results'}"] if tmp else []
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(config_name="config", overrides=[*overrides, *extra])
+    return compose_config((*overrides, *extra))
 
 
 @pytest.fixture
@@ -42,8 +41,12 @@ def make_cfg(tmp_path):
     return _make
 
 
-def run_chain(tmp: Path, experiments: tuple[str, ...], overrides: list[str],
-              controllers: tuple[str, ...] = ("linear_mpc", "gp_mpc", "nmpc")) -> dict:
+def run_chain(
+    tmp: Path,
+    experiments: tuple[str, ...],
+    overrides: list[str],
+    controllers: tuple[str, ...] = ("linear_mpc", "gp_mpc", "nmpc"),
+) -> dict:
     """collect -> train -> evaluate every controller on each experiment, then tabulate only those experiments;
     outputs under ``tmp``. Returns tabulate's result."""
     from gpmpc.stages import rollout, tabulate, train
@@ -70,7 +73,7 @@ def robot_cfg(name: str, **changes):
     """conf/robot/<name>.yaml with ``changes`` (dotted keys) applied, for the robot tests."""
     from omegaconf import OmegaConf
 
-    from gpmpc.cli import conf_dir
+    from gpmpc.resources import conf_dir
 
     node = OmegaConf.load(conf_dir() / "robot" / f"{name}.yaml")
     for k, v in changes.items():

@@ -15,4 +15,3 @@ def test_success_replaces_and_failure_keeps_the_old_file(tmp_path):
         raise RuntimeError("crash")
     assert target.read_text() == "v1"
     assert sorted(p.name for p in target.parent.iterdir()) == ["table.md"]
-

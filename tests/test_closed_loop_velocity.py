@@ -31,8 +31,16 @@ class FakeController(Controller):
     def feedback(self, x0):
         self.k += 1
         x_plan = np.tile(x0, (N + 1, 1)) + 0.01 * self.k * np.arange(N + 1)[:, None] * np.arange(1, 2 * NQ + 1)
-        return StepResult(u=np.array([1.0, -2.0]) * self.k, x_plan=x_plan, u_plan=np.zeros((N, NQ)), status="ok",
-                          failed=False, qp_iter=1, t_prep_ms=0.1, t_feedback_ms=0.2)
+        return StepResult(
+            u=np.array([1.0, -2.0]) * self.k,
+            x_plan=x_plan,
+            u_plan=np.zeros((N, NQ)),
+            status="ok",
+            failed=False,
+            qp_iter=1,
+            t_prep_ms=0.1,
+            t_feedback_ms=0.2,
+        )
 
 
 class FakeVelocityRobot:
@@ -64,9 +72,17 @@ class FakeVelocityRobot:
 
 def _run(sim, ctrl, steps=5, writer=None, excitation=None, inverse=None):
     inverse = inverse or (lambda q, qd, u: 3.0 * u)
-    return run_closed_loop(sim=sim, controller=ctrl, prior_inverse_dynamics=inverse,
-                           reference=np.zeros((steps + N + 1, 2 * NQ)), q0=np.array([0.1, 0.2]), qd0=np.zeros(NQ),
-                           steps=steps, writer=writer, excitation=excitation)
+    return run_closed_loop(
+        sim=sim,
+        controller=ctrl,
+        prior_inverse_dynamics=inverse,
+        reference=np.zeros((steps + N + 1, 2 * NQ)),
+        q0=np.array([0.1, 0.2]),
+        qd0=np.zeros(NQ),
+        steps=steps,
+        writer=writer,
+        excitation=excitation,
+    )
 
 
 @pytest.mark.parametrize("kind", ["acceleration", "torque"])
@@ -122,9 +138,17 @@ def test_lab_experiment_sends_the_logged_one_step_velocity(controller, tmp_path)
     from gpmpc.stages import rollout
     from tests.conftest import compose_cfg
 
-    cfg = compose_cfg(["experiment=ur10e_lab_joint", f"controller={controller}", "experiment.duration=0.15",
-                       "progress_every=0", "controller.mpc.codegen.enabled=false",
-                       f"sim.adapter.cache_dir={tmp_path}"], tmp_path)
+    cfg = compose_cfg(
+        [
+            "experiment=ur10e_lab_joint",
+            f"controller={controller}",
+            "experiment.duration=0.15",
+            "progress_every=0",
+            "controller.mpc.codegen.enabled=false",
+            f"sim.adapter.cache_dir={tmp_path}",
+        ],
+        tmp_path,
+    )
     out = rollout.run_evaluate(cfg)
     log = read_log(out["path"])
     sent = log.vector(T_QD_COMMAND, "qd")

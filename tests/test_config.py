@@ -24,7 +24,7 @@ def test_experiment_composes_and_dry_runs(experiment, tmp_path):
     assert ref.shape[0] == steps + N + 1 and np.all(np.isfinite(ref))
     if ctrl.reference_kind == "joint":
         assert ref.shape[1] == 2 * robot.limits.nq
-        assert np.all(np.abs(ref[:, robot.limits.nq:]) <= robot.limits.qd_max), "reference violates velocity limits"
+        assert np.all(np.abs(ref[:, robot.limits.nq :]) <= robot.limits.qd_max), "reference violates velocity limits"
     else:  # task space: [p, unit quaternion], starting at the initial tool pose
         assert ref.shape[1] == 7 and np.allclose(np.linalg.norm(ref[:, 3:], axis=1), 1.0)
         p0, _ = common.initial_tool_pose(robot, q0)
@@ -59,9 +59,21 @@ def test_collapsed_gp_configs_set_every_lbfgs_knob(method):
     from gpmpc.stages.cv import OPTIONAL_GP_KEYS
 
     g = compose_cfg([f"gp={method}"]).gp
-    lbfgs_keys = ("optimizer", "tolerance", "tolerance_window", "grad_tolerance", "history_size", "lbfgs_outputs",
-                  "warm_start_steps", "warm_start_learning_rate", "restarts", "jitter", "num_threads",
-                  "lengthscale_prior_std", "lengthscale_prior_median")
+    lbfgs_keys = (
+        "optimizer",
+        "tolerance",
+        "tolerance_window",
+        "grad_tolerance",
+        "history_size",
+        "lbfgs_outputs",
+        "warm_start_steps",
+        "warm_start_learning_rate",
+        "restarts",
+        "jitter",
+        "num_threads",
+        "lengthscale_prior_std",
+        "lengthscale_prior_median",
+    )
     assert set(lbfgs_keys) <= set(OPTIONAL_GP_KEYS)
     missing = [k for k in lbfgs_keys if k not in g]
     assert not missing, f"conf/gp/{method}.yaml lacks {missing}"

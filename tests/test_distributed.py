@@ -19,15 +19,26 @@ pytestmark = pytest.mark.distributed
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 # collect and train once; the sweep varies what only the evaluation uses
-BASE = ["experiment=planar2_train", "experiment.duration=0.3", "gp.iterations=20", "gp.log_every=10",
-        "progress_every=0"]
+BASE = [
+    "experiment=planar2_train",
+    "experiment.duration=0.3",
+    "gp.iterations=20",
+    "gp.log_every=10",
+    "progress_every=0",
+]
 SWEEP = ["controller=linear_mpc,gp_mpc", "tuning.epsilon=0.0456,0.2", "controller.mpc.codegen.enabled=false"]
 COMPARED = ["controller", "tuning.epsilon", "rmse_q", "rmse_p", "rmse_pred", "qp_failure_share"]
 
 
 def gpmpc(*args: str, tmp: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "gpmpc.cli", *args, f"paths.data_dir={tmp / 'data'}",
-           f"paths.results_dir={tmp / 'results'}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gpmpc.cli",
+        *args,
+        f"paths.data_dir={tmp / 'data'}",
+        f"paths.results_dir={tmp / 'results'}",
+    ]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, env={**os.environ, **(env or {})})
     assert out.returncode == 0, out.stderr[-3000:]
     return out
@@ -72,8 +83,17 @@ def ray_cluster():
     env = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32), "RAY_USAGE_STATS_ENABLED": "0"}
     full = {**os.environ, **env}
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # short: Ray's socket paths must stay under 108 bytes
-    start = [ray, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=2",
-             "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}"]
+    start = [
+        ray,
+        "start",
+        "--head",
+        "--node-ip-address=127.0.0.1",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+        f"--temp-dir={temp}",
+    ]
     out = subprocess.run(start, capture_output=True, text=True, timeout=180, env=full)
     assert out.returncode == 0, out.stderr[-2000:]
     try:
@@ -85,8 +105,9 @@ def ray_cluster():
 
 def test_a_sweep_on_a_local_ray_cluster_aggregates_to_the_basic_launchers_table(trained, basic, ray_cluster):
     address, env = ray_cluster
-    table = sweep_table(trained, "ray", "hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={address}",
-                        env=env)
+    table = sweep_table(
+        trained, "ray", "hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={address}", env=env
+    )
     pd.testing.assert_frame_equal(table, basic)
 
 

@@ -23,23 +23,56 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def gpmpc(*args: str, tmp: Path, wait: bool = True, **kw):
-    cmd = [sys.executable, "-m", "gpmpc.cli", *args, f"paths.data_dir={tmp / 'data'}",
-           f"paths.results_dir={tmp / 'results'}", "progress_every=0"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gpmpc.cli",
+        *args,
+        f"paths.data_dir={tmp / 'data'}",
+        f"paths.results_dir={tmp / 'results'}",
+        "progress_every=0",
+    ]
     if not wait:
         return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, **kw)
 
 
-@pytest.mark.parametrize("override, field", [("seed=abc", "seed"), ("experiment.duration=ten", "experiment.duration"),
-                                             ("tuning.horizon=abc", "tuning.horizon"),
-                                             ("+controller.mpc.horizn=5", "controller.mpc.horizn"),
-                                             ("+gp.learning_rat=0.1", "gp.learning_rat"),
-                                             ("robot.limits.qd_max=1.0", "robot.limits.qd_max")])
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("experiment.duration=ten", "experiment.duration"),
+        ("tuning.horizon=abc", "tuning.horizon"),
+        ("+controller.mpc.horizn=5", "controller.mpc.horizn"),
+        ("+gp.learning_rat=0.1", "gp.learning_rat"),
+        ("robot.limits.qd_max=1.0", "robot.limits.qd_max"),
+    ],
+)
 def test_badly_typed_or_unknown_values_are_config_errors(override, field):
     cfg = compose_cfg(["experiment=planar2_train", override])
     with pytest.raises(ConfigError) as err:
         check_against_defaults(cfg, compose_cfg(["experiment=planar2_train"]))
     assert err.value.field == field
+
+
+@pytest.mark.parametrize("override, field", [("seed=abc", "seed"), ("paths.variant=[1]", "paths.variant")])
+def test_stage_level_settings_are_typed_at_composition(override, field):
+    from hydra.errors import ConfigCompositionException
+
+    from gpmpc.stages.command_line import check_command_line
+
+    with pytest.raises(ConfigCompositionException):  # the schema (gpmpc/config_schema.py)
+        compose_cfg(["experiment=planar2_train", override])
+    with pytest.raises(ConfigError) as err:
+        check_command_line(["experiment=planar2_train", override])
+    assert err.value.field == field
+
+
+def test_an_added_unknown_top_level_key_is_refused_by_the_command_line_check():
+    from gpmpc.stages.command_line import check_command_line
+
+    with pytest.raises(ConfigError) as err:
+        check_command_line(["experiment=planar2_train", "+sed=1"])
+    assert err.value.field == "sed" and "seed" in err.value.fix
 
 
 def test_group_choices_are_part_of_the_reference():
@@ -61,10 +94,13 @@ def test_a_run_shorter_than_one_control_period_is_refused(tmp_path):
     assert out.returncode == 2 and not (tmp_path / "data").exists()
 
 
-@pytest.mark.parametrize("make, fix", [
-    (lambda tmp: (tmp / "data").write_text("a file"), "a file stands where a folder is expected"),
-    (lambda tmp: None, "file name is too long"),
-])
+@pytest.mark.parametrize(
+    "make, fix",
+    [
+        (lambda tmp: (tmp / "data").write_text("a file"), "a file stands where a folder is expected"),
+        (lambda tmp: None, "file name is too long"),
+    ],
+)
 def test_file_system_faults_name_the_path_and_the_fix(tmp_path, make, fix):
     make(tmp_path)
     extra = ["paths.variant=_" + "x" * 300] if "long" in fix else []
@@ -72,8 +108,9 @@ def test_file_system_faults_name_the_path_and_the_fix(tmp_path, make, fix):
     assert out.returncode == 2 and fix in out.stderr and "Traceback" not in out.stderr
 
 
-@pytest.mark.parametrize("code, fix", [(errno.ENOSPC, "disk is full"), (errno.EROFS, "read-only"),
-                                       (errno.EACCES, "no permission")])
+@pytest.mark.parametrize(
+    "code, fix", [(errno.ENOSPC, "disk is full"), (errno.EROFS, "read-only"), (errno.EACCES, "no permission")]
+)
 def test_os_errors_of_any_stage_become_clear_errors(code, fix, capsys):
     from pipeline._entry import run_stage
 
@@ -114,8 +151,9 @@ def test_sigterm_and_ctrl_c_leave_earlier_results_intact(tmp_path, sig, code):
 
 def test_after_kill_9_the_next_run_removes_the_litter(tmp_path):
     folder = tmp_path / "data" / "planar2_train"
-    proc = gpmpc("collect", "experiment=planar2_train", "experiment.duration=60", "paths.variant=_k", tmp=tmp_path,
-                 wait=False)
+    proc = gpmpc(
+        "collect", "experiment=planar2_train", "experiment.duration=60", "paths.variant=_k", tmp=tmp_path, wait=False
+    )
     _wait_for_temp(folder, proc)
     proc.kill()
     proc.wait()

@@ -17,14 +17,13 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from hydra import compose, initialize_config_dir
 
-from gpmpc.cli import conf_dir
 from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
 from gpmpc.gp import load_gp
 from gpmpc.logs.reader import read_log
 from gpmpc.sim.erk4 import ERK4Simulator
 from gpmpc.stages import common, rollout, train
+from gpmpc.stages.variants import compose_config
 
 
 def true_input_jacobian(cfg, robot, x: np.ndarray, u: np.ndarray, h: float = 1e-4) -> np.ndarray:
@@ -54,10 +53,14 @@ def gp_input_jacobian(model, x: np.ndarray, u: np.ndarray, h: float = 1e-4) -> n
 
 
 def measure(std: float, root: Path, points: int) -> dict[str, float]:
-    overrides = [f"paths.data_dir={root / 'data'}", f"paths.results_dir={root / 'results'}", "progress_every=0",
-                 f"collect.excitation_std={std}", f"paths.variant=_std{std:g}"]
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["experiment=planar2_train", *overrides])
+    overrides = [
+        f"paths.data_dir={root / 'data'}",
+        f"paths.results_dir={root / 'results'}",
+        "progress_every=0",
+        f"collect.excitation_std={std}",
+        f"paths.variant=_std{std:g}",
+    ]
+    cfg = compose_config(("experiment=planar2_train", *overrides))
     rollout.run_collect(cfg)
     model = load_gp(train.run(cfg)["path"])
     robot = common.build_robot(cfg)
@@ -73,8 +76,11 @@ def measure(std: float, root: Path, points: int) -> dict[str, float]:
         errs.append(np.linalg.norm(J_gp - J_true))
         mags.append(np.linalg.norm(J_true))
     errs = np.asarray(errs)
-    return {"median_error": float(np.median(errs)), "median_true_norm": float(np.median(mags)),
-            "median_relative_error": float(np.median(errs / np.asarray(mags)))}
+    return {
+        "median_error": float(np.median(errs)),
+        "median_true_norm": float(np.median(mags)),
+        "median_relative_error": float(np.median(errs / np.asarray(mags))),
+    }
 
 
 def main() -> None:
@@ -85,8 +91,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for std in args.std:
             r = measure(std, Path(tmp), args.points)
-            print(f"excitation_std={std:g}: ||dd/du_GP - dd/du_true||_F median {r['median_error']:.4g} "
-                  f"(||dd/du_true||_F median {r['median_true_norm']:.4g}; relative {r['median_relative_error']:.3g})")
+            print(
+                f"excitation_std={std:g}: ||dd/du_GP - dd/du_true||_F median {r['median_error']:.4g} "
+                f"(||dd/du_true||_F median {r['median_true_norm']:.4g}; relative {r['median_relative_error']:.3g})"
+            )
 
 
 if __name__ == "__main__":

@@ -14,6 +14,8 @@ data/robots/README.md. Choices made here:
 * The prior model differs from the true one only in wrist_3_link: mass and inertia of Table 6.8 (about doubled).
 * Joint damping is left at zero in both files: the viscous friction F_v of the true model is a config knob
   (conf/robot/ur10e.yaml) applied by gpmpc.robots.rigid_body, not by the URDF.
+* Visual primitives (``MATERIALS``, ``VISUALS``: cylinders along the links, a sphere at tool0), identical in both
+  files, so that Foxglove's URDF layer draws the arm. They do not affect the dynamics; no collision geometry.
 """
 
 from __future__ import annotations
@@ -38,11 +40,61 @@ LAST_LINK = "wrist_3_link"
 # Table 6.8, prior column: m6 [kg], I6xx, I6yy, I6zz [kg m^2] (about twice the true 0.202 / 1.444e-4 / 2.045e-4).
 PRIOR_LAST_LINK = {"mass": 0.4, "ixx": 3.0e-4, "iyy": 3.0e-4, "izz": 4.0e-4}
 # Order of links and joints in the written file (kinematic order, as in ur_description).
-LINK_ORDER = ["base_link", "base_link_inertia", "shoulder_link", "upper_arm_link", "forearm_link",
-              "wrist_1_link", "wrist_2_link", "wrist_3_link", "base", "flange", "tool0"]
-JOINT_ORDER = ["base_link-base_link_inertia", "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint", "base_link-base_fixed_joint", "wrist_3-flange",
-               "flange-tool0"]
+LINK_ORDER = [
+    "base_link",
+    "base_link_inertia",
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+    "base",
+    "flange",
+    "tool0",
+]
+JOINT_ORDER = [
+    "base_link-base_link_inertia",
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+    "base_link-base_fixed_joint",
+    "wrist_3-flange",
+    "flange-tool0",
+]
+# Visual geometry, display only: visuals do NOT affect the dynamics (no <inertial> depends on them, no collision
+# geometry). Sizes follow the joint offsets. MATERIALS: name -> rgba, written once at the top of <robot>.
+# VISUALS: link -> list of (shape, size, xyz, rpy, material); size is (radius, length) for a cylinder (along its
+# local z), (radius,) for a sphere. Links not listed have no visual.
+MATERIALS = {"ur_grey": (0.75, 0.75, 0.78, 1.0), "ur_blue": (0.35, 0.55, 0.8, 1.0), "ur_orange": (1.0, 0.55, 0.1, 1.0)}
+_Z, _ALONG_X, _ALONG_Y = (0.0, 0.0, 0.0), (0.0, math.pi / 2, 0.0), (math.pi / 2, 0.0, 0.0)  # cylinder axis turns
+VISUALS = {
+    "base_link_inertia": [("cylinder", (0.09, 0.1807), (0.0, 0.0, 0.09035), _Z, "ur_grey")],
+    "shoulder_link": [("cylinder", (0.09, 0.15), (0.0, 0.0, 0.0), _Z, "ur_blue")],
+    "upper_arm_link": [
+        ("cylinder", (0.075, 0.25), (0.0, 0.0, 0.1), _Z, "ur_blue"),
+        ("cylinder", (0.06, 0.6127), (-0.30635, 0.0, 0.175), _ALONG_X, "ur_grey"),
+        ("cylinder", (0.065, 0.25), (-0.6127, 0.0, 0.1), _Z, "ur_blue"),
+    ],
+    "forearm_link": [
+        ("cylinder", (0.05, 0.57155), (-0.285775, 0.0, 0.04), _ALONG_X, "ur_grey"),
+        ("cylinder", (0.045, 0.15), (-0.57155, 0.0, 0.1), _Z, "ur_grey"),
+    ],
+    "wrist_1_link": [
+        ("cylinder", (0.045, 0.12), (0.0, 0.0, 0.0), _Z, "ur_blue"),
+        ("cylinder", (0.04, 0.11985), (0.0, -0.059925, 0.0), _ALONG_Y, "ur_grey"),
+    ],
+    "wrist_2_link": [
+        ("cylinder", (0.045, 0.12), (0.0, 0.0, 0.0), _Z, "ur_blue"),
+        ("cylinder", (0.04, 0.11655), (0.0, 0.058275, 0.0), _ALONG_Y, "ur_grey"),
+    ],
+    "wrist_3_link": [("cylinder", (0.045, 0.04), (0.0, 0.0, -0.02), _Z, "ur_blue")],
+    "tool0": [("sphere", (0.02,), (0.0, 0.0, 0.0), _Z, "ur_orange")],
+}
+_SIZE_ATTRS = {"cylinder": ("radius", "length"), "sphere": ("radius",)}
 
 
 def _vec(v: list[float]) -> str:
@@ -56,24 +108,44 @@ def _inertial(link: dict[str, Any], frame_mass: float, frame_inertia: float) -> 
         m, o = frame_mass, {"xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]}
         i = {"ixx": frame_inertia, "ixy": 0.0, "ixz": 0.0, "iyy": frame_inertia, "iyz": 0.0, "izz": frame_inertia}
     inertia = " ".join(f'{k}="{float(i[k])!r}"' for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
-    return ["    <inertial>",
-            f'      <origin xyz="{_vec(o["xyz"])}" rpy="{_vec(o["rpy"])}"/>',
-            f'      <mass value="{m!r}"/>',
-            f"      <inertia {inertia}/>",
-            "    </inertial>"]
+    return [
+        "    <inertial>",
+        f'      <origin xyz="{_vec(o["xyz"])}" rpy="{_vec(o["rpy"])}"/>',
+        f'      <mass value="{m!r}"/>',
+        f"      <inertia {inertia}/>",
+        "    </inertial>",
+    ]
+
+
+def _visuals(link: str) -> list[str]:
+    out = []
+    for shape, size, xyz, rpy, material in VISUALS.get(link, []):
+        attrs = " ".join(f'{k}="{float(v)!r}"' for k, v in zip(_SIZE_ATTRS[shape], size, strict=True))
+        out += [
+            "    <visual>",
+            f'      <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>',
+            f"      <geometry><{shape} {attrs}/></geometry>",
+            f'      <material name="{material}"/>',
+            "    </visual>",
+        ]
+    return out
 
 
 def _joint(j: dict[str, Any]) -> list[str]:
-    lines = [f'  <joint name="{j["name"]}" type="{j["type"]}">',
-             f'    <parent link="{j["parent"]}"/>',
-             f'    <child link="{j["child"]}"/>',
-             f'    <origin xyz="{_vec(j["origin"]["xyz"])}" rpy="{_vec(j["origin"]["rpy"])}"/>']
+    lines = [
+        f'  <joint name="{j["name"]}" type="{j["type"]}">',
+        f'    <parent link="{j["parent"]}"/>',
+        f'    <child link="{j["child"]}"/>',
+        f'    <origin xyz="{_vec(j["origin"]["xyz"])}" rpy="{_vec(j["origin"]["rpy"])}"/>',
+    ]
     if j["type"] == "revolute":
         q_max, qd_max, tau_max = TABLE_6_7[j["name"]]
         q, qd = math.radians(q_max), math.radians(qd_max)
-        lines += [f'    <axis xyz="{_vec(j["axis"])}"/>',
-                  f'    <limit lower="{-q!r}" upper="{q!r}" velocity="{qd!r}" effort="{tau_max!r}"/>',
-                  '    <dynamics damping="0.0" friction="0.0"/>']
+        lines += [
+            f'    <axis xyz="{_vec(j["axis"])}"/>',
+            f'    <limit lower="{-q!r}" upper="{q!r}" velocity="{qd!r}" effort="{tau_max!r}"/>',
+            '    <dynamics damping="0.0" friction="0.0"/>',
+        ]
     return [*lines, "  </joint>"]
 
 
@@ -86,12 +158,20 @@ def urdf_text(params: dict[str, Any], prior: bool, frame_mass: float = 1e-6, fra
         last["inertia"] = {**last["inertia"], **{k: PRIOR_LAST_LINK[k] for k in ("ixx", "iyy", "izz")}}
         links[LAST_LINK] = last
     which = "PRIOR model: wrist_3_link mass/inertia of Table 6.8 (prior)" if prior else "TRUE model (Table 6.8 true)"
-    out = ['<?xml version="1.0"?>',
-           "<!-- Generated by tools/write_ur10e_urdf.py from ur10e_parameters.yaml (ROS1 ur_description UR10e). -->",
-           f"<!-- {which}. Limits: Table 6.7. Do not edit by hand; see data/robots/README.md. -->",
-           f'<robot name="{params["model"]["robot"]}">']
+    out = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by tools/write_ur10e_urdf.py from ur10e_parameters.yaml (ROS1 ur_description UR10e). -->",
+        f"<!-- {which}. Limits: Table 6.7. Do not edit by hand; see data/robots/README.md. -->",
+        f'<robot name="{params["model"]["robot"]}">',
+    ]
+    out += [f'  <material name="{m}"><color rgba="{_vec(rgba)}"/></material>' for m, rgba in MATERIALS.items()]
     for name in LINK_ORDER:
-        out += [f'  <link name="{name}">', *_inertial(links[name], frame_mass, frame_inertia), "  </link>"]
+        out += [
+            f'  <link name="{name}">',
+            *_inertial(links[name], frame_mass, frame_inertia),
+            *_visuals(name),
+            "  </link>",
+        ]
     for name in JOINT_ORDER:
         out += _joint(params["joints"][name])
     return "\n".join([*out, "</robot>", ""])

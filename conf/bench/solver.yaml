@@ -4,11 +4,30 @@ defaults:
   - /controller@controllers.linear_mpc: linear_mpc
   - /controller@controllers.gp_mpc: gp_mpc
   - /controller@controllers.nmpc: nmpc
+  # UR10e linear MPC on the HPIPM path with the equality shortcut (unconstrained_first) off, on a reference that
+  # activates its bounds (reference_scale below); runs on the systems listed under `systems` only
+  - /controller@controllers.linear_mpc_eq_off: linear_mpc
+  - _self_
+
+controllers:
+  linear_mpc_eq_off:
+    mpc:
+      qp_solver: hpipm            # HPIPM's C API, every step through the QP solver
+      unconstrained_first: false  # no equality presolve: the solver runs on every step
 
 experiment: planar2_train   # must equal the selected experiment= (its trajectory and q0 are used)
 system: planar2             # label written to the `system` key of each record
 # Controllers composed above but not run, e.g. `bench.skip=[nmpc]` (nmpc compiles C code on first use).
 skip: []
+# Controllers that run only when bench.system is one of the listed labels (a controller not named here runs on every
+# system), e.g. `bench.systems.linear_mpc_eq_off=[ur10e,planar2]`.
+systems:
+  linear_mpc_eq_off: [ur10e]
+# Factor on the joint reference [q, qd] per controller (default 1: the experiment's trajectory). 1.6 drives the
+# UR10e's Fourier trajectory into its velocity/acceleration limits, so box constraints are active on part of the steps
+# (each record's share_steps_bounds_active says how many).
+reference_scale:
+  linear_mpc_eq_off: 1.6
 # Also run each controller with converged SQP (shift=False iterations to sqp_tol) on the same closed loop and
 # record the RTI suboptimality (closed-loop tracking cost of RTI vs SQP, §7.2). Off by default (slow).
 suboptimality: false

@@ -24,6 +24,12 @@ mpc:
   # to (1 - margin_cap) of its width instead of a point; a QP infeasible with the margins is then solved once more
   # without them for that step (status solved_untightened in /solver/stats) instead of replaying a stale plan.
   margin_cap: 0.9
+  # Variance gate of the GP's mean correction (issue 21): null = off (the GP's mean as it is). {power: p >= 1,
+  # floor: f in [0, 1)} plans with d_j = w_j mu_j, w_j = clip((1 - sigma_j^2/sigma_f,j^2)/(1 - f), 0, 1)^p per output
+  # (sigma_j^2 the latent variance at z = [q, qd, u], sigma_f,j^2 the prior signal variance): 1 on well-explained
+  # data (relative variance <= f), 0 where the GP extrapolates. The tightening keeps the GP's variance
+  # (gpmpc/control/variance_gate.py). e.g. controller.mpc.variance_gate='{power: 2, floor: 0.05}'
+  variance_gate: null
   # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)
   # | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. hpipm vs osqp per step (gpmpc bench solver, 2 cores):
   # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms before warm_start 2 (OSQP refactorises its KKT matrix whenever the

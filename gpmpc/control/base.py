@@ -92,5 +92,4 @@ class RTIController(Controller):
         res = self.solver.feedback(self.rate.augment(x0))
         self.rate.u_prev = res.u.copy()
         nx = self.nx
-        return replace(res, x_plan=res.x_plan[:, :nx],
-                       margins=None if res.margins is None else res.margins[:, :nx])
+        return replace(res, x_plan=res.x_plan[:, :nx], margins=None if res.margins is None else res.margins[:, :nx])

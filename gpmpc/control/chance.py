@@ -22,9 +22,7 @@ def tightening_factor(epsilon: float) -> float:
     eps = float(epsilon)
     if not (0.0 < eps < 1.0):
         raise ConfigError(
-            "epsilon",
-            f"violation probability must lie in (0, 1), got {epsilon!r}",
-            "e.g. epsilon: 0.0456 (2 sigma)",
+            "epsilon", f"violation probability must lie in (0, 1), got {epsilon!r}", "e.g. epsilon: 0.0456 (2 sigma)"
         )
     return NormalDist().inv_cdf(1.0 - 0.5 * eps)  # (4.51)
 
@@ -113,13 +111,7 @@ def _propagate(T, fx_const, nx: int, Bd: np.ndarray, N: int, noise_var: np.ndarr
 
 
 def covariance_sequence(
-    gp: ca.Function,
-    prior: ca.Function,
-    Bd: np.ndarray,
-    N: int,
-    X,
-    U,
-    noise_var: np.ndarray | None = None,
+    gp: ca.Function, prior: ca.Function, Bd: np.ndarray, N: int, X, U, noise_var: np.ndarray | None = None
 ) -> list:
     """Symbolic Sigma_0..Sigma_N (each (nx, nx)) along (X, U) with Sigma_0 = 0 (4.42)-(4.44), see :func:`_propagate`.
 

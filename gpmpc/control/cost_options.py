@@ -24,14 +24,18 @@ def _fld(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
-def configure_cost_options(ctrl, *, jerk_weight=None, task_space: Mapping | None = None, kinematics=None,
-                           field_prefix: str = "") -> None:
+def configure_cost_options(
+    ctrl, *, jerk_weight=None, task_space: Mapping | None = None, kinematics=None, field_prefix: str = ""
+) -> None:
     """Validate and store the options on ``ctrl``: ``task`` (TaskSpaceCost or None), ``kinematics``,
     ``jerk_weight`` ((nu,) or None) and ``reference_kind`` ("pose" with a task-space cost, else "joint")."""
     ctrl.task = TaskSpaceCost.from_config(task_space, _fld(field_prefix, "task_space"))
     if ctrl.task is not None and kinematics is None:
-        raise ConfigError(_fld(field_prefix, "task_space"), "a task-space cost needs the robot kinematics",
-                          "build the controller with kinematics=robot.prior_model (gpmpc.stages.rollout does)")
+        raise ConfigError(
+            _fld(field_prefix, "task_space"),
+            "a task-space cost needs the robot kinematics",
+            "build the controller with kinematics=robot.prior_model (gpmpc.stages.rollout does)",
+        )
     ctrl.kinematics = kinematics
     ctrl.reference_kind = "pose" if ctrl.task is not None else "joint"
     # floating base (5.46): the closed loop appends the measured base pose (7) to every pose reference row
@@ -40,9 +44,11 @@ def configure_cost_options(ctrl, *, jerk_weight=None, task_space: Mapping | None
     if jerk_weight is not None:
         S = np.asarray(list(np.atleast_1d(jerk_weight)), dtype=float).reshape(-1)
         if S.shape != (ctrl.nu,) or not np.all(np.isfinite(S)) or np.any(S < 0):
-            raise ConfigError(_fld(field_prefix, "jerk_weight"),
-                              f"needs {ctrl.nu} finite non-negative weights, got {S.tolist()}",
-                              f"e.g. jerk_weight: {[5e-4] * ctrl.nu} (null = no jerk cost)")
+            raise ConfigError(
+                _fld(field_prefix, "jerk_weight"),
+                f"needs {ctrl.nu} finite non-negative weights, got {S.tolist()}",
+                f"e.g. jerk_weight: {[5e-4] * ctrl.nu} (null = no jerk cost)",
+            )
         ctrl.jerk_weight = S
 
 

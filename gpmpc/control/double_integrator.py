@@ -12,9 +12,7 @@ def _check(nq: int, ts: float) -> tuple[int, float]:
         raise ConfigError("nq", f"must be an integer >= 1, got {nq!r}", "give the number of joints")
     ts = float(ts)
     if not (np.isfinite(ts) and ts > 0.0):
-        raise ConfigError(
-            "ts", f"sampling time must be positive and finite, got {ts}", "e.g. ts: 0.01"
-        )
+        raise ConfigError("ts", f"sampling time must be positive and finite, got {ts}", "e.g. ts: 0.01")
     return int(nq), ts
 
 

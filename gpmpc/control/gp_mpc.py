@@ -21,13 +21,8 @@ from gpmpc.control.chance import (
     tightening_factor,
 )
 from gpmpc.control.double_integrator import disturbance_matrix
-from gpmpc.control.linear_mpc import (
-    _fld,
-    backend_settings,
-    feedback_linearised_weights,
-    init_joint_space,
-    tracking_ocp,
-)
+from gpmpc.control.linear_mpc import _fld, backend_settings, feedback_linearised_weights, init_joint_space, tracking_ocp
+from gpmpc.control.variance_gate import gated_gp, parse_variance_gate
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.rti import RTISolver
 from gpmpc.ocp.stagefns import symbol_order
@@ -44,7 +39,10 @@ class GPMPC(RTIController):
     = 2 sigma). tighten: apply (4.51) on q and qd of stages 1..N. include_process_noise: add Sigma_w
     to the propagation. margin_cap: the largest share of a state box's half-width a margin may take (< 1: the
     tightened box never collapses; a QP infeasible with the margins is solved once more without them, see
-    :mod:`gpmpc.ocp.rti`).
+    :mod:`gpmpc.ocp.rti`). variance_gate: None (off: the GP's mean as it is) or {power, floor}: the OCP's
+    dynamics (and the mean Jacobian of the covariance propagation) use the mean scaled by
+    w = clip((1 - var/sigma_f^2)/(1 - floor), 0, 1)^power (:mod:`gpmpc.control.variance_gate`); the variance, hence
+    the tightening, is the GP's. :meth:`gp_eval` logs the GP itself, ungated.
     """
 
     name = "gp_mpc"
@@ -64,6 +62,7 @@ class GPMPC(RTIController):
         tighten: bool = True,
         include_process_noise: bool = True,
         margin_cap: float = 0.9,
+        variance_gate: Mapping | None = None,
         terminal="riccati",
         qp: Mapping | None = None,
         qp_solver: str = "osqp",
@@ -76,9 +75,19 @@ class GPMPC(RTIController):
         cost_convention: str = "as_written",
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
-                         cost_convention=cost_convention, jerk_weight=jerk_weight, task_space=task_space,
-                         kinematics=kinematics)
+        init_joint_space(
+            self,
+            limits,
+            ts,
+            horizon,
+            qp_solver,
+            soft_state,
+            field_prefix,
+            cost_convention=cost_convention,
+            jerk_weight=jerk_weight,
+            task_space=task_space,
+            kinematics=kinematics,
+        )
         nq = self.nq
         feedback_linearised_weights(self, q_weight, qd_weight, r_weight, terminal, field_prefix)
         self.Bd = disturbance_matrix(nq, self.ts)  # (5.8)
@@ -87,6 +96,10 @@ class GPMPC(RTIController):
         except ConfigError as exc:
             raise ConfigError(_fld(field_prefix, "gp"), exc.problem, exc.fix) from None
         self.gp = gp
+        self.variance_gate = parse_variance_gate(variance_gate, _fld(field_prefix, "variance_gate"))
+        # the GP the OCP plans with: gp itself when the gate is off (the OCP then is the ungated one, bit for bit)
+        plan_gp = gp if self.variance_gate is None else gated_gp(gp, self.variance_gate, _fld(field_prefix, "gp"))
+        self.plan_gp = plan_gp
         nv = np.asarray(list(np.atleast_1d(gp_noise_var)), dtype=float).reshape(-1)
         if nv.shape != (nq,) or not np.all(np.isfinite(nv)) or np.any(nv < 0):
             raise ConfigError(
@@ -103,13 +116,13 @@ class GPMPC(RTIController):
         self.tighten = bool(tighten)
         self.include_process_noise = bool(include_process_noise)
 
-        sym = symbol_order(gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
+        sym = symbol_order(plan_gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
         x = sym.sym("x", self.nx)
         u = sym.sym("u", self.nu)
         z = ca.vertcat(x, u)
-        outs = gp.call([z])
+        outs = plan_gp.call([z])
         mu = ca.reshape(outs[0], nq, 1)
-        dmu = gp_mean_jacobian(gp, z, outs)  # (nq, nx + nu)
+        dmu = gp_mean_jacobian(plan_gp, z, outs)  # (nq, nx + nu)
         Bd = ca.DM(self.Bd)
         nominal = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
         prior = ca.Function("prior", [x, u], [nominal])
@@ -121,14 +134,25 @@ class GPMPC(RTIController):
         self.dynamics = F
         margins = stages = None
         if self.tighten:
-            stages = stagewise_margins(gp, prior, self.Bd, self.horizon, self.epsilon,
-                                       self.gp_noise_var if self.include_process_noise else None)
+            stages = stagewise_margins(
+                plan_gp,
+                prior,
+                self.Bd,
+                self.horizon,
+                self.epsilon,
+                self.gp_noise_var if self.include_process_noise else None,
+            )
             margins = split_horizon_function(stages, self.nx, self.nu, self.horizon)
-        ocp = tracking_ocp(self, F, affine=False, margin_fn=margins, margin_stages=stages, margin_cap=margin_cap,
-                           field_prefix=field_prefix)
-        self.solver = RTISolver(
-            ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen
+        ocp = tracking_ocp(
+            self,
+            F,
+            affine=False,
+            margin_fn=margins,
+            margin_stages=stages,
+            margin_cap=margin_cap,
+            field_prefix=field_prefix,
         )
+        self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 
         self._gp_in = np.zeros(self.nx + self.nu)
         self._gp_mean = np.zeros(nq)

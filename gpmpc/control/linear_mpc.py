@@ -25,54 +25,38 @@ def per_joint(values, nq: int, field: str, *, positive: bool = False) -> np.ndar
     """Per-joint weight list (list/tuple/ndarray/OmegaConf ListConfig) -> (nq,) float array,
     validated."""
     if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
-        raise ConfigError(
-            field, f"expected a list of {nq} numbers, got {values!r}", f"e.g. {field}: {[1.0] * nq}"
-        )
+        raise ConfigError(field, f"expected a list of {nq} numbers, got {values!r}", f"e.g. {field}: {[1.0] * nq}")
     try:
         a = np.asarray(list(values), dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            field, f"not a list of numbers: {values!r}", f"e.g. {field}: {[1.0] * nq}"
-        ) from exc
+        raise ConfigError(field, f"not a list of numbers: {values!r}", f"e.g. {field}: {[1.0] * nq}") from exc
     if a.shape != (nq,):
         raise ConfigError(
-            field,
-            f"has {a.shape[0]} entries, expected one per joint ({nq})",
-            f"e.g. {field}: {[1.0] * nq}",
+            field, f"has {a.shape[0]} entries, expected one per joint ({nq})", f"e.g. {field}: {[1.0] * nq}"
         )
     if not np.all(np.isfinite(a)):
         raise ConfigError(field, "contains non-finite values", "use finite weights")
     if positive and np.any(a <= 0):
-        raise ConfigError(
-            field, f"weights must be > 0, got {a.tolist()}", "use strictly positive input weights"
-        )
+        raise ConfigError(field, f"weights must be > 0, got {a.tolist()}", "use strictly positive input weights")
     if np.any(a < 0):
-        raise ConfigError(
-            field, f"weights must be >= 0, got {a.tolist()}", "use non-negative weights"
-        )
+        raise ConfigError(field, f"weights must be >= 0, got {a.tolist()}", "use non-negative weights")
     return a
 
 
 def check_horizon_ts(horizon, ts, prefix: str = "") -> tuple[int, float]:
     """Validate N >= 1 (integer) and ts > 0."""
     if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-        raise ConfigError(
-            _fld(prefix, "horizon"), f"must be an integer >= 1, got {horizon!r}", "e.g. horizon: 24"
-        )
+        raise ConfigError(_fld(prefix, "horizon"), f"must be an integer >= 1, got {horizon!r}", "e.g. horizon: 24")
     try:
         ts_f = float(ts)
     except (TypeError, ValueError) as exc:
         raise ConfigError(_fld(prefix, "ts"), f"not a number: {ts!r}", "e.g. ts: 0.01") from exc
     if not (np.isfinite(ts_f) and ts_f > 0):
-        raise ConfigError(
-            _fld(prefix, "ts"), f"sampling time must be > 0, got {ts!r}", "e.g. ts: 0.01"
-        )
+        raise ConfigError(_fld(prefix, "ts"), f"sampling time must be > 0, got {ts!r}", "e.g. ts: 0.01")
     return int(horizon), ts_f
 
 
-def tracking_weights(
-    q_weight, qd_weight, r_weight, nq: int, prefix: str = ""
-) -> tuple[np.ndarray, np.ndarray]:
+def tracking_weights(q_weight, qd_weight, r_weight, nq: int, prefix: str = "") -> tuple[np.ndarray, np.ndarray]:
     """Q = diag(q_weight ++ qd_weight) (2nq, 2nq), R = diag(r_weight) (nq, nq) of (5.5a)."""
     q = per_joint(q_weight, nq, _fld(prefix, "q_weight"))
     qd = per_joint(qd_weight, nq, _fld(prefix, "qd_weight"))
@@ -93,21 +77,20 @@ def terminal_weight(
     nx = Q.shape[0]
     if isinstance(terminal, str):
         if terminal != "riccati":
-            raise ConfigError(
-                fld, f"unknown terminal cost '{terminal}'", "use 'riccati' or a list of nx weights"
-            )
+            raise ConfigError(fld, f"unknown terminal cost '{terminal}'", "use 'riccati' or a list of nx weights")
         try:
             K, P = lqr_gain(A, B, Q, R)
         except NumericalError as exc:
-            raise ConfigError(fld, f"the Riccati terminal cost (3.7) cannot be computed: {exc.problem}",
-                              f"{exc.fix}; e.g. {fld}={[1.0e3] * nx} (diagonal weights)") from None
+            raise ConfigError(
+                fld,
+                f"the Riccati terminal cost (3.7) cannot be computed: {exc.problem}",
+                f"{exc.fix}; e.g. {fld}={[1.0e3] * nx} (diagonal weights)",
+            ) from None
         return P, K
     try:
         P = np.asarray([list(r) if hasattr(r, "__iter__") else r for r in terminal], dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            fld, f"not a weight: {terminal!r}", "use 'riccati' or a list of nx weights"
-        ) from exc
+        raise ConfigError(fld, f"not a weight: {terminal!r}", "use 'riccati' or a list of nx weights") from exc
     if P.ndim == 1:
         if P.shape != (nx,) or np.any(P < 0) or not np.all(np.isfinite(P)):
             raise ConfigError(
@@ -122,9 +105,7 @@ def terminal_weight(
         or not np.allclose(P, P.T)
         or np.linalg.eigvalsh(0.5 * (P + P.T)).min() < -1e-12 * max(1.0, np.abs(P).max())
     ):
-        raise ConfigError(
-            fld, f"must be a symmetric PSD ({nx}, {nx}) matrix", "use 'riccati' or a list"
-        )
+        raise ConfigError(fld, f"must be a symmetric PSD ({nx}, {nx}) matrix", "use 'riccati' or a list")
     return 0.5 * (P + P.T), None
 
 
@@ -205,18 +186,29 @@ class LinearMPC(RTIController):
         cost_convention: str = "as_written",
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
-                         cost_convention=cost_convention, jerk_weight=jerk_weight, task_space=task_space,
-                         kinematics=kinematics)
+        init_joint_space(
+            self,
+            limits,
+            ts,
+            horizon,
+            qp_solver,
+            soft_state,
+            field_prefix,
+            cost_convention=cost_convention,
+            jerk_weight=jerk_weight,
+            task_space=task_space,
+            kinematics=kinematics,
+        )
         if not isinstance(unconstrained_first, bool):
-            raise ConfigError(_fld(field_prefix, "unconstrained_first"), f"must be true or false, got "
-                              f"{unconstrained_first!r}", "true: skip the QP solver when no bound is active")
+            raise ConfigError(
+                _fld(field_prefix, "unconstrained_first"),
+                f"must be true or false, got {unconstrained_first!r}",
+                "true: skip the QP solver when no bound is active",
+            )
         feedback_linearised_weights(self, q_weight, qd_weight, r_weight, terminal, field_prefix)
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
-        F = ca.Function(
-            "double_integrator", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)]
-        )
+        F = ca.Function("double_integrator", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)])
         self.solver = RTISolver(
             tracking_ocp(self, F, affine=True, field_prefix=field_prefix),
             backend_settings(self.qp_solver, qp, hpipm, field_prefix),
@@ -225,8 +217,18 @@ class LinearMPC(RTIController):
         )
 
 
-def init_joint_space(ctrl, limits, ts, horizon, qp_solver, soft_state, field_prefix: str, *,
-                     cost_convention: str = "as_written", **cost_options) -> None:
+def init_joint_space(
+    ctrl,
+    limits,
+    ts,
+    horizon,
+    qp_solver,
+    soft_state,
+    field_prefix: str,
+    *,
+    cost_convention: str = "as_written",
+    **cost_options,
+) -> None:
     """Validate and set what every joint-space controller holds: limits, t_s, N, QP back end, slack penalties,
     the sizes nq, nx = 2 nq (x = [q, qd]), nu = nq, the cost convention (``cost_convention``, ``stage_scale``: the
     factor of every stage term, :func:`gpmpc.ocp.problem.stage_cost_scale`) and the optional cost terms
@@ -247,9 +249,12 @@ def check_no_joint_tracking(ctrl, Q: np.ndarray, prefix: str = "") -> None:
     """A task-space controller's cost is the pose error (5.14/5.15): its joint-space tracking weights must be zero
     (its state reference is unweighted zeros)."""
     if ctrl.task is not None and np.any(Q != 0):
-        raise ConfigError(_fld(prefix, "q_weight"), "a task-space cost (task_space set) replaces the joint-space "
-                          f"tracking, but the joint weights are {np.diag(Q).tolist()}",
-                          "set tuning.q_weight and tuning.qd_weight to zeros, or task_space: null for joint space")
+        raise ConfigError(
+            _fld(prefix, "q_weight"),
+            "a task-space cost (task_space set) replaces the joint-space "
+            f"tracking, but the joint weights are {np.diag(Q).tolist()}",
+            "set tuning.q_weight and tuning.qd_weight to zeros, or task_space: null for joint space",
+        )
 
 
 def feedback_linearised_weights(ctrl, q_weight, qd_weight, r_weight, terminal, prefix: str = "") -> None:
@@ -267,18 +272,41 @@ def feedback_linearised_weights(ctrl, q_weight, qd_weight, r_weight, terminal, p
     ctrl.P, ctrl.K = terminal_weight(terminal, ctrl.A, ctrl.B, ctrl.Q, ctrl.R, prefix)
 
 
-def tracking_ocp(ctrl, F: ca.Function, *, affine: bool, margin_fn=None, margin_stages=None, margin_cap: float = 0.9,
-                 field_prefix: str = "") -> OCP:
+def tracking_ocp(
+    ctrl,
+    F: ca.Function,
+    *,
+    affine: bool,
+    margin_fn=None,
+    margin_stages=None,
+    margin_cap: float = 0.9,
+    field_prefix: str = "",
+) -> OCP:
     """The joint-space tracking OCP (5.5 / 5.9) of a feedback-linearised controller with weights Q, R, P,
     state box from ``ctrl.limits`` (soft with ``ctrl.slack_l1/l2`` when set) and the acceleration input
     bounded by qdd limits."""
     lim = ctrl.limits
-    ocp = OCP(N=ctrl.horizon, nx=ctrl.nx, nu=ctrl.nu, F=F, Q=ctrl.Q, R=ctrl.R, P=ctrl.P,
-              x_min=lim.x_min, x_max=lim.x_max, u_min=lim.qdd_min, u_max=lim.qdd_max, affine=affine,
-              margin_fn=margin_fn, margin_stages=margin_stages,
-              name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
-              slack_l1=getattr(ctrl, "slack_l1", None), slack_l2=getattr(ctrl, "slack_l2", None),
-              stage_scale=ctrl.stage_scale, margin_cap=margin_cap)
+    ocp = OCP(
+        N=ctrl.horizon,
+        nx=ctrl.nx,
+        nu=ctrl.nu,
+        F=F,
+        Q=ctrl.Q,
+        R=ctrl.R,
+        P=ctrl.P,
+        x_min=lim.x_min,
+        x_max=lim.x_max,
+        u_min=lim.qdd_min,
+        u_max=lim.qdd_max,
+        affine=affine,
+        margin_fn=margin_fn,
+        margin_stages=margin_stages,
+        name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+        slack_l1=getattr(ctrl, "slack_l1", None),
+        slack_l2=getattr(ctrl, "slack_l2", None),
+        stage_scale=ctrl.stage_scale,
+        margin_cap=margin_cap,
+    )
     return apply_cost_options(ctrl, ocp, field_prefix)
 
 
@@ -292,8 +320,11 @@ def soft_penalties(soft_state, prefix: str = "") -> tuple:
         return None, None
     fld = _fld(prefix, "soft_state")
     if not hasattr(soft_state, "get") or set(map(str, soft_state.keys())) - {"l1", "l2"}:
-        raise ConfigError(fld, f"expected a mapping with l1 and/or l2, got {soft_state!r}",
-                          "e.g. soft_state: {l1: 1.0e3, l2: 10.0} (null = hard bounds)")
+        raise ConfigError(
+            fld,
+            f"expected a mapping with l1 and/or l2, got {soft_state!r}",
+            "e.g. soft_state: {l1: 1.0e3, l2: 10.0} (null = hard bounds)",
+        )
 
     def vec(v):
         return None if v is None else np.asarray(list(v) if hasattr(v, "__iter__") else [v], float)
@@ -304,9 +335,7 @@ def soft_penalties(soft_state, prefix: str = "") -> tuple:
 def check_qp_solver(qp_solver, prefix: str = "") -> str:
     """Validate the ``qp_solver`` knob (one of :data:`QP_SOLVERS`)."""
     if str(qp_solver) not in QP_SOLVERS:
-        raise ConfigError(
-            _fld(prefix, "qp_solver"), f"unknown QP back end {qp_solver!r}", "use osqp or hpipm"
-        )
+        raise ConfigError(_fld(prefix, "qp_solver"), f"unknown QP back end {qp_solver!r}", "use osqp or hpipm")
     return str(qp_solver)
 
 

@@ -37,8 +37,9 @@ from gpmpc.robots.limits import JointLimits
 ERK4_INLINE_LIMIT = 500
 
 
-def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4",
-         inline_limit: int = ERK4_INLINE_LIMIT) -> ca.Function:
+def erk4(
+    f: ca.Function, ts: float, steps: int = 1, name: str = "erk4", inline_limit: int = ERK4_INLINE_LIMIT
+) -> ca.Function:
     """Explicit RK4 discretisation (x, u) -> x(ts) of xdot = f(x, u) with ``steps`` equal sub-steps
     (u held constant). SX (f inlined) for small f; for f above ``inline_limit`` instructions (e.g. the UR10e's
     ABA) an MX function calling f, so that derivatives and generated code hold one copy of f and its
@@ -57,8 +58,9 @@ def erk4(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4",
     return ca.Function(name, [x, u], [xk])
 
 
-def erk4_linearised(f: ca.Function, ts: float, steps: int = 1, name: str = "erk4_lin",
-                    jac: ca.Function | None = None) -> ca.Function:
+def erk4_linearised(
+    f: ca.Function, ts: float, steps: int = 1, name: str = "erk4_lin", jac: ca.Function | None = None
+) -> ca.Function:
     """MX function (x, u) -> (x(ts), A = dx(ts)/dx, B = dx(ts)/du) of ERK4 (3.9) with the sensitivities by the chain
     rule through the four stages, k_j' = J_f(x_j, u) [x_j'; u'], from ONE SX Jacobian function of f: for the
     UR10e's ABA that is 4 Jacobian evaluations per step instead of AD's 18 directional sweeps through each stage.
@@ -151,17 +153,29 @@ class NMPC(RTIController):
         cost_convention: str = "as_written",
         field_prefix: str = "",
     ) -> None:
-        init_joint_space(self, limits, ts, horizon, qp_solver, soft_state, field_prefix,
-                         cost_convention=cost_convention, jerk_weight=jerk_weight, task_space=task_space,
-                         kinematics=kinematics)
+        init_joint_space(
+            self,
+            limits,
+            ts,
+            horizon,
+            qp_solver,
+            soft_state,
+            field_prefix,
+            cost_convention=cost_convention,
+            jerk_weight=jerk_weight,
+            task_space=task_space,
+            kinematics=kinematics,
+        )
         limits, nq = self.limits, self.nq
         if isinstance(rk4_steps, bool) or not isinstance(rk4_steps, int | np.integer) or rk4_steps < 1:
-            raise ConfigError(_fld(field_prefix, "rk4_steps"), f"must be an integer >= 1, got {rk4_steps!r}",
-                              "e.g. rk4_steps: 1")
+            raise ConfigError(
+                _fld(field_prefix, "rk4_steps"), f"must be an integer >= 1, got {rk4_steps!r}", "e.g. rk4_steps: 1"
+            )
         scale = float(terminal_scale)
         if not (np.isfinite(scale) and scale >= 0):
-            raise ConfigError(_fld(field_prefix, "terminal_scale"), f"must be >= 0, got {terminal_scale!r}",
-                              "e.g. terminal_scale: 20")
+            raise ConfigError(
+                _fld(field_prefix, "terminal_scale"), f"must be >= 0, got {terminal_scale!r}", "e.g. terminal_scale: 20"
+            )
         q = per_joint(q_weight, nq, _fld(field_prefix, "q_weight"))
         qd = per_joint(qd_weight, nq, _fld(field_prefix, "qd_weight"))
         self.Q = np.diag(np.concatenate([q, qd]))
@@ -172,8 +186,11 @@ class NMPC(RTIController):
         self.tau_max = per_joint(tau_max, nq, _fld(field_prefix, "tau_max"), positive=True)
         fd = _forward_dynamics(prior_model, _fld(field_prefix, "prior_model"))
         if (fd.size1_in(0), fd.size1_in(1)) != (self.nx, self.nu):
-            raise ConfigError(_fld(field_prefix, "prior_model"), "model size differs from the joint limits",
-                              "use limits of the same robot")
+            raise ConfigError(
+                _fld(field_prefix, "prior_model"),
+                "model size differs from the joint limits",
+                "use limits of the same robot",
+            )
         self.forward_dynamics = fd
         self.dynamics = erk4(fd, self.ts, int(rk4_steps))  # (5.6b)
         # large model: chain-rule ERK4 Jacobians from one SX Jacobian of fd, analytic (from the RNEA) when the model
@@ -193,15 +210,43 @@ class NMPC(RTIController):
         h_l1, h_l2 = soft_penalties(soft_qdd, _fld(field_prefix, "soft_qdd"))
         for v in (h_l1, h_l2):
             if v is not None and (not np.all(np.isfinite(v)) or np.any(v < 0) or v.size not in (1, nq)):
-                raise ConfigError(_fld(field_prefix, "soft_qdd"), f"penalties must be {nq} (or 1) finite values >= 0",
-                                  "e.g. soft_qdd: {l1: 1.0e2, l2: 1.0e3}")
-        path = {} if soft_qdd is None else {
-            "path_constraint": qdd, "h_min": limits.qdd_min, "h_max": limits.qdd_max,
-            "h_slack_l1": h_l1, "h_slack_l2": h_l2}
-        ocp = OCP(N=self.horizon, nx=self.nx, nu=self.nu, F=self.dynamics, Q=self.Q, R=self.R, P=self.P,
-                  x_min=limits.x_min, x_max=limits.x_max, u_min=-self.tau_max, u_max=self.tau_max,
-                  affine=False, residual=qdd, W=self.R_u, slack_l1=self.slack_l1, slack_l2=self.slack_l2,
-                  name=_fld(field_prefix, "ocp") if field_prefix else "ocp", stage_scale=self.stage_scale, **path)
+                raise ConfigError(
+                    _fld(field_prefix, "soft_qdd"),
+                    f"penalties must be {nq} (or 1) finite values >= 0",
+                    "e.g. soft_qdd: {l1: 1.0e2, l2: 1.0e3}",
+                )
+        path = (
+            {}
+            if soft_qdd is None
+            else {
+                "path_constraint": qdd,
+                "h_min": limits.qdd_min,
+                "h_max": limits.qdd_max,
+                "h_slack_l1": h_l1,
+                "h_slack_l2": h_l2,
+            }
+        )
+        ocp = OCP(
+            N=self.horizon,
+            nx=self.nx,
+            nu=self.nu,
+            F=self.dynamics,
+            Q=self.Q,
+            R=self.R,
+            P=self.P,
+            x_min=limits.x_min,
+            x_max=limits.x_max,
+            u_min=-self.tau_max,
+            u_max=self.tau_max,
+            affine=False,
+            residual=qdd,
+            W=self.R_u,
+            slack_l1=self.slack_l1,
+            slack_l2=self.slack_l2,
+            name=_fld(field_prefix, "ocp") if field_prefix else "ocp",
+            stage_scale=self.stage_scale,
+            **path,
+        )
         ocp = apply_cost_options(self, ocp, field_prefix)  # task space (5.15) and/or jerk cost
         self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 

@@ -8,9 +8,7 @@ import scipy.linalg
 from gpmpc.errors import NumericalError
 
 
-def dare_residual(
-    P: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
-) -> float:
+def dare_residual(P: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
     """Relative Frobenius residual of (3.7): ||Q + A'PA - A'PB (B'PB + R)^-1 B'PA - P|| / max(1,
     ||P||)."""
     PA = P @ A
@@ -48,20 +46,22 @@ def check_dare_well_posed(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.nda
         raise NumericalError("discrete Riccati equation", "Q is not positive semidefinite", "use weights >= 0")
     root = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T  # Q^1/2
     if _pbh_rank_deficient(A, B, "input"):
-        raise NumericalError("discrete Riccati equation", "(A, B) is not stabilisable",
-                             "every unstable or marginal mode must be actuated")
+        raise NumericalError(
+            "discrete Riccati equation",
+            "(A, B) is not stabilisable",
+            "every unstable or marginal mode must be actuated",
+        )
     undetectable = sorted({round(v.real, 6) for v in _pbh_rank_deficient(A, root, "output")})
     if undetectable:
         raise NumericalError(
             "discrete Riccati equation",
             f"(A, Q^1/2) is not detectable: the mode(s) at eigenvalue(s) {undetectable} "
             "carry no state weight, so no stabilising infinite-horizon cost exists",
-            "weight every joint angle (q_weight > 0 on each joint) or give the terminal weight explicitly")
+            "weight every joint angle (q_weight > 0 on each joint) or give the terminal weight explicitly",
+        )
 
 
-def solve_dare(
-    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, rtol: float = 1e-9
-) -> np.ndarray:
+def solve_dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
     """Stabilising solution P (nx, nx) of (3.7). Raises NumericalError when the equation is ill-posed
     (:func:`check_dare_well_posed`), or if the relative residual exceeds rtol or P is not symmetric positive
     semidefinite."""
@@ -70,9 +70,7 @@ def solve_dare(
         P = scipy.linalg.solve_discrete_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise NumericalError(
-            "discrete Riccati equation",
-            str(exc),
-            "check that (A, B) is stabilisable and Q >= 0, R > 0",
+            "discrete Riccati equation", str(exc), "check that (A, B) is stabilisable and Q >= 0, R > 0"
         ) from exc
     P = 0.5 * (P + P.T)
     res = dare_residual(P, A, B, Q, R)

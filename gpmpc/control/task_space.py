@@ -35,12 +35,17 @@ class TaskSpaceCost:
             w = np.asarray(list(cfg["pose_weight"]), dtype=float).reshape(-1)
             scale = float(cfg.get("terminal_scale", 20.0))
         except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{field}.pose_weight", f"invalid task-space cost: {exc}",
-                              "e.g. task_space: {pose_weight: [1e4, 1e4, 1e4, 1e4, 1e4, 1e4], terminal_scale: 20}"
-                              ) from None
+            raise ConfigError(
+                f"{field}.pose_weight",
+                f"invalid task-space cost: {exc}",
+                "e.g. task_space: {pose_weight: [1e4, 1e4, 1e4, 1e4, 1e4, 1e4], terminal_scale: 20}",
+            ) from None
         if w.shape != (6,) or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
-            raise ConfigError(f"{field}.pose_weight", f"needs 6 finite weights >= 0 (not all 0), got {w.tolist()}",
-                              "position (3) then orientation (3) weights, e.g. [1e4] * 6")
+            raise ConfigError(
+                f"{field}.pose_weight",
+                f"needs 6 finite weights >= 0 (not all 0), got {w.tolist()}",
+                "position (3) then orientation (3) weights, e.g. [1e4] * 6",
+            )
         if not (np.isfinite(scale) and scale >= 0):
             raise ConfigError(f"{field}.terminal_scale", f"must be >= 0, got {scale}", "e.g. terminal_scale: 20")
         return cls(w, scale)
@@ -69,8 +74,11 @@ def pose_error_function(kinematics, name: str = "pose_error") -> ca.Function:
     nb = base_params(kinematics)
     attr = "casadi_forward_kinematics_param" if nb else "casadi_forward_kinematics"
     if not hasattr(kinematics, attr):
-        raise ConfigError("controller.mpc.task_space", f"{type(kinematics).__name__} has no 3-D tool kinematics",
-                          "task-space control needs a URDF robot (robot=ur10e or robot=space3)")
+        raise ConfigError(
+            "controller.mpc.task_space",
+            f"{type(kinematics).__name__} has no 3-D tool kinematics",
+            "task-space control needs a URDF robot (robot=ur10e or robot=space3)",
+        )
     fk = getattr(kinematics, attr)()
     q = ca.SX.sym("q", fk.size1_in(0))
     r = ca.SX.sym("pose_ref", POSE_PARAMS + nb)

@@ -15,6 +15,7 @@ def placement_from_config(position, rpy_deg, field: str, example: str) -> tuple[
     t = np.zeros(3) if position is None else np.asarray(list(position), dtype=float).reshape(-1)
     e = np.zeros(3) if rpy_deg is None else np.asarray(list(rpy_deg), dtype=float).reshape(-1)
     if t.shape != (3,) or e.shape != (3,) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(e))):
-        raise ConfigError(field, f"needs position (3,) [m] and rpy_deg (3,) [deg], got {t.tolist()} / {e.tolist()}",
-                          example)
+        raise ConfigError(
+            field, f"needs position (3,) [m] and rpy_deg (3,) [deg], got {t.tolist()} / {e.tolist()}", example
+        )
     return t, euler_zyx_to_quat(np.deg2rad(e))

@@ -42,10 +42,15 @@ def quat_product(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     q1, q2 = _f(q1), _f(q2)
     w1, x1, y1, z1 = (q1[..., i] for i in range(4))
     w2, x2, y2, z2 = (q2[..., i] for i in range(4))
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        -1,
+    )
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
@@ -104,8 +109,9 @@ def quat_log(q: np.ndarray, small_angle: float = SMALL_ANGLE) -> np.ndarray:
     small = (n < small_angle) & (w > 0.0)
     w_safe = np.where(small, w, 1.0)
     n_safe = np.where(n > 0.0, n, 1.0)
-    ratio = np.where(small, (1.0 - n * n / (3.0 * w_safe * w_safe)) / w_safe,
-                     np.where(n > 0.0, np.arctan2(n, w) / n_safe, 0.0))
+    ratio = np.where(
+        small, (1.0 - n * n / (3.0 * w_safe * w_safe)) / w_safe, np.where(n > 0.0, np.arctan2(n, w) / n_safe, 0.0)
+    )
     return ratio[..., None] * e
 
 
@@ -140,8 +146,15 @@ def euler_zyx_to_quat(euler: np.ndarray) -> np.ndarray:
     h = 0.5 * _f(euler)
     cp, ct, cs = np.cos(h[..., 0]), np.cos(h[..., 1]), np.cos(h[..., 2])
     sp, st, ss = np.sin(h[..., 0]), np.sin(h[..., 1]), np.sin(h[..., 2])
-    return np.stack([cp * ct * cs + sp * st * ss, sp * ct * cs - cp * st * ss,
-                     cp * st * cs + sp * ct * ss, cp * ct * ss - sp * st * cs], -1)
+    return np.stack(
+        [
+            cp * ct * cs + sp * st * ss,
+            sp * ct * cs - cp * st * ss,
+            cp * st * cs + sp * ct * ss,
+            cp * ct * ss - sp * st * cs,
+        ],
+        -1,
+    )
 
 
 def quat_to_euler_zyx(q: np.ndarray) -> np.ndarray:
@@ -162,38 +175,48 @@ def quat_to_rotation_matrix(q: np.ndarray) -> np.ndarray:
     q = _f(q)
     w, e = q[..., 0], q[..., 1:]
     eye = np.broadcast_to(np.eye(3), (*w.shape, 3, 3))
-    return ((w * w - np.sum(e * e, -1))[..., None, None] * eye + 2.0 * e[..., :, None] * e[..., None, :]
-            + 2.0 * w[..., None, None] * skew(e))
-
-
-def _shepperd_candidates(R, sqrt, fmax, floor):
-    """Four quaternion candidates [w, x, y, z] of R (2.10), each from one diagonal; sqrt arguments floored."""
-    r00, r01, r02 = R[0][0], R[0][1], R[0][2]
-    r10, r11, r12 = R[1][0], R[1][1], R[1][2]
-    r20, r21, r22 = R[2][0], R[2][1], R[2][2]
-    tr = r00 + r11 + r22
-    sw = 2.0 * sqrt(fmax(1.0 + tr, floor))  # = 4|w|
-    sx = 2.0 * sqrt(fmax(1.0 + r00 - r11 - r22, floor))  # = 4|x|
-    sy = 2.0 * sqrt(fmax(1.0 - r00 + r11 - r22, floor))
-    sz = 2.0 * sqrt(fmax(1.0 - r00 - r11 + r22, floor))
-    cands = (
-        (0.25 * sw, (r21 - r12) / sw, (r02 - r20) / sw, (r10 - r01) / sw),
-        ((r21 - r12) / sx, 0.25 * sx, (r01 + r10) / sx, (r02 + r20) / sx),
-        ((r02 - r20) / sy, (r01 + r10) / sy, 0.25 * sy, (r12 + r21) / sy),
-        ((r10 - r01) / sz, (r02 + r20) / sz, (r12 + r21) / sz, 0.25 * sz),
+    return (
+        (w * w - np.sum(e * e, -1))[..., None, None] * eye
+        + 2.0 * e[..., :, None] * e[..., None, :]
+        + 2.0 * w[..., None, None] * skew(e)
     )
-    return (tr, r00, r11, r22), cands
+
+
+def _shepperd_branches(R, tr):
+    """Shepperd's four branches of R (2.10), one per largest of (1 + tr, 1 + 2 R11 - tr, 1 + 2 R22 - tr,
+    1 + 2 R33 - tr): (4 r_k^2, k = the quaternion component r_k = |q_k| of the branch, the three sums of
+    off-diagonal pairs that give the other components as sum / (4 r_k)). ``R``: anything indexable as R[i][j]."""
+    return [
+        (1.0 + tr, 0, (R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1])),
+        (1.0 + R[0][0] - R[1][1] - R[2][2], 1, (R[2][1] - R[1][2], R[0][1] + R[1][0], R[0][2] + R[2][0])),
+        (1.0 - R[0][0] + R[1][1] - R[2][2], 2, (R[0][2] - R[2][0], R[0][1] + R[1][0], R[1][2] + R[2][1])),
+        (1.0 - R[0][0] - R[1][1] + R[2][2], 3, (R[1][0] - R[0][1], R[0][2] + R[2][0], R[1][2] + R[2][1])),
+    ]
+
+
+def _shepperd_candidates(R, sqrt, fmax, floor: float) -> tuple[tuple, list[list]]:
+    """((trace, R11, R22, R33), the four candidate quaternions [w, x, y, z] of R): candidate k has
+    r_k = sqrt(max(4 r_k^2, ``floor``)) / 2 and the other components sum / (4 r_k)."""
+    tr = R[0][0] + R[1][1] + R[2][2]
+    cands = []
+    for arg, pos, sums in _shepperd_branches(R, tr):
+        r = 0.5 * sqrt(fmax(arg, floor))
+        others = iter([s_ / (4 * r) for s_ in sums])
+        cands.append([r if i == pos else next(others) for i in range(4)])
+    return (tr, R[0][0], R[1][1], R[2][2]), cands
 
 
 def rotation_matrix_to_quat(R: np.ndarray, canonical: bool = True, floor: float = 1e-12) -> np.ndarray:
     """Rotation matrix (..., 3, 3) -> unit quaternion (..., 4), inverse of (2.10); replaces the one-branch (A.11).
 
     Shepperd's method: uses the branch with the largest of (trace, R11, R22, R33), so no division by a small number.
-    ``canonical``: return the representative with w >= 0. ``floor``: lower bound on sqrt arguments of unused branches.
+    ``canonical``: return the representative with w >= 0. ``floor``: lower bound on sqrt arguments of unused branches
+    (the used one's argument is >= 1 for a rotation matrix).
     """
     R = _f(R)
     rows = [[R[..., i, j] for j in range(3)] for i in range(3)]
-    keys, cands = _shepperd_candidates(rows, np.sqrt, np.maximum, floor)
+    with np.errstate(divide="ignore", invalid="ignore"):  # unused branches of non-rotation inputs only
+        keys, cands = _shepperd_candidates(rows, np.sqrt, np.maximum, floor)
     k = np.argmax(np.stack(keys, -1), -1)
     q = np.stack([np.choose(k, [c[i] for c in cands]) for i in range(4)], -1)
     return quat_canonical(q) if canonical else q
@@ -256,10 +279,12 @@ def ca_quat_product(q1, q2):
     """Hamilton product q1 ⊗ q2 (2.5) of CasADi 4x1 SX/MX/DM vectors -> 4x1."""
     w1, x1, y1, z1 = _ca_vec(q1)
     w2, x2, y2, z2 = _ca_vec(q2)
-    return ca.vertcat(w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                      w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+    return ca.vertcat(
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    )
 
 
 def ca_quat_conjugate(q):
@@ -277,9 +302,10 @@ def ca_quat_to_rotation_matrix(q):
 def ca_rotation_matrix_to_quat(R, canonical: bool = True, floor: float = 1e-12):
     """3x3 rotation matrix -> unit quaternion 4x1, branch-safe Shepperd method selected with ``ca.if_else``.
 
-    Same branches and tie-breaking as :func:`rotation_matrix_to_quat`. Every branch stays finite (sqrt arguments
-    floored at ``floor``), so unused branches never inject NaN into values or derivatives.
+    Same branches, arithmetic and tie-breaking as :func:`rotation_matrix_to_quat`. Every branch stays finite (sqrt
+    arguments floored at ``floor``), so unused branches never inject NaN into values or derivatives.
     ``canonical``: flip to w >= 0 (the only remaining discontinuity is then at 180 degree rotations).
+    The tool-orientation output of :meth:`gpmpc.robots.rigid_body.RigidBodyModel.casadi_forward_kinematics`.
     """
     rows = [[R[i, j] for j in range(3)] for i in range(3)]
     (tr, r00, r11, r22), cands = _shepperd_candidates(rows, ca.sqrt, ca.fmax, floor)
@@ -288,7 +314,7 @@ def ca_rotation_matrix_to_quat(R, canonical: bool = True, floor: float = 1e-12):
     use_x = ca.logic_and(r00 >= r11, r00 >= r22)
     q = ca.if_else(use_w, qw, ca.if_else(use_x, qx, ca.if_else(r11 >= r22, qy, qz)))
     if canonical:
-        q = ca.if_else(q[0] < 0.0, -q, q)
+        q = ca.if_else(q[0] < 0, -q, q)
     return q
 
 

@@ -76,11 +76,7 @@ def save_gp(model: GPModel, path: str | Path) -> Path:
         ) from exc
     arrays = {**model.common_arrays(), **model.method_arrays()}
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(
-            fh,
-            meta=np.array(meta),
-            **{k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()},
-        )
+        np.savez(fh, meta=np.array(meta), **{k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()})
     return path
 
 
@@ -106,8 +102,9 @@ def _member(path: Path, zf: zipfile.ZipFile, name: str, limit: int, missing: str
     except KeyError:
         raise ArtifactError(path, missing or f"missing key '{name}'", RETRAIN_FIX) from None
     if info.file_size > limit:
-        raise ArtifactError(path, f"member '{name}' holds {info.file_size} bytes, more than the {limit} its format "
-                            "allows", RETRAIN_FIX)
+        raise ArtifactError(
+            path, f"member '{name}' holds {info.file_size} bytes, more than the {limit} its format allows", RETRAIN_FIX
+        )
     with zf.open(info) as fh:
         data = fh.read(limit + 1)
     try:
@@ -139,11 +136,14 @@ def _read_arrays(path: Path, shapes: dict[str, tuple[int, ...]]) -> dict[str, np
     """The members named in ``shapes`` (nothing else), each at most the size its float64 shape needs."""
     need = {k: 8 * math.prod(s) for k, s in shapes.items()}
     if any(any(d < 0 for d in s) for s in shapes.values()) or sum(need.values()) > MAX_MODEL_BYTES:
-        raise ArtifactError(path, f"meta declares arrays of {sum(need.values())} bytes (limit {MAX_MODEL_BYTES})",
-                            RETRAIN_FIX)
+        raise ArtifactError(
+            path, f"meta declares arrays of {sum(need.values())} bytes (limit {MAX_MODEL_BYTES})", RETRAIN_FIX
+        )
     with _open(path) as zf:
-        return {k: _member(path, zf, k, need[k] + _NPY_HEADER, f"missing array '{k}' (expected shape {shapes[k]})")
-                for k in shapes}
+        return {
+            k: _member(path, zf, k, need[k] + _NPY_HEADER, f"missing array '{k}' (expected shape {shapes[k]})")
+            for k in shapes
+        }
 
 
 def _meta_field(path: Path, meta: dict, key: str, kind: type | tuple[type, ...]):
@@ -180,9 +180,7 @@ def load_gp(
         )
     if meta.get("version") != VERSION:
         raise ArtifactError(
-            path,
-            f"format version {meta.get('version')!r}, this gpmpc reads version {VERSION}",
-            RETRAIN_FIX,
+            path, f"format version {meta.get('version')!r}, this gpmpc reads version {VERSION}", RETRAIN_FIX
         )
     method = _meta_field(path, meta, "method", str)
     cls = method_class(method)

@@ -26,13 +26,7 @@ import torch
 
 from gpmpc.errors import ConfigError, NonFiniteDataError
 from gpmpc.gp.dataset import Standardisation, first_nonfinite_row
-from gpmpc.gp.kernels import (
-    DTYPE,
-    constrained_hyperparameters,
-    inv_positive_np,
-    positive_np,
-    se_ard,
-)
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, positive_np, se_ard
 
 if TYPE_CHECKING:
     import casadi
@@ -102,9 +96,7 @@ def raw_from_original(
     for name, v in (("lengthscales", ls), ("signal_var", sf2), ("noise_var", nv)):
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ConfigError(
-                f"gp.hyperparameters.{name}",
-                f"must be finite and > 0, got {v.tolist()}",
-                "give positive values",
+                f"gp.hyperparameters.{name}", f"must be finite and > 0, got {v.tolist()}", "give positive values"
             )
     if np.any(np.sqrt(nv) <= noise_std_floor):
         raise ConfigError(
@@ -148,9 +140,7 @@ class GPModel(ABC):
         self.raw_noise_std = np.asarray(raw_noise_std, dtype=np.float64).reshape(P)
         if not noise_std_floor > 0:
             raise ConfigError(
-                "gp.noise_std_floor",
-                f"must be > 0, got {noise_std_floor}",
-                "use e.g. 1e-4 (original output units)",
+                "gp.noise_std_floor", f"must be > 0, got {noise_std_floor}", "use e.g. 1e-4 (original output units)"
             )
         self.noise_std_floor = float(noise_std_floor)
         self.input_names = list(input_names) if input_names is not None else [f"z{i}" for i in range(D)]

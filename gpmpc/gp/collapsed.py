@@ -27,13 +27,7 @@ import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError, NumericalError
-from gpmpc.gp.base import (
-    InducingPointGP,
-    PredictiveTerms,
-    checked_jitter,
-    raw_from_original,
-    register_method,
-)
+from gpmpc.gp.base import InducingPointGP, PredictiveTerms, checked_jitter, raw_from_original, register_method
 from gpmpc.gp.collapsed_objective import (  # noqa: F401  (re-exported)
     B_NAME,
     COLLAPSED_METHODS,
@@ -46,12 +40,7 @@ from gpmpc.gp.collapsed_objective import (  # noqa: F401  (re-exported)
 )
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.hyperprior import LengthscalePrior
-from gpmpc.gp.kernels import (
-    DTYPE,
-    constrained_hyperparameters,
-    inv_positive_np,
-    with_torch_threads,
-)
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, with_torch_threads
 from gpmpc.gp.lbfgs_batched import minimise_batched
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.optimise import maximise_full_batch
@@ -69,8 +58,9 @@ class CollapsedSparseGP(InducingPointGP):
 
     method: ClassVar[str] = ""
 
-    def __init__(self, inducing: np.ndarray, train_Z: np.ndarray, train_Y: np.ndarray, jitter: float = 1e-6,
-                 **common) -> None:
+    def __init__(
+        self, inducing: np.ndarray, train_Z: np.ndarray, train_Y: np.ndarray, jitter: float = 1e-6, **common
+    ) -> None:
         super().__init__(**common)
         P, D = self.output_dim, self.input_dim
         self.inducing = np.asarray(inducing, dtype=np.float64)
@@ -90,11 +80,18 @@ class CollapsedSparseGP(InducingPointGP):
     def replace(self, **kw) -> CollapsedSparseGP:
         """Copy with some constructor arguments replaced (e.g. raw_lengthscale=..., inducing=...)."""
         args = dict(
-            inducing=self.inducing, train_Z=self.train_Z, train_Y=self.train_Y, jitter=self.jitter,
-            standardisation=self.standardisation, raw_lengthscale=self.raw_lengthscale,
-            raw_signal_var=self.raw_signal_var, raw_noise_std=self.raw_noise_std,
-            noise_std_floor=self.noise_std_floor, input_names=self.input_names,
-            output_names=self.output_names, metadata=self.metadata,
+            inducing=self.inducing,
+            train_Z=self.train_Z,
+            train_Y=self.train_Y,
+            jitter=self.jitter,
+            standardisation=self.standardisation,
+            raw_lengthscale=self.raw_lengthscale,
+            raw_signal_var=self.raw_signal_var,
+            raw_noise_std=self.raw_noise_std,
+            noise_std_floor=self.noise_std_floor,
+            input_names=self.input_names,
+            output_names=self.output_names,
+            metadata=self.metadata,
         )
         args.update(kw)
         return type(self)(**args)
@@ -120,9 +117,19 @@ class CollapsedSparseGP(InducingPointGP):
         xs = (dataset.Z - std.z_mean) / std.z_std
         zu = initial_inducing_inputs(xs, 0, inducing_inputs, dataset.output_dim, 0, std)
         raws = raw_from_original(std, lengthscales, signal_var, noise_var, noise_std_floor)
-        return cls(zu, dataset.Z, dataset.Y, jitter, standardisation=std, raw_lengthscale=raws[0],
-                   raw_signal_var=raws[1], raw_noise_std=raws[2], noise_std_floor=noise_std_floor,
-                   input_names=dataset.input_names, output_names=dataset.output_names)
+        return cls(
+            zu,
+            dataset.Z,
+            dataset.Y,
+            jitter,
+            standardisation=std,
+            raw_lengthscale=raws[0],
+            raw_signal_var=raws[1],
+            raw_noise_std=raws[2],
+            noise_std_floor=noise_std_floor,
+            input_names=dataset.input_names,
+            output_names=dataset.output_names,
+        )
 
     @classmethod
     def initial(
@@ -148,26 +155,37 @@ class CollapsedSparseGP(InducingPointGP):
         P, D = dataset.output_dim, dataset.input_dim
         zu = initial_inducing_inputs(xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations)
         noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
-        return cls(zu, dataset.Z, dataset.Y, jitter, standardisation=std,
-                   raw_lengthscale=np.full((P, D), inv_positive_np(init_lengthscale)),
-                   raw_signal_var=np.full(P, inv_positive_np(init_signal_var)),
-                   raw_noise_std=inv_positive_np(noise_std - noise_std_floor), noise_std_floor=noise_std_floor,
-                   input_names=dataset.input_names, output_names=dataset.output_names)
+        return cls(
+            zu,
+            dataset.Z,
+            dataset.Y,
+            jitter,
+            standardisation=std,
+            raw_lengthscale=np.full((P, D), inv_positive_np(init_lengthscale)),
+            raw_signal_var=np.full(P, inv_positive_np(init_signal_var)),
+            raw_noise_std=inv_positive_np(noise_std - noise_std_floor),
+            noise_std_floor=noise_std_floor,
+            input_names=dataset.input_names,
+            output_names=dataset.output_names,
+        )
 
     # ---- inference ----------------------------------------------------------------------------------
     def standardised_data(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
         """Training inputs (N, D) and targets (N, P) in standardised units (float64 tensors)."""
         s = self.standardisation
-        return (torch.as_tensor((self.train_Z - s.z_mean) / s.z_std, dtype=DTYPE, device=device),
-                torch.as_tensor((self.train_Y - s.y_mean) / s.y_std, dtype=DTYPE, device=device))
+        return (
+            torch.as_tensor((self.train_Z - s.z_mean) / s.z_std, dtype=DTYPE, device=device),
+            torch.as_tensor((self.train_Y - s.y_mean) / s.y_std, dtype=DTYPE, device=device),
+        )
 
     def objective(self) -> np.ndarray:
         """(P,) FITC log marginal likelihood / VFE bound in ORIGINAL units (standardised value - N log y_std)."""
         xs, ys = self.standardised_data()
         ls, sf2, nv = self.torch_hyperparameters()
         with torch.no_grad():
-            obj, _ = collapsed_objective_std(self.method, xs, ys, torch.as_tensor(self.inducing), ls, sf2, nv,
-                                             self.jitter)
+            obj, _ = collapsed_objective_std(
+                self.method, xs, ys, torch.as_tensor(self.inducing), ls, sf2, nv, self.jitter
+            )
         return obj.numpy() - xs.shape[0] * np.log(self.standardisation.y_std)
 
     def posterior_q(self) -> tuple[np.ndarray, np.ndarray]:
@@ -175,8 +193,7 @@ class CollapsedSparseGP(InducingPointGP):
         xs, ys = self.standardised_data()
         ls, sf2, nv = self.torch_hyperparameters()
         with torch.no_grad():
-            _, A, lam, LB = _woodbury_parts(self.method, xs, torch.as_tensor(self.inducing), ls, sf2, nv,
-                                            self.jitter)
+            _, A, lam, LB = _woodbury_parts(self.method, xs, torch.as_tensor(self.inducing), ls, sf2, nv, self.jitter)
             m = torch.cholesky_solve(A @ (ys.T / lam)[:, :, None], LB)[..., 0]
             S = torch.cholesky_inverse(LB)
             Ls = robust_cholesky(0.5 * (S + S.transpose(-1, -2)), "S of output {index}")
@@ -192,16 +209,26 @@ class CollapsedSparseGP(InducingPointGP):
             alpha = torch.linalg.solve_triangular(L.transpose(-1, -2), w, upper=True)[..., 0]  # (4.24)/(4.29)
             eye = torch.eye(self.num_inducing, dtype=DTYPE).expand_as(LB)
             r = torch.linalg.solve_triangular(LB, eye, upper=False)  # L_B^{-1}: a^T B^{-1} a = ||R a||^2
-        return PredictiveTerms(centres=self.inducing.copy(), lengthscale=ls.numpy(), signal_var=sf2.numpy(),
-                               alpha=alpha.numpy(), chol=L.numpy(), r=r.numpy())
+        return PredictiveTerms(
+            centres=self.inducing.copy(),
+            lengthscale=ls.numpy(),
+            signal_var=sf2.numpy(),
+            alpha=alpha.numpy(),
+            chol=L.numpy(),
+            r=r.numpy(),
+        )
 
     # ---- persistence --------------------------------------------------------------------------------
     def method_arrays(self) -> dict[str, np.ndarray]:
         return {"inducing": self.inducing, "train_Z": self.train_Z, "train_Y": self.train_Y}
 
     def method_settings(self) -> dict:
-        return {"num_inducing": self.num_inducing, "N": int(self.train_Z.shape[0]), "jitter": self.jitter,
-                "inducing_units": "standardised"}
+        return {
+            "num_inducing": self.num_inducing,
+            "N": int(self.train_Z.shape[0]),
+            "jitter": self.jitter,
+            "inducing_units": "standardised",
+        }
 
     @classmethod
     def method_array_shapes(cls, D: int, P: int, settings: dict) -> dict[str, tuple[int, ...]]:
@@ -273,8 +300,9 @@ def train_collapsed(
     while training (None: all available cores; restored afterwards).
     """
     if optimizer not in ("lbfgs", "adam"):
-        raise ConfigError("gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}",
-                          "use 'lbfgs' or 'adam'")
+        raise ConfigError(
+            "gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}", "use 'lbfgs' or 'adam'"
+        )
     if lbfgs_outputs not in LBFGS_OUTPUTS:
         raise ConfigError("gp.lbfgs_outputs", f"unknown choice {lbfgs_outputs!r}", f"use one of {LBFGS_OUTPUTS}")
     xs, ys = model.standardised_data(device)
@@ -282,15 +310,21 @@ def train_collapsed(
     s = model.standardisation
     y_std = torch.as_tensor(s.y_std, dtype=DTYPE, device=device)
     log_y_std = np.log(s.y_std)
-    hyp = [torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
-           for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)]
+    hyp = [
+        torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
+        for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)
+    ]
     zu = torch.tensor(model.inducing, dtype=DTYPE, device=device, requires_grad=train_inducing)
     params = [*hyp, zu] if train_inducing else hyp
 
     def current() -> CollapsedSparseGP:
         raws = [p.detach().cpu().numpy() for p in hyp]
-        return model.replace(raw_lengthscale=raws[0], raw_signal_var=raws[1], raw_noise_std=raws[2],
-                             inducing=zu.detach().cpu().numpy().copy())
+        return model.replace(
+            raw_lengthscale=raws[0],
+            raw_signal_var=raws[1],
+            raw_noise_std=raws[2],
+            inducing=zu.detach().cpu().numpy().copy(),
+        )
 
     def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
@@ -301,18 +335,32 @@ def train_collapsed(
         if on_log is not None:
             err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = current()
-            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance,
-                   cur.noise_variance)
+            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance, cur.noise_variance)
         return float(obj.sum())
 
-    shared = dict(n_samples=N, log_y_std=log_y_std, log_every=log_every, history_size=history_size,
-                  max_line_search=max_line_search, what=model.method,
-                  grad_tolerance=grad_tolerance, tolerance_window=tolerance_window, tolerance=tolerance)
+    shared = dict(
+        n_samples=N,
+        log_y_std=log_y_std,
+        log_every=log_every,
+        history_size=history_size,
+        max_line_search=max_line_search,
+        what=model.method,
+        grad_tolerance=grad_tolerance,
+        tolerance_window=tolerance_window,
+        tolerance=tolerance,
+    )
     offset = 0
     if optimizer == "lbfgs" and warm_start_steps > 0:
-        offset, _, _ = maximise_full_batch(params, evaluate, emit, optimizer="adam",
-                                           learning_rate=warm_start_learning_rate, iterations=warm_start_steps,
-                                           cache_size=cache_size, **shared)
+        offset, _, _ = maximise_full_batch(
+            params,
+            evaluate,
+            emit,
+            optimizer="adam",
+            learning_rate=warm_start_learning_rate,
+            iterations=warm_start_steps,
+            cache_size=cache_size,
+            **shared,
+        )
 
     def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         if offset and it == 0:  # the point the Adam steps ended at: already recorded as their last step
@@ -321,14 +369,30 @@ def train_collapsed(
 
     extra: dict = {}
     if optimizer == "lbfgs" and lbfgs_outputs == "separate":
-        it, f, reason, per_output = _separate_lbfgs(model, params, xs, ys, y_std, emit_after,
-                                                    learning_rate=learning_rate, iterations=iterations,
-                                                    prior=lengthscale_prior, **shared)
+        it, f, reason, per_output = _separate_lbfgs(
+            model,
+            params,
+            xs,
+            ys,
+            y_std,
+            emit_after,
+            learning_rate=learning_rate,
+            iterations=iterations,
+            prior=lengthscale_prior,
+            **shared,
+        )
         extra["iterations_per_output"] = [i + offset for i in per_output]
     else:
-        it, f, reason = maximise_full_batch(params, evaluate, emit_after, optimizer=optimizer,
-                                            learning_rate=learning_rate, iterations=iterations,
-                                            cache_size=cache_size, **shared)
+        it, f, reason = maximise_full_batch(
+            params,
+            evaluate,
+            emit_after,
+            optimizer=optimizer,
+            learning_rate=learning_rate,
+            iterations=iterations,
+            cache_size=cache_size,
+            **shared,
+        )
     it += offset
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
@@ -336,8 +400,9 @@ def train_collapsed(
     return out
 
 
-def _objective_of_raw(model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu,
-                      prior: LengthscalePrior | None) -> tuple[torch.Tensor, MeanFn]:
+def _objective_of_raw(
+    model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu, prior: LengthscalePrior | None
+) -> tuple[torch.Tensor, MeanFn]:
     """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters, plus the log prior density
     of the lengthscales when ``prior`` is set; ys / y_std may be a subset of the outputs (columns / entries matching
     the leading dimension of the raw parameters and zu)."""
@@ -346,9 +411,27 @@ def _objective_of_raw(model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu,
     return (obj if prior is None else obj + prior.log_density(raw_ls)), mean
 
 
-def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterations, n_samples, log_y_std,
-                    log_every, history_size, max_line_search, tolerance, tolerance_window, grad_tolerance,
-                    what, prior) -> tuple[int, float, str, list[int]]:
+def _separate_lbfgs(
+    model,
+    params,
+    xs,
+    ys,
+    y_std,
+    emit,
+    *,
+    learning_rate,
+    iterations,
+    n_samples,
+    log_y_std,
+    log_every,
+    history_size,
+    max_line_search,
+    tolerance,
+    tolerance_window,
+    grad_tolerance,
+    what,
+    prior,
+) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
@@ -383,14 +466,21 @@ def _separate_lbfgs(model, params, xs, ys, y_std, emit, *, learning_rate, iterat
 
     x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
     try:
-        res = minimise_batched(evaluate, x0, iterations=iterations, tolerance=tolerance,
-                               tolerance_window=tolerance_window, grad_tolerance=grad_tolerance,
-                               history_size=history_size, learning_rate=learning_rate,
-                               max_line_search=max_line_search,
-                               offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device), on_step=on_step)
+        res = minimise_batched(
+            evaluate,
+            x0,
+            iterations=iterations,
+            tolerance=tolerance,
+            tolerance_window=tolerance_window,
+            grad_tolerance=grad_tolerance,
+            history_size=history_size,
+            learning_rate=learning_rate,
+            max_line_search=max_line_search,
+            offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device),
+            on_step=on_step,
+        )
     except ValueError as exc:
-        raise NumericalError(f"{what} training objective", str(exc),
-                             "raise gp.noise_std_floor or gp.jitter") from exc
+        raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc
     write_back(res.x)
     f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
     reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)

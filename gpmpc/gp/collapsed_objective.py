@@ -35,7 +35,12 @@ def _kuu_chol(zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, jitter: flo
 
 
 def _woodbury_parts(
-    method: str, xs: torch.Tensor, zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, nv: torch.Tensor,
+    method: str,
+    xs: torch.Tensor,
+    zu: torch.Tensor,
+    ls: torch.Tensor,
+    sf2: torch.Tensor,
+    nv: torch.Tensor,
     jitter: float,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """L (P, M, M), A = L^{-1} K_uf (P, M, N), Lambda diagonal (P, N), L_B = chol(B) (P, M, M).
@@ -130,8 +135,14 @@ def _fitc(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
 
 
 def collapsed_objective(
-    method: str, xs: torch.Tensor, ys: torch.Tensor, zu: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor,
-    nv: torch.Tensor, jitter: float,
+    method: str,
+    xs: torch.Tensor,
+    ys: torch.Tensor,
+    zu: torch.Tensor,
+    ls: torch.Tensor,
+    sf2: torch.Tensor,
+    nv: torch.Tensor,
+    jitter: float,
 ) -> tuple[torch.Tensor, MeanFn]:
     """Objective (P,) (differentiable, standardised units) and a callable giving the predictive mean at xs
     (P, N) on demand (detached; training only computes it at logged iterations). Arguments as

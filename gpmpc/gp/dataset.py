@@ -122,9 +122,7 @@ def residual_dataset(
         )
     if Bd.shape[0] != nx:
         raise ConfigError(
-            "residual_dataset.Bd",
-            f"Bd has {Bd.shape[0]} rows but the state has {nx} entries",
-            "Bd must be (nx, P)",
+            "residual_dataset.Bd", f"Bd has {Bd.shape[0]} rows but the state has {nx} entries", "Bd must be (nx, P)"
         )
     for arr, what in ((x, "measured states x"), (u, "applied inputs u")):
         row = first_nonfinite_row(arr)
@@ -171,12 +169,7 @@ class Standardisation:
             small = np.nonzero(s < std_floor)[0]
             if small.size:
                 log.warning("%s columns %s have std < %g; flooring the std", what, small.tolist(), std_floor)
-        return cls(
-            Z.mean(axis=0),
-            np.maximum(z_std, std_floor),
-            Y.mean(axis=0),
-            np.maximum(y_std, std_floor),
-        )
+        return cls(Z.mean(axis=0), np.maximum(z_std, std_floor), Y.mean(axis=0), np.maximum(y_std, std_floor))
 
     @classmethod
     def of_dataset(cls, dataset: GPDataset, normalise: bool = True, std_floor: float = 1e-8) -> Standardisation:

@@ -274,21 +274,27 @@ def train_exact(
         if on_log is not None:
             err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = model.with_raw(*(p.detach().cpu().numpy() for p in params))
-            on_log(
-                it,
-                obj,
-                np.sqrt(np.mean(err**2, axis=1)),
-                cur.lengthscales,
-                cur.signal_variance,
-                cur.noise_variance,
-            )
+            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance, cur.noise_variance)
         return float(obj.sum())
 
     it, f, reason = maximise_full_batch(
-        params, evaluate, emit, n_samples=N, log_y_std=log_y_std, optimizer=optimizer,
-        learning_rate=learning_rate, iterations=iterations, tolerance=tolerance, log_every=log_every,
-        history_size=history_size, max_line_search=max_line_search, cache_size=cache_size, what="exact GP",
-        grad_tolerance=grad_tolerance, tolerance_window=tolerance_window)
+        params,
+        evaluate,
+        emit,
+        n_samples=N,
+        log_y_std=log_y_std,
+        optimizer=optimizer,
+        learning_rate=learning_rate,
+        iterations=iterations,
+        tolerance=tolerance,
+        log_every=log_every,
+        history_size=history_size,
+        max_line_search=max_line_search,
+        cache_size=cache_size,
+        what="exact GP",
+        grad_tolerance=grad_tolerance,
+        tolerance_window=tolerance_window,
+    )
     log.info("exact GP %s stopped after %d iterations (%s; objective %.6g)", optimizer, it, reason, f)
     raws = [p.detach().cpu().numpy() for p in params]
     return model.with_raw(*raws, metadata={**model.metadata, "stop_reason": reason})

@@ -31,8 +31,10 @@ class LengthscalePrior:
     log_std: float
 
     def __post_init__(self) -> None:
-        checks = (("gp.lengthscale_prior_median", self.median, "use e.g. 3.0 (the initial lengthscale)"),
-                  ("gp.lengthscale_prior_std", self.log_std, "use e.g. 2.0, or null for no prior"))
+        checks = (
+            ("gp.lengthscale_prior_median", self.median, "use e.g. 3.0 (the initial lengthscale)"),
+            ("gp.lengthscale_prior_std", self.log_std, "use e.g. 2.0, or null for no prior"),
+        )
         for field, value, fix in checks:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(field, f"must be a finite number > 0, got {value!r}", fix)

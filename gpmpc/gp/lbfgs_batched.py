@@ -185,8 +185,9 @@ def minimise_batched(
             d[uphill] = -g_r[uphill]
             slope = (g_r * d).sum(-1)
         fresh = memory.count[rows] == 0
-        alpha = torch.where(fresh, learning_rate * torch.clamp(1.0 / g_r.abs().sum(-1), max=1.0),
-                            torch.full_like(slope, learning_rate))
+        alpha = torch.where(
+            fresh, learning_rate * torch.clamp(1.0 / g_r.abs().sum(-1), max=1.0), torch.full_like(slope, learning_rate)
+        )
         accepted = torch.zeros(rows.numel(), dtype=torch.bool, device=dev)
         new_loss, new_g = loss[rows].clone(), g_r.clone()
         pending = torch.arange(rows.numel(), device=dev)

@@ -57,9 +57,7 @@ def robust_cholesky(
     """
     if a.shape[-1] != a.shape[-2] or a.ndim < 2:
         raise NumericalError(
-            what,
-            f"expected a square matrix, got shape {tuple(a.shape)}",
-            "this is a programming error in the caller",
+            what, f"expected a square matrix, got shape {tuple(a.shape)}", "this is a programming error in the caller"
         )
     batch_shape = a.shape[:-2]
     n = a.shape[-1]

@@ -35,8 +35,11 @@ STOP_REASONS = ("tolerance", "grad_tolerance", "iterations")
 
 
 def _nonfinite(what: str, value: float, it: int) -> NumericalError:
-    return NumericalError(f"{what} training objective", f"became {value} at iteration {it}",
-                          "raise gp.noise_std_floor or gp.jitter, or lower gp.learning_rate")
+    return NumericalError(
+        f"{what} training objective",
+        f"became {value} at iteration {it}",
+        "raise gp.noise_std_floor or gp.jitter, or lower gp.learning_rate",
+    )
 
 
 def maximise_full_batch(
@@ -66,10 +69,15 @@ def maximise_full_batch(
     if optimizer == "adam":
         return _adam(params, evaluate, emit, n_samples, log_y_std, learning_rate, iterations, log_every, what)
     opt = torch.optim.LBFGS(
-        params, lr=learning_rate, max_iter=1,  # one iteration per step(): test every iteration
+        params,
+        lr=learning_rate,
+        max_iter=1,  # one iteration per step(): test every iteration
         max_eval=1 + max_line_search,  # torch caps line-search evaluations at max_eval - 1
-        history_size=history_size, line_search_fn="strong_wolfe",
-        tolerance_grad=0.0, tolerance_change=0.0)  # the stopping rules are ours (module docstring)
+        history_size=history_size,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=0.0,
+        tolerance_change=0.0,
+    )  # the stopping rules are ours (module docstring)
     # Memo of recent evaluations keyed by the parameter bytes: torch's LBFGS re-evaluates the point accepted
     # by the previous line search at the start of every step(); the convergence test and logging need it too.
     cache: dict[bytes, tuple] = {}

@@ -27,13 +27,7 @@ import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError
-from gpmpc.gp.base import (
-    InducingPointGP,
-    PredictiveTerms,
-    checked_jitter,
-    raw_from_original,
-    register_method,
-)
+from gpmpc.gp.base import InducingPointGP, PredictiveTerms, checked_jitter, raw_from_original, register_method
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, inv_positive_np, se_ard, with_torch_threads
 from gpmpc.gp.linalg import robust_cholesky
@@ -103,9 +97,7 @@ def initial_inducing_inputs(
             z = xs[np.sort(rng.choice(N, int(num_inducing), replace=False))]
         else:
             raise ConfigError(
-                "gp.init_inducing",
-                f"unknown initialisation {init!r}",
-                "use 'kmeans', 'random' or an (M, D) array",
+                "gp.init_inducing", f"unknown initialisation {init!r}", "use 'kmeans', 'random' or an (M, D) array"
             )
         return np.broadcast_to(z, (P, *z.shape)).copy()
     z = np.asarray(init, dtype=np.float64)
@@ -196,12 +188,7 @@ class SVGP(InducingPointGP):
     method = "svgp"
 
     def __init__(
-        self,
-        inducing: np.ndarray,
-        q_mu: np.ndarray,
-        q_sqrt: np.ndarray,
-        jitter: float = 1e-6,
-        **common,
+        self, inducing: np.ndarray, q_mu: np.ndarray, q_sqrt: np.ndarray, jitter: float = 1e-6, **common
     ) -> None:
         super().__init__(**common)
         self.inducing = np.asarray(inducing, dtype=np.float64)
@@ -401,13 +388,7 @@ class SVGP(InducingPointGP):
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], settings: dict, common: dict) -> SVGP:
-        return cls(
-            arrays["inducing"],
-            arrays["q_mu"],
-            arrays["q_sqrt"],
-            float(settings["jitter"]),
-            **common,
-        )
+        return cls(arrays["inducing"], arrays["q_mu"], arrays["q_sqrt"], float(settings["jitter"]), **common)
 
 
 def natgrad_q(

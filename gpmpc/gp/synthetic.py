@@ -24,8 +24,11 @@ def synthetic_arm_dataset(
     Defaults: the UR10e shape (N 2700, 18 inputs, 6 outputs).
     """
     if n < 2 or nq < 1 or components < 1 or noise_std < 0 or len(scales) != 3 or min(scales) <= 0:
-        raise ConfigError("bench.synthetic", f"invalid shape/settings n={n}, nq={nq}, scales={scales}, "
-                          f"components={components}, noise_std={noise_std}", "use positive sizes and scales")
+        raise ConfigError(
+            "bench.synthetic",
+            f"invalid shape/settings n={n}, nq={nq}, scales={scales}, components={components}, noise_std={noise_std}",
+            "use positive sizes and scales",
+        )
     rng = np.random.default_rng(seed)
     s = np.repeat(np.asarray(scales, dtype=np.float64), nq)
     Z = rng.normal(size=(n, 3 * nq)) * s

@@ -80,25 +80,9 @@ class _Recorder:
         self.t0 = time.perf_counter()
 
     def __call__(
-        self,
-        it: int,
-        obj: np.ndarray,
-        rmse: np.ndarray,
-        ls: np.ndarray,
-        sf2: np.ndarray,
-        nv: np.ndarray,
+        self, it: int, obj: np.ndarray, rmse: np.ndarray, ls: np.ndarray, sf2: np.ndarray, nv: np.ndarray
     ) -> None:
-        self.rows.append(
-            (
-                it,
-                obj.copy(),
-                rmse.copy(),
-                nv.copy(),
-                sf2.copy(),
-                ls.copy(),
-                time.perf_counter() - self.t0,
-            )
-        )
+        self.rows.append((it, obj.copy(), rmse.copy(), nv.copy(), sf2.copy(), ls.copy(), time.perf_counter() - self.t0))
         if self.progress is not None:
             self.progress(it, self.total, float(obj.sum()))
 
@@ -159,10 +143,13 @@ def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPMode
     def take(name: str) -> np.ndarray:
         return np.stack([getattr(f, name) for f in fits])[pick, rows]
 
-    best = fits[0].replace(inducing=take("inducing"), raw_lengthscale=take("raw_lengthscale"),
-                           raw_signal_var=take("raw_signal_var"), raw_noise_std=take("raw_noise_std"),
-                           metadata={**fits[0].metadata, "restart_objectives": obj.tolist(),
-                                     "restart_chosen": pick.tolist()})
+    best = fits[0].replace(
+        inducing=take("inducing"),
+        raw_lengthscale=take("raw_lengthscale"),
+        raw_signal_var=take("raw_signal_var"),
+        raw_noise_std=take("raw_noise_std"),
+        metadata={**fits[0].metadata, "restart_objectives": obj.tolist(), "restart_chosen": pick.tolist()},
+    )
     return best
 
 
@@ -242,8 +229,11 @@ def fit_gp(
         raise ConfigError("gp.method", f"unknown GP method {method!r}", f"use one of {list(METHODS)}")
     prior = lengthscale_prior(lengthscale_prior_median, lengthscale_prior_std)
     if prior is not None and method not in COLLAPSED_METHODS:
-        raise ConfigError("gp.lengthscale_prior_std", f"a lengthscale prior is only implemented for "
-                          f"{list(COLLAPSED_METHODS)}, not {method!r}", "set gp.lengthscale_prior_std=null")
+        raise ConfigError(
+            "gp.lengthscale_prior_std",
+            f"a lengthscale prior is only implemented for {list(COLLAPSED_METHODS)}, not {method!r}",
+            "set gp.lengthscale_prior_std=null",
+        )
     if not isinstance(dataset, GPDataset):
         raise ConfigError(
             "gp.dataset",
@@ -313,8 +303,13 @@ def fit_gp(
                 num_threads=num_threads,
                 on_log=rec,
             )
-            settings.update(optimizer=optimizer, tolerance=tolerance, grad_tolerance=grad_tolerance,
-                            tolerance_window=int(tolerance_window), stop_reason=model.metadata.get("stop_reason"))
+            settings.update(
+                optimizer=optimizer,
+                tolerance=tolerance,
+                grad_tolerance=grad_tolerance,
+                tolerance_window=int(tolerance_window),
+                stop_reason=model.metadata.get("stop_reason"),
+            )
         elif method in COLLAPSED_METHODS:
             _positive("gp.num_inducing", num_inducing, integer=True)
             _positive("gp.restarts", restarts, integer=True)
@@ -322,33 +317,59 @@ def fit_gp(
             _positive("gp.warm_start_learning_rate", warm_start_learning_rate)
             fits = []
             for r in range(int(restarts)):
-                init = collapsed_class(method).initial(dataset, int(num_inducing),
-                                                       init_inducing=init_inducing if r == 0 else "random",
-                                                       seed=seed + r, jitter=jitter, **inits)
-                fits.append(train_collapsed(init, iterations=int(iterations), optimizer=optimizer,
-                                            learning_rate=float(learning_rate), tolerance=tolerance,
-                                            grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
-                                            history_size=int(history_size), train_inducing=bool(train_inducing),
-                                            log_every=int(log_every), device=dev,
-                                            num_threads=num_threads, on_log=rec if r == 0 else None,
-                                            warm_start_steps=int(warm_start_steps),
-                                            warm_start_learning_rate=float(warm_start_learning_rate),
-                                            lbfgs_outputs=str(lbfgs_outputs), lengthscale_prior=prior))
+                init = collapsed_class(method).initial(
+                    dataset,
+                    int(num_inducing),
+                    init_inducing=init_inducing if r == 0 else "random",
+                    seed=seed + r,
+                    jitter=jitter,
+                    **inits,
+                )
+                fits.append(
+                    train_collapsed(
+                        init,
+                        iterations=int(iterations),
+                        optimizer=optimizer,
+                        learning_rate=float(learning_rate),
+                        tolerance=tolerance,
+                        grad_tolerance=grad_tolerance,
+                        tolerance_window=int(tolerance_window),
+                        history_size=int(history_size),
+                        train_inducing=bool(train_inducing),
+                        log_every=int(log_every),
+                        device=dev,
+                        num_threads=num_threads,
+                        on_log=rec if r == 0 else None,
+                        warm_start_steps=int(warm_start_steps),
+                        warm_start_learning_rate=float(warm_start_learning_rate),
+                        lbfgs_outputs=str(lbfgs_outputs),
+                        lengthscale_prior=prior,
+                    )
+                )
             model = best_per_output(fits, prior)
             settings.update(restarts=int(restarts), **(prior.settings() if prior is not None else {}))
             if optimizer == "lbfgs":
                 settings.update(lbfgs_outputs=str(lbfgs_outputs))
             if optimizer == "lbfgs" and warm_start_steps > 0:
-                settings.update(warm_start_steps=int(warm_start_steps),
-                                warm_start_learning_rate=float(warm_start_learning_rate))
+                settings.update(
+                    warm_start_steps=int(warm_start_steps), warm_start_learning_rate=float(warm_start_learning_rate)
+                )
             if restarts > 1:
-                settings.update(restart_objectives=model.metadata["restart_objectives"],
-                                restart_chosen=model.metadata["restart_chosen"])
-            settings.update(num_inducing=int(model.num_inducing), optimizer=optimizer, tolerance=tolerance,
-                            grad_tolerance=grad_tolerance, tolerance_window=int(tolerance_window),
-                            stop_reason=model.metadata.get("stop_reason"), jitter=jitter,
-                            train_inducing=bool(train_inducing),
-                            init_inducing=init_inducing if isinstance(init_inducing, str) else "array")
+                settings.update(
+                    restart_objectives=model.metadata["restart_objectives"],
+                    restart_chosen=model.metadata["restart_chosen"],
+                )
+            settings.update(
+                num_inducing=int(model.num_inducing),
+                optimizer=optimizer,
+                tolerance=tolerance,
+                grad_tolerance=grad_tolerance,
+                tolerance_window=int(tolerance_window),
+                stop_reason=model.metadata.get("stop_reason"),
+                jitter=jitter,
+                train_inducing=bool(train_inducing),
+                init_inducing=init_inducing if isinstance(init_inducing, str) else "array",
+            )
             if "iterations_per_output" in model.metadata:  # separate L-BFGS (of the first fit with restarts)
                 settings.update(iterations_per_output=model.metadata["iterations_per_output"])
         else:
@@ -426,11 +447,28 @@ def with_exact_ml_hyperparameters(
     data (N ~ 1e3) the exact marginal likelihood is cheap and picks longer, better-extrapolating
     lengthscales than the M-point ELBO.
     """
-    exact, _ = fit_gp(dataset, "exact", iterations=iterations, seed=seed, noise_std_floor=noise_std_floor,
-                      num_threads=num_threads, progress=progress)
-    out = SVGP.from_hyperparameters(dataset, model.inducing_inputs(), exact.lengthscales, exact.signal_variance,
-                                    exact.noise_variance, init_q="collapsed", noise_std_floor=noise_std_floor)
-    out.metadata = {**model.metadata, "hyperparameters": "exact_ml",
-                    "exact_ml_iterations_run": exact.metadata["iterations_run"],
-                    "exact_ml_wall_s": exact.metadata["wall_s"]}
+    exact, _ = fit_gp(
+        dataset,
+        "exact",
+        iterations=iterations,
+        seed=seed,
+        noise_std_floor=noise_std_floor,
+        num_threads=num_threads,
+        progress=progress,
+    )
+    out = SVGP.from_hyperparameters(
+        dataset,
+        model.inducing_inputs(),
+        exact.lengthscales,
+        exact.signal_variance,
+        exact.noise_variance,
+        init_q="collapsed",
+        noise_std_floor=noise_std_floor,
+    )
+    out.metadata = {
+        **model.metadata,
+        "hyperparameters": "exact_ml",
+        "exact_ml_iterations_run": exact.metadata["iterations_run"],
+        "exact_ml_wall_s": exact.metadata["wall_s"],
+    }
     return out

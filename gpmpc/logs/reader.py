@@ -2,17 +2,15 @@
 
 A log is accepted only if it is complete: start and end magic, a footer that points at a
 summary section whose CRC matches, a record stream that parses to the footer with valid
-chunk and data-section CRCs, and message counts that agree with the summary statistics.
+chunk and data-section CRCs, and message counts that agree with the summary statistics
+(those container checks live in :mod:`gpmpc.logs.integrity`).
 Anything else (a file cut at any byte, flipped bytes, garbage) raises :class:`LogError`;
 partial data are never returned.
 """
 
 from __future__ import annotations
 
-import io
 import json
-import struct
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from operator import attrgetter
@@ -21,39 +19,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from mcap.exceptions import McapError
-from mcap.opcode import Opcode
-from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema, Statistics
-from mcap.stream_reader import StreamReader
+from mcap.records import Message
 
 from gpmpc.errors import LogError, MissingInputError, NonFiniteDataError
-from gpmpc.logs.schema import (
-    ARRAY_KIND,
-    TIME_COLUMN,
-    FieldSpec,
-    LogSchemaError,
-    TopicSchema,
-    fields_from_jsonschema,
-)
+from gpmpc.logs.clock import offset_from_metadata
+from gpmpc.logs.integrity import MAGIC, check_envelope, parse_records
+from gpmpc.logs.schema import ARRAY_KIND, TIME_COLUMN, FieldSpec, LogSchemaError, TopicSchema, fields_from_jsonschema
 
-MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_LEN = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary_start, summary_offset_start, crc
-_FOOTER_CRC_SPAN = _FOOTER_LEN - 4  # the summary CRC also covers the footer up to its crc field
-_MIN_FILE_LEN = len(MAGIC) + _FOOTER_LEN + len(MAGIC)
-
-try:  # decompression errors of the optional codecs, raised on corrupt chunks
-    from zstandard import ZstdError
-except ImportError:  # pragma: no cover - zstandard is a dependency of mcap's zstd support
-    ZstdError = McapError  # type: ignore[misc,assignment]
-_PARSE_ERRORS = (
-    McapError,
-    ValueError,
-    struct.error,
-    EOFError,
-    OverflowError,
-    RuntimeError,
-    ZstdError,
-)
+__all__ = ["MAGIC", "LogData", "read_log"]  # MAGIC re-exported from gpmpc.logs.integrity
 
 
 @dataclass
@@ -63,15 +36,18 @@ class LogData:
     Attributes:
         path: the file read.
         metadata: name -> key -> str (non-str values were JSON-encoded; see :meth:`meta_json`).
-        topics: topic -> DataFrame with column "t" [s] first, then one column per scalar field and
-            columns f_0..f_{k-1} per vector field f; rows sorted by log time.
+        topics: topic -> DataFrame with column "t" [s] (log time less the ``clock`` offset: simulation time) first,
+            then one column per scalar field and columns f_0..f_{k-1} per vector field f; rows sorted by log time.
         layouts: topic -> field layout (used by :meth:`vector`).
+        foreign: topic -> schema name of the topics with a foreign schema (e.g. ``foxglove.FrameTransforms``),
+            checked for integrity but not decoded.
     """
 
     path: Path
     metadata: dict[str, dict[str, str]]
     topics: dict[str, pd.DataFrame]
     layouts: dict[str, tuple[FieldSpec, ...]] = field(default_factory=dict, repr=False)
+    foreign: dict[str, str] = field(default_factory=dict)
 
     def topic(self, name: str) -> pd.DataFrame:
         """The DataFrame of topic ``name``; LogError listing the present topics when missing."""
@@ -117,9 +93,7 @@ class LogData:
             raise LogError(self.path, f"no metadata '{name}'; present: {sorted(self.metadata)}")
         entry = self.metadata[name]
         if key not in entry:
-            raise LogError(
-                self.path, f"metadata '{name}' has no key '{key}'; keys: {sorted(entry)}"
-            )
+            raise LogError(self.path, f"metadata '{name}' has no key '{key}'; keys: {sorted(entry)}")
         try:
             return json.loads(entry[key])
         except ValueError as exc:
@@ -130,9 +104,7 @@ class LogData:
             ) from exc
 
 
-def read_log(
-    path: str | Path, *, producer: str = "", require_topics: Sequence[str] = ()
-) -> LogData:
+def read_log(path: str | Path, *, producer: str = "", require_topics: Sequence[str] = ()) -> LogData:
     """Read and verify a whole MCAP log written by :class:`gpmpc.logs.writer.LogWriter`.
 
     Args:
@@ -155,13 +127,14 @@ def read_log(
         data = path.read_bytes()
     except OSError as exc:
         raise LogError(path, f"cannot read: {exc}", fix) from exc
-    _check_envelope(path, data, fix)
-    parsed = _parse_records(path, data, fix)
+    check_envelope(path, data, fix)
+    parsed = parse_records(path, data, fix)
 
     topics: dict[str, pd.DataFrame] = {}
     layouts: dict[str, tuple[FieldSpec, ...]] = {}
+    offset = offset_from_metadata(path, parsed.metadata)
     for topic, (messages, schema) in parsed.topics.items():
-        frame, layout = _topic_frame(path, topic, messages, schema, fix)
+        frame, layout = _topic_frame(path, topic, messages, schema, fix, offset)
         topics[topic] = frame
         layouts[topic] = layout
     missing = [name for name in require_topics if name not in topics]
@@ -171,139 +144,7 @@ def read_log(
             f"required topic(s) {missing} not in log; present topics: {sorted(topics)}",
             fix or "re-run the stage that writes it",
         )
-    return LogData(path=path, metadata=parsed.metadata, topics=topics, layouts=layouts)
-
-
-# ---------------------------------------------------------------------- container checks
-def _check_envelope(path: Path, data: bytes, fix: str) -> None:
-    """Magic bytes, footer and summary CRC: catches truncation at any byte offset."""
-    n = len(data)
-    if n == 0:
-        raise LogError(path, "file is empty (truncated)", fix)
-    if data[: len(MAGIC)] != MAGIC[:n]:
-        raise LogError(path, "not an MCAP file (bad start magic)", fix)
-    if n < _MIN_FILE_LEN:
-        raise LogError(path, f"truncated: only {n} bytes, too short for an MCAP file", fix)
-    if data[-len(MAGIC) :] != MAGIC:
-        raise LogError(
-            path, "truncated or corrupt: end magic missing (file cut off before the footer)", fix
-        )
-    foot = n - len(MAGIC) - _FOOTER_LEN
-    opcode, length, summary_start, summary_offset_start, summary_crc = struct.unpack_from(
-        "<BQQQI", data, foot
-    )
-    if opcode != Opcode.FOOTER or length != _FOOTER_LEN - 9:
-        raise LogError(path, "truncated or corrupt: footer record missing", fix)
-    if summary_start == 0:
-        raise LogError(path, "summary section missing (incomplete log)", fix)
-    if not len(MAGIC) < summary_start <= foot or not (
-        summary_offset_start == 0 or summary_start <= summary_offset_start <= foot
-    ):
-        raise LogError(path, "corrupt footer: summary offsets point outside the file", fix)
-    if summary_crc != 0:
-        actual = zlib.crc32(data[summary_start : foot + _FOOTER_CRC_SPAN])
-        if actual != summary_crc:
-            raise LogError(path, "corrupt summary section: CRC mismatch", fix)
-
-
-@dataclass
-class _Parsed:
-    metadata: dict[str, dict[str, str]]
-    topics: dict[str, tuple[list[Message], Any]]  # topic -> (messages, decoded schema or None)
-
-
-def _parse_records(path: Path, data: bytes, fix: str) -> _Parsed:
-    """Stream every record to the footer, validating chunk and data-section CRCs."""
-    stream = io.BytesIO(data)
-    reader = StreamReader(stream, validate_crcs=True, record_size_limit=len(data))
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    messages: dict[int, list[Message]] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    stats: Statistics | None = None
-    seen_header = in_summary = seen_footer = False
-    try:
-        for rec in reader.records:
-            if not seen_header:
-                if not isinstance(rec, Header):
-                    raise LogError(path, "corrupt: first record is not a header", fix)
-                seen_header = True
-            elif isinstance(rec, Message):
-                if in_summary:
-                    raise LogError(path, "corrupt: message record in the summary section", fix)
-                messages.setdefault(rec.channel_id, []).append(rec)
-            elif isinstance(rec, Schema | Channel):
-                table: dict[int, Any] = schemas if isinstance(rec, Schema) else channels
-                if table.setdefault(rec.id, rec) != rec:
-                    kind = type(rec).__name__.lower()
-                    raise LogError(
-                        path, f"corrupt: two different {kind} records with id {rec.id}", fix
-                    )
-            elif isinstance(rec, Metadata):
-                if rec.name in metadata:
-                    raise LogError(path, f"metadata '{rec.name}' appears twice", fix)
-                metadata[rec.name] = dict(rec.metadata)
-            elif isinstance(rec, DataEnd):
-                in_summary = True
-            elif isinstance(rec, Statistics):
-                stats = rec
-            elif isinstance(rec, Footer):
-                seen_footer = True
-    except _PARSE_ERRORS as exc:
-        raise LogError(
-            path, f"corrupt or truncated MCAP data ({type(exc).__name__}: {exc})", fix
-        ) from exc
-    if not (seen_footer and in_summary) or stream.tell() != len(data):
-        raise LogError(path, "corrupt: record stream does not end at the footer", fix)
-    _check_counts(path, messages, stats, fix)
-
-    topics: dict[str, tuple[list[Message], Any]] = {}
-    for channel_id in sorted(set(channels) | set(messages)):
-        channel = channels.get(channel_id)
-        if channel is None:
-            raise LogError(path, f"corrupt: messages on unknown channel id {channel_id}", fix)
-        if channel.message_encoding != "json":
-            raise LogError(
-                path,
-                f"topic '{channel.topic}' uses message encoding '{channel.message_encoding}';"
-                " only json is supported",
-                fix,
-            )
-        schema = _decode_schema(path, channel, schemas, fix)
-        msgs, prev_schema = topics.get(channel.topic, ([], None))
-        topics[channel.topic] = (msgs + messages.get(channel_id, []), prev_schema or schema)
-    return _Parsed(metadata=metadata, topics=topics)
-
-
-def _check_counts(
-    path: Path, messages: dict[int, list[Message]], stats: Statistics | None, fix: str
-) -> None:
-    if stats is None:
-        return
-    total = sum(map(len, messages.values()))
-    counts = {cid: n for cid, n in stats.channel_message_counts.items() if n}
-    if stats.message_count != total or counts != {c: len(m) for c, m in messages.items()}:
-        raise LogError(
-            path,
-            f"corrupt: summary statistics list {stats.message_count} messages, {total} were read",
-            fix,
-        )
-
-
-def _decode_schema(path: Path, channel: Channel, schemas: dict[int, Schema], fix: str) -> Any:
-    if channel.schema_id == 0:
-        return None
-    schema = schemas.get(channel.schema_id)
-    if schema is None:
-        raise LogError(path, f"corrupt: topic '{channel.topic}' refers to a missing schema", fix)
-    if schema.encoding != "jsonschema":
-        return None
-    try:
-        return json.loads(schema.data)
-    except ValueError as exc:
-        raise LogError(
-            path, f"schema of topic '{channel.topic}' is not valid JSON ({exc})", fix
-        ) from exc
+    return LogData(path=path, metadata=parsed.metadata, topics=topics, layouts=layouts, foreign=parsed.foreign)
 
 
 # ---------------------------------------------------------------------- topic decoding
@@ -312,7 +153,7 @@ _NUMBER_TYPES = {int, float, type(None)}  # null counts as a non-finite number
 
 
 def _topic_frame(
-    path: Path, topic: str, messages: list[Message], schema: Any, fix: str
+    path: Path, topic: str, messages: list[Message], schema: Any, fix: str, offset: int = 0
 ) -> tuple[pd.DataFrame, tuple[FieldSpec, ...]]:
     """Decode one topic's JSON messages into a DataFrame (rows sorted by log time)."""
     messages.sort(key=attrgetter("log_time"))  # stable: equal times keep file order
@@ -321,12 +162,10 @@ def _topic_frame(
         try:
             rows.append(_DECODER.decode(msg.data.decode("utf-8")))
         except ValueError as exc:
-            raise LogError(
-                path, f"topic '{topic}' row {i}: message JSON does not decode ({exc})", fix
-            ) from exc
+            raise LogError(path, f"topic '{topic}' row {i}: message JSON does not decode ({exc})", fix) from exc
         if not isinstance(rows[-1], dict):
             raise LogError(path, f"topic '{topic}' row {i}: message is not a JSON object", fix)
-    times = np.array([m.log_time for m in messages], dtype=np.float64) / 1e9
+    times = np.array([m.log_time - offset for m in messages], dtype=np.float64) / 1e9
     if rows:
         layout = _layout_from_row(path, topic, rows[0], fix)
     else:
@@ -364,9 +203,7 @@ def _topic_frame(
     return pd.DataFrame(columns), layout
 
 
-def _layout_from_row(
-    path: Path, topic: str, row: dict[str, Any], fix: str
-) -> tuple[FieldSpec, ...]:
+def _layout_from_row(path: Path, topic: str, row: dict[str, Any], fix: str) -> tuple[FieldSpec, ...]:
     fields: list[FieldSpec] = []
     for name, value in row.items():
         if isinstance(value, bool):
@@ -380,9 +217,7 @@ def _layout_from_row(
         elif isinstance(value, list) and value:
             fields.append(FieldSpec(name, ARRAY_KIND, len(value)))
         else:
-            raise LogSchemaError(
-                path, topic, name, f"unsupported JSON value {value!r} (nested or empty)", fix
-            )
+            raise LogSchemaError(path, topic, name, f"unsupported JSON value {value!r} (nested or empty)", fix)
     return tuple(fields)
 
 
@@ -394,9 +229,7 @@ def _column(path: Path, topic: str, spec: FieldSpec, values: list[Any]) -> np.nd
     if spec.length is not None:
         for i, v in enumerate(values):
             if type(v) is not list or len(v) != spec.length:
-                raise LogSchemaError(
-                    path, topic, spec.name, f"row {i} is not a vector of length {spec.length}"
-                )
+                raise LogSchemaError(path, topic, spec.name, f"row {i} is not a vector of length {spec.length}")
         kinds = {type(x) for v in values for x in v}
         if not kinds <= _NUMBER_TYPES:
             raise LogSchemaError(path, topic, spec.name, "vector holds non-numbers")
@@ -413,6 +246,4 @@ def _column(path: Path, topic: str, spec: FieldSpec, values: list[Any]) -> np.nd
         return np.array(values, dtype=bool)
     if kinds == {str} and spec.kind == "string":
         return np.array(values, dtype=object)
-    raise LogSchemaError(
-        path, topic, spec.name, f"mixed value types {sorted(k.__name__ for k in kinds)}"
-    )
+    raise LogSchemaError(path, topic, spec.name, f"mixed value types {sorted(k.__name__ for k in kinds)}")

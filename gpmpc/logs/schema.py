@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,9 @@ JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 #: Column name reserved by the reader for the log time [s].
 TIME_COLUMN = "t"
 
+#: Schema-name prefixes of foreign (fixed, nested) schemas, e.g. Foxglove's; the reader skips their topics.
+FOREIGN_SCHEMA_PREFIXES = ("foxglove.",)
+
 SCALAR_KINDS = ("number", "integer", "boolean", "string")
 ARRAY_KIND = "array"
 
@@ -32,9 +35,7 @@ _ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"), check_circul
 class LogSchemaError(LogError):
     """A message does not fit the layout of its topic (field names, types, vector lengths)."""
 
-    def __init__(
-        self, path: str | Path, topic: str, field: str, problem: str, fix: str = ""
-    ) -> None:
+    def __init__(self, path: str | Path, topic: str, field: str, problem: str, fix: str = "") -> None:
         self.topic = topic
         self.field = field
         super().__init__(
@@ -46,11 +47,16 @@ class LogSchemaError(LogError):
 
 @dataclass(frozen=True)
 class FieldSpec:
-    """One message field: ``kind`` is a JSON-schema type; ``length`` is set for vectors only."""
+    """One message field: ``kind`` is a JSON-schema type; ``length`` is set for vectors only.
+
+    ``description`` (meaning and unit, e.g. "joint positions [rad]") goes into the JSON schema, where Foxglove
+    shows it; it does not take part in comparisons (the reader recovers layouts without it).
+    """
 
     name: str
     kind: str
     length: int | None = None
+    description: str = field(default="", compare=False)
 
     def columns(self) -> list[str]:
         """Reader columns: ``[name]`` for a scalar, ``[name_0, ..., name_{k-1}]`` for a vector."""
@@ -60,14 +66,12 @@ class FieldSpec:
 
     def to_jsonschema(self) -> dict[str, Any]:
         """JSON-schema fragment for this field."""
-        if self.length is None:
-            return {"type": self.kind}
-        return {
-            "type": ARRAY_KIND,
-            "items": {"type": "number"},
-            "minItems": self.length,
-            "maxItems": self.length,
-        }
+        out: dict[str, Any] = {"type": self.kind if self.length is None else ARRAY_KIND}
+        if self.length is not None:
+            out.update(items={"type": "number"}, minItems=self.length, maxItems=self.length)
+        if self.description:
+            out["description"] = self.description
+        return out
 
 
 _EXACT_KINDS = {float: "number", int: "integer", bool: "boolean", str: "string"}
@@ -113,26 +117,26 @@ class TopicSchema:
         return self.topic.strip("/").replace("/", ".") or "root"
 
     @classmethod
-    def infer(cls, path: str | Path, topic: str, msg: Mapping[str, Any]) -> TopicSchema:
+    def infer(
+        cls, path: str | Path, topic: str, msg: Mapping[str, Any], descriptions: Mapping[str, str] | None = None
+    ) -> TopicSchema:
         """Infer the layout from the first message of ``topic``.
 
         Scalars map to number/integer/boolean/string; 1-D sequences (lists, tuples, numpy
         arrays) of numbers map to arrays of number with ``minItems = maxItems = len``.
+        ``descriptions``: field name -> description (with unit); fields without one get none.
         """
+        describe = (descriptions or {}).get
         path = Path(path)
         if not isinstance(msg, Mapping):
-            raise LogSchemaError(
-                path, topic, "<message>", f"expected a mapping, got {type(msg).__name__}"
-            )
+            raise LogSchemaError(path, topic, "<message>", f"expected a mapping, got {type(msg).__name__}")
         fields: list[FieldSpec] = []
         for name, value in msg.items():
             if not isinstance(name, str) or not name:
-                raise LogSchemaError(
-                    path, topic, str(name), "field names must be non-empty strings"
-                )
+                raise LogSchemaError(path, topic, str(name), "field names must be non-empty strings")
             kind = scalar_kind(value)
             if kind is not None:
-                fields.append(FieldSpec(name, kind))
+                fields.append(FieldSpec(name, kind, description=describe(name, "")))
                 continue
             vec = _as_vector(value)
             if vec is None:
@@ -144,9 +148,7 @@ class TopicSchema:
                     "use float/int/bool/str or a 1-D sequence / numpy array of numbers",
                 )
             if not vec:
-                raise LogSchemaError(
-                    path, topic, name, "empty vector", "log vectors of length >= 1"
-                )
+                raise LogSchemaError(path, topic, name, "empty vector", "log vectors of length >= 1")
             for item in vec:
                 if scalar_kind(item) not in _NUMERIC:
                     raise LogSchemaError(
@@ -156,7 +158,7 @@ class TopicSchema:
                         f"vector element {item!r} is not a number",
                         "vectors must hold numbers only (no nesting, bools or strings)",
                     )
-            fields.append(FieldSpec(name, ARRAY_KIND, len(vec)))
+            fields.append(FieldSpec(name, ARRAY_KIND, len(vec), describe(name, "")))
         schema = cls(topic, tuple(fields), path)
         schema.check_columns()
         return schema
@@ -172,8 +174,7 @@ class TopicSchema:
                         self.topic,
                         spec.name,
                         f"column '{col}' collides with field {seen[col]}",
-                        f"rename the field ('{TIME_COLUMN}' is reserved and vector "
-                        "f expands to f_0, f_1, ...)",
+                        f"rename the field ('{TIME_COLUMN}' is reserved and vector f expands to f_0, f_1, ...)",
                     )
                 seen[col] = f"'{spec.name}'"
 
@@ -199,9 +200,7 @@ class TopicSchema:
         Numpy scalars/arrays become plain JSON; integers in number fields become floats.
         """
         if not isinstance(msg, Mapping):
-            raise LogSchemaError(
-                self.path, self.topic, "<message>", f"expected a mapping, got {type(msg).__name__}"
-            )
+            raise LogSchemaError(self.path, self.topic, "<message>", f"expected a mapping, got {type(msg).__name__}")
         if len(msg) != len(self.fields):
             self._raise_key_mismatch(msg)
         out: dict[str, Any] = {}
@@ -254,10 +253,7 @@ class TopicSchema:
                     raise NonFiniteDataError(f"{self.topic}.{spec.name}", index)
                 return x
             raise LogSchemaError(
-                self.path,
-                self.topic,
-                spec.name,
-                f"expected {spec.kind}, got {type(value).__name__} (message {index})",
+                self.path, self.topic, spec.name, f"expected {spec.kind}, got {type(value).__name__} (message {index})"
             )
         vec = _as_vector(value)
         if vec is None or len(vec) != spec.length:
@@ -271,9 +267,7 @@ class TopicSchema:
         if any(type(x) is not float for x in vec):
             vec = [float(x) for x in vec if scalar_kind(x) in _NUMERIC]
             if len(vec) != spec.length:
-                raise LogSchemaError(
-                    self.path, self.topic, spec.name, f"vector holds non-numbers (message {index})"
-                )
+                raise LogSchemaError(self.path, self.topic, spec.name, f"vector holds non-numbers (message {index})")
         if not all(map(math.isfinite, vec)):
             raise NonFiniteDataError(f"{self.topic}.{spec.name}", index)
         return vec

@@ -27,6 +27,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -36,8 +37,10 @@ from gpmpc.errors import ConfigError, SolverError
 log = logging.getLogger(__name__)
 
 _COMPILERS = re.compile(r"^(gcc|cc|clang)(-\d+(\.\d+)*)?$")
-_FLAGS = re.compile(r"^(-O[0-3sgz]?|-Ofast|-g[0-3]?|-pipe|-march=[\w.+-]+|-mtune=[\w.+-]+|-m[a-z0-9][\w.+-]*"
-                    r"|-f(no-)?[a-z0-9][a-z0-9-]*|-W[a-z][a-z0-9-]*|-D[A-Za-z_]\w*(=[\w.+-]*)?|-std=[\w+]+)$")
+_FLAGS = re.compile(
+    r"^(-O[0-3sgz]?|-Ofast|-g[0-3]?|-pipe|-march=[\w.+-]+|-mtune=[\w.+-]+|-m[a-z0-9][\w.+-]*"
+    r"|-f(no-)?[a-z0-9][a-z0-9-]*|-W[a-z][a-z0-9-]*|-D[A-Za-z_]\w*(=[\w.+-]*)?|-std=[\w+]+)$"
+)
 _UNSAFE_F = ("-fplugin", "-fprofile", "-fdump", "-fauto-profile", "-fdebug-prefix-map", "-ffile-prefix-map")
 
 
@@ -55,9 +58,12 @@ def cache_dir(setting: str | os.PathLike | None) -> Path:
     if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
         raise ConfigError("codegen.cache_dir", f"{path} is not a folder", "give a folder (null = per-user cache)")
     if st.st_uid != os.getuid() or st.st_mode & 0o022:
-        raise ConfigError("codegen.cache_dir", f"{path} is owned by another user or writable by group/others "
-                          f"(mode {oct(st.st_mode & 0o777)}): libraries in it cannot be trusted",
-                          f"chmod 700 {path}, or choose another codegen.cache_dir (null = per-user cache)")
+        raise ConfigError(
+            "codegen.cache_dir",
+            f"{path} is owned by another user or writable by group/others "
+            f"(mode {oct(st.st_mode & 0o777)}): libraries in it cannot be trusted",
+            f"chmod 700 {path}, or choose another codegen.cache_dir (null = per-user cache)",
+        )
     return path
 
 
@@ -65,14 +71,20 @@ def check_toolchain(compiler: str, flags: Sequence[str]) -> str:
     """The compiler's executable (a known C compiler found on PATH or given by path) after checking the flags."""
     name = Path(str(compiler)).name
     if not _COMPILERS.match(name):
-        raise ConfigError("codegen.compiler", f"{compiler!r} is not a known C compiler",
-                          "use gcc, cc or clang (optionally versioned, e.g. gcc-12), by name or path")
+        raise ConfigError(
+            "codegen.compiler",
+            f"{compiler!r} is not a known C compiler",
+            "use gcc, cc or clang (optionally versioned, e.g. gcc-12), by name or path",
+        )
     for flag in flags:
         f = str(flag)
         if not _FLAGS.match(f) or f.startswith(_UNSAFE_F):
-            raise ConfigError("codegen.flags", f"flag {f!r} is not allowed (only optimisation, target, warning and "
-                              "macro flags: a flag may not run or read other programs or files)",
-                              "e.g. codegen.flags=[-O2] or [-O3,-march=native]")
+            raise ConfigError(
+                "codegen.flags",
+                f"flag {f!r} is not allowed (only optimisation, target, warning and "
+                "macro flags: a flag may not run or read other programs or files)",
+                "e.g. codegen.flags=[-O2] or [-O3,-march=native]",
+            )
     found = shutil.which(str(compiler))
     return found or ""
 
@@ -132,26 +144,43 @@ def remove_stale_builds(cache: Path) -> None:
         shutil.rmtree(entry, ignore_errors=True)
 
 
-def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str,
-                  fix: str) -> None:
+def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str, fix: str) -> None:
     """Compile into ``lib`` with ``command(build_folder) -> argv`` (writing ``build_folder/out.so``), then record its
     digest. The compiler runs in its own process group, killed if this call does not return normally."""
     cache = lib.parent
     remove_stale_builds(cache)
     if lib.exists() or lib.with_name(lib.name + ".sha256").exists():
-        log.warning("codegen: %s in the cache is not verified (planted, changed or without its digest): rebuilding",
-                    lib.name)
+        log.warning(
+            "codegen: %s in the cache is not verified (planted, changed or without its digest): rebuilding", lib.name
+        )
     tmp = Path(tempfile.mkdtemp(prefix=f"build-{os.getpid()}-", dir=cache))
+    t0 = time.perf_counter()
     try:
         argv = command(tmp)
-        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True, preexec_fn=_die_with_parent)
+        log.info(
+            "[codegen] compiling %s with %s %s (once: the library is cached in %s) ...",
+            what,
+            Path(argv[0]).name,
+            " ".join(a for a in argv[1:] if a.startswith("-O")),
+            cache,
+        )
+        proc = subprocess.Popen(
+            argv,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+        )
         (tmp / "pgid").write_text(str(proc.pid))
         try:
             _, err = proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired as exc:
-            raise SolverError("codegen", f"compiling {what} exceeded {timeout_s} s",
-                              "raise codegen.timeout_s or use lower optimisation flags (-O1)") from exc
+            raise SolverError(
+                "codegen",
+                f"compiling {what} exceeded {timeout_s} s",
+                "raise codegen.timeout_s or use lower optimisation flags (-O1)",
+            ) from exc
         finally:
             if proc.poll() is None:
                 _kill_group(proc.pid)
@@ -165,5 +194,6 @@ def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s:
         os.chmod(sidecar, 0o600)
         os.replace(out, lib)  # atomic: concurrent builds of the same key are harmless
         os.replace(sidecar, lib.with_name(lib.name + ".sha256"))
+        log.info("[codegen] compiled %s in %.1f s", what, time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -55,15 +55,11 @@ def codegen_settings(settings: bool | Mapping | None, field: str = "codegen") ->
         out["enabled"] = settings
         return out
     if not hasattr(settings, "items"):
-        raise ConfigError(
-            field, f"expected true/false or a mapping, got {settings!r}", "e.g. codegen: {enabled: true}"
-        )
+        raise ConfigError(field, f"expected true/false or a mapping, got {settings!r}", "e.g. codegen: {enabled: true}")
     for key, value in settings.items():
         key = str(key)
         if key not in out:
-            raise ConfigError(
-                f"{field}.{key}", "unknown code-generation setting", f"use one of {sorted(out)}"
-            )
+            raise ConfigError(f"{field}.{key}", "unknown code-generation setting", f"use one of {sorted(out)}")
         out[key] = [str(f) for f in value] if key == "flags" else value
     out["enabled"] = bool(out["enabled"])
     return out
@@ -102,8 +98,7 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
     compiler = check_toolchain(str(cfg["compiler"]), flags)
     if not compiler:
         log.warning(
-            "codegen: compiler %r not found; using the CasADi virtual machine for %s",
-            cfg["compiler"], fn.name(),
+            "codegen: compiler %r not found; using the CasADi virtual machine for %s", cfg["compiler"], fn.name()
         )
         return CompiledFunction(fn, False, False, 0.0, None)
     cache = cache_dir(cfg["cache_dir"])
@@ -119,8 +114,13 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
             cg.generate(str(tmp) + os.sep)
             return [compiler, *flags, "-fPIC", "-shared", str(tmp / src), "-o", str(tmp / "out.so"), "-lm"]
 
-        build_library(lib, command, timeout_s=float(cfg["timeout_s"]), what=fn.name(),
-              fix="check codegen.compiler/flags or set codegen.enabled: false")
+        build_library(
+            lib,
+            command,
+            timeout_s=float(cfg["timeout_s"]),
+            what=fn.name(),
+            fix="check codegen.compiler/flags or set codegen.enabled: false",
+        )
     ext = ca.external(fn.name(), str(lib))
     dt = 0.0 if cached else time.perf_counter() - t0
     log.debug("codegen: %s %s (%.2f s)", fn.name(), "reused" if cached else "compiled", dt)

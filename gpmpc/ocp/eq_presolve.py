@@ -43,8 +43,11 @@ class EqualityPresolve:
         try:
             self._lu = splu(K)
         except RuntimeError as exc:  # singular: the reduced Hessian is not positive definite
-            raise SolverError("presolve", f"KKT matrix is singular ({exc})",
-                              "give the inputs a positive weight (R > 0) or disable unconstrained_first") from exc
+            raise SolverError(
+                "presolve",
+                f"KKT matrix is singular ({exc})",
+                "give the inputs a positive weight (R > 0) or disable unconstrained_first",
+            ) from exc
         self.n, self.n_main, self.n_eq, self.tol = n, n_main, n_eq, float(tol)
         self._A_in = sp.csr_matrix(A[n_eq:, :n_main])  # inequality rows on the main variables (slacks = 0)
         self._rhs = np.zeros(n_main + n_eq)

@@ -62,8 +62,11 @@ def augment_input_rate(ocp: OCP, jerk_weight, ts: float, field: str = "jerk_weig
     if S.size == 1:
         S = np.full(nu, float(S[0]))
     if S.shape != (nu,) or not np.all(np.isfinite(S)) or np.any(S < 0):
-        raise ConfigError(field, f"needs {nu} finite non-negative weights (or one scalar), got {S.tolist()}",
-                          f"e.g. {field}: {[5e-4] * nu}")
+        raise ConfigError(
+            field,
+            f"needs {nu} finite non-negative weights (or one scalar), got {S.tolist()}",
+            f"e.g. {field}: {[5e-4] * nu}",
+        )
     if not ts > 0:
         raise ConfigError("ts", f"must be positive, got {ts}")
     n_aug = nx + nu
@@ -95,13 +98,21 @@ def augment_input_rate(ocp: OCP, jerk_weight, ts: float, field: str = "jerk_weig
 
     zeros = np.zeros((nu, nu))
     return replace(
-        ocp, nx=n_aug, F=F,
-        Q=sla.block_diag(ocp.Q, zeros), P=sla.block_diag(ocp.P, zeros),
-        x_min=np.concatenate([ocp.x_min, ocp.u_min]), x_max=np.concatenate([ocp.x_max, ocp.u_max]),
+        ocp,
+        nx=n_aug,
+        F=F,
+        Q=sla.block_diag(ocp.Q, zeros),
+        P=sla.block_diag(ocp.P, zeros),
+        x_min=np.concatenate([ocp.x_min, ocp.u_min]),
+        x_max=np.concatenate([ocp.x_max, ocp.u_max]),
         margin_fn=_pad_margins(ocp.margin_fn, nx, nu, N),
         margin_stages=None if ocp.margin_stages is None else ocp.margin_stages.padded(nx, nu, N),
-        residual=residual, W=W, terminal_residual=terminal, path_constraint=path,
-        slack_l1=pad_penalty(ocp.slack_l1), slack_l2=pad_penalty(ocp.slack_l2),
+        residual=residual,
+        W=W,
+        terminal_residual=terminal,
+        path_constraint=path,
+        slack_l1=pad_penalty(ocp.slack_l1),
+        slack_l2=pad_penalty(ocp.slack_l2),
     )
 
 
@@ -126,4 +137,3 @@ class InputRateState:
     def augment_reference(self, ref: np.ndarray) -> np.ndarray:
         """(N+1, nx) state reference -> (N+1, nx+nu), zero reference on the (unweighted) u_prev block."""
         return np.hstack([ref, np.zeros((ref.shape[0], self.nu))])
-

@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import ConfigError
+from gpmpc.ocp.problem_checks import _bounds, _weight
 
 #: How the weights of a tuning enter the OCP: "acados" (stage terms x t_s, terminal x 1, as acados' default cost
 #: scaling and the thesis' solver) or "as_written" (every term with its weight as written).
@@ -38,9 +39,11 @@ COST_CONVENTIONS = ("acados", "as_written")
 def stage_cost_scale(convention: str, ts: float, field: str = "cost_convention") -> float:
     """The OCP's ``stage_scale`` of a cost convention (:data:`COST_CONVENTIONS`) at sampling time ts [s]."""
     if str(convention) not in COST_CONVENTIONS:
-        raise ConfigError(field, f"unknown cost convention {convention!r}",
-                          f"use one of {list(COST_CONVENTIONS)} (acados: stage costs x t_s, terminal x 1, as the "
-                          "thesis' solver)")
+        raise ConfigError(
+            field,
+            f"unknown cost convention {convention!r}",
+            f"use one of {list(COST_CONVENTIONS)} (acados: stage costs x t_s, terminal x 1, as the thesis' solver)",
+        )
     return float(ts) if str(convention) == "acados" else 1.0
 
 
@@ -134,16 +137,17 @@ class OCP:
         p = self.name
         for attr, hi, fix in (("stage_scale", np.inf, "1 or t_s (acados)"), ("margin_cap", 1.0, "e.g. 0.9")):
             v = getattr(self, attr)
-            if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not (0 < v <= hi and
-                                                                                          np.isfinite(v)):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float | np.number)
+                or not (0 < v <= hi and np.isfinite(v))
+            ):
                 raise ConfigError(f"{p}.{attr}", f"must be a number in (0, {hi}], got {v!r}", fix)
             setattr(self, attr, float(v))
         for attr in ("N", "nx", "nu"):
             v = getattr(self, attr)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ConfigError(
-                    f"{p}.{attr}", f"must be an integer >= 1, got {v!r}", "give a positive integer"
-                )
+                raise ConfigError(f"{p}.{attr}", f"must be an integer >= 1, got {v!r}", "give a positive integer")
             setattr(self, attr, int(v))
         if isinstance(self.n_p, bool) or not isinstance(self.n_p, int | np.integer) or self.n_p < 0:
             raise ConfigError(f"{p}.n_p", f"must be an integer >= 0, got {self.n_p!r}", "e.g. n_p: 0")
@@ -152,12 +156,8 @@ class OCP:
         self.Q = _weight(self.Q, self.nx, f"{p}.Q", definite=False)
         self.R = _weight(self.R, self.nu, f"{p}.R", definite=True)
         self.P = _weight(self.P, self.nx, f"{p}.P", definite=False)
-        self.x_min, self.x_max = _bounds(
-            self.x_min, self.x_max, self.nx, f"{p}.x_min", f"{p}.x_max"
-        )
-        self.u_min, self.u_max = _bounds(
-            self.u_min, self.u_max, self.nu, f"{p}.u_min", f"{p}.u_max"
-        )
+        self.x_min, self.x_max = _bounds(self.x_min, self.x_max, self.nx, f"{p}.x_min", f"{p}.x_max")
+        self.u_min, self.u_max = _bounds(self.u_min, self.u_max, self.nu, f"{p}.u_min", f"{p}.u_max")
         self.affine = bool(self.affine)
         self._check_margin_fn()
         self._check_residual()
@@ -193,8 +193,10 @@ class OCP:
         N, nh = self.N, self.nh
         if not self.h_soft:
             return np.zeros((N, nh)), np.zeros((N, nh))
-        return (np.tile(self.stage_scale * self.h_slack_l1, (N, 1)),
-                np.tile(self.stage_scale * self.h_slack_l2, (N, 1)))
+        return (
+            np.tile(self.stage_scale * self.h_slack_l1, (N, 1)),
+            np.tile(self.stage_scale * self.h_slack_l2, (N, 1)),
+        )
 
     @property
     def soft(self) -> bool:
@@ -231,8 +233,7 @@ class OCP:
         return self.h_slack_l1 is not None or self.h_slack_l2 is not None
 
     def _check_path_constraint(self) -> None:
-        h = self.path_constraint
-        fld = f"{self.name}.path_constraint"
+        h, fld = self.path_constraint, f"{self.name}.path_constraint"
         if h is None:
             for a in ("h_min", "h_max", "h_slack_l1", "h_slack_l2"):
                 if getattr(self, a) is not None:
@@ -253,8 +254,11 @@ class OCP:
         arities = (k, k + 1) if self.n_p else (k,)
         if not isinstance(f, ca.Function) or f.n_in() not in arities or f.n_out() < 1:
             extra = f" or ({sig}, p)" if self.n_p else ""
-            raise ConfigError(fld, f"must be a casadi.Function ({sig}){extra} -> {out}",
-                              f"e.g. casadi.Function('{out}', [{sig}], [expr])")
+            raise ConfigError(
+                fld,
+                f"must be a casadi.Function ({sig}){extra} -> {out}",
+                f"e.g. casadi.Function('{out}', [{sig}], [expr])",
+            )
         want = [(sizes[nm], 1) for nm in names] + ([(self.n_p, 1)] if f.n_in() > k else [])
         got = [f.size_in(j) for j in range(f.n_in())]
         if got != want or f.size2_out(0) != 1:
@@ -266,8 +270,7 @@ class OCP:
         return 0 if self.residual is None else int(self.residual.size1_out(0))
 
     def _check_residual(self) -> None:
-        r = self.residual
-        fld = f"{self.name}.residual"
+        r, fld = self.residual, f"{self.name}.residual"
         if r is None:
             if self.W is not None:
                 raise ConfigError(f"{self.name}.W", "given without a residual", "drop W or add residual")
@@ -294,8 +297,7 @@ class OCP:
         self.W_N = _weight(self.W_N, self.ny_N, f"{self.name}.W_N", definite=False)
 
     def _check_dynamics(self) -> None:
-        f = self.F
-        fld = f"{self.name}.F"
+        f, fld = self.F, f"{self.name}.F"
         if not isinstance(f, ca.Function):
             raise ConfigError(
                 fld,
@@ -310,32 +312,32 @@ class OCP:
                 "define F(x, u) -> x_next (or F(x, u, p) with n_p > 0)",
             )
         if f.n_out() >= 3 and (f.size_out(1), f.size_out(2)) != ((self.nx, self.nx), (self.nx, self.nu)):
-            raise ConfigError(fld, f"Jacobian outputs have shapes {f.size_out(1)}, {f.size_out(2)}",
-                              f"return (x_next, A ({self.nx}, {self.nx}), B ({self.nx}, {self.nu})) or x_next only")
+            raise ConfigError(
+                fld,
+                f"Jacobian outputs have shapes {f.size_out(1)}, {f.size_out(2)}",
+                f"return (x_next, A ({self.nx}, {self.nx}), B ({self.nx}, {self.nu})) or x_next only",
+            )
         got = tuple(f.size_in(j) for j in range(f.n_in())) + (f.size_out(0),)
         want = ((self.nx, 1), (self.nu, 1)) + (((self.n_p, 1),) if f.n_in() == 3 else ()) + ((self.nx, 1),)
         if got != want:
             raise ConfigError(
-                fld,
-                f"shapes (x, u, x_next) are {got}, expected {want}",
-                "use column vectors of sizes nx, nu, nx",
+                fld, f"shapes (x, u, x_next) are {got}, expected {want}", "use column vectors of sizes nx, nu, nx"
             )
 
     def _check_margin_fn(self) -> None:
         h = self.margin_fn
         fld = f"{self.name}.margin_fn"
         if self.margin_stages is not None and not isinstance(h, ca.Function):
-            raise ConfigError(f"{self.name}.margin_stages", "needs a casadi margin_fn (the whole-horizon form of "
-                              "the same margins)", "pass margin_fn=casadi.Function or margin_stages=None")
+            raise ConfigError(
+                f"{self.name}.margin_stages",
+                "needs a casadi margin_fn (the whole-horizon form of the same margins)",
+                "pass margin_fn=casadi.Function or margin_stages=None",
+            )
         if h is None:
             return
         if isinstance(h, ca.Function):
             want_in = ((self.nx, self.N + 1), (self.nu, self.N))
-            if (
-                h.n_in() != 2
-                or (h.size_in(0), h.size_in(1)) != want_in
-                or h.size_out(0) != (self.nx, self.N + 1)
-            ):
+            if h.n_in() != 2 or (h.size_in(0), h.size_in(1)) != want_in or h.size_out(0) != (self.nx, self.N + 1):
                 raise ConfigError(
                     fld,
                     "casadi margin function must map X (nx, N+1), U (nu, N) -> (nx, N+1)",
@@ -352,54 +354,15 @@ class OCP:
             return
         fld = f"{self.name}.margin_stages"
         n_t = sm.stage.size_out(0)[0] if sm.stage.n_out() == 1 else -1
-        if (sm.stage.n_in() != 2 or (sm.stage.size_in(0), sm.stage.size_in(1)) != ((self.nx, 1), (self.nu, 1))
-                or sm.stage.size_out(0)[1] != 1 or sm.recursion.size_in(0) != (n_t, self.N)
-                or sm.recursion.size_out(0) != (self.nx, self.N + 1)):
-            raise ConfigError(fld, "stage must map x (nx,1), u (nu,1) -> t (n_t,1) and recursion T (n_t, N) -> "
-                              "margins (nx, N+1)", "build it with gpmpc.control.chance.stagewise_margins")
-
-
-def _weight(W, n: int, fld: str, definite: bool) -> np.ndarray:
-    W = np.asarray(W, dtype=float)
-    if W.ndim == 1:
-        W = np.diag(W)
-    if W.shape != (n, n):
-        raise ConfigError(
-            fld,
-            f"shape {W.shape}, expected ({n}, {n})",
-            "give a square weight matrix or its diagonal",
-        )
-    if not np.all(np.isfinite(W)):
-        raise ConfigError(fld, "contains non-finite values", "use finite weights")
-    if not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(W).max())):
-        raise ConfigError(fld, "is not symmetric", "use a symmetric weight matrix")
-    W = 0.5 * (W + W.T)
-    eig_min = float(np.linalg.eigvalsh(W).min())
-    scale = max(1.0, float(np.abs(W).max()))
-    if (definite and eig_min <= 0.0) or eig_min < -1e-12 * scale:
-        kind = "positive definite" if definite else "positive semidefinite"
-        raise ConfigError(
-            fld,
-            f"must be {kind} (smallest eigenvalue {eig_min:g})",
-            "use non-negative (input weights: positive) weights",
-        )
-    return W
-
-
-def _bounds(lo, hi, n: int, flo: str, fhi: str) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.asarray(lo, dtype=float).reshape(-1)
-    hi = np.asarray(hi, dtype=float).reshape(-1)
-    for a, f in ((lo, flo), (hi, fhi)):
-        if a.shape != (n,):
+        if (
+            sm.stage.n_in() != 2
+            or (sm.stage.size_in(0), sm.stage.size_in(1)) != ((self.nx, 1), (self.nu, 1))
+            or sm.stage.size_out(0)[1] != 1
+            or sm.recursion.size_in(0) != (n_t, self.N)
+            or sm.recursion.size_out(0) != (self.nx, self.N + 1)
+        ):
             raise ConfigError(
-                f, f"has {a.shape[0]} entries, expected {n}", "give one bound per variable"
+                fld,
+                "stage must map x (nx,1), u (nu,1) -> t (n_t,1) and recursion T (n_t, N) -> margins (nx, N+1)",
+                "build it with gpmpc.control.chance.stagewise_margins",
             )
-        if np.any(np.isnan(a)):
-            raise ConfigError(f, "contains NaN", "use +-inf for an absent bound")
-    if np.any(lo > hi):
-        raise ConfigError(
-            flo,
-            f"lower bound exceeds upper bound at indices {np.flatnonzero(lo > hi).tolist()}",
-            "make sure min <= max",
-        )
-    return lo, hi

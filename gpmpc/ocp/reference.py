@@ -21,7 +21,7 @@ def reference_nlp(ocp: OCP, nS: int, nSh: int, options: Mapping) -> ca.Function:
     nX, nU = (N + 1) * nx, N * nu
     w = ca.MX.sym("w", nX + nU + nS + nSh)
     par = ca.MX.sym("par", nx * (N + 1) + n_p * (N + 1))
-    X = ca.reshape(w[: nX], nx, N + 1)
+    X = ca.reshape(w[:nX], nx, N + 1)
     U = ca.reshape(w[nX : nX + nU], nu, N)
     Rf = ca.reshape(par[: nx * (N + 1)], nx, N + 1)
     PM = ca.reshape(par[nx * (N + 1) :], n_p, N + 1)

@@ -70,8 +70,9 @@ def linearisation_stage(F: ca.Function, nx: int, nu: int, n_p: int = 0) -> tuple
     raise SolverError("rti", "dynamics F cannot be evaluated symbolically", "build F from CasADi SX/MX operations")
 
 
-def linearisation_function(F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
-                           inline_limit: int = INLINE_LIMIT) -> ca.Function:
+def linearisation_function(
+    F: ca.Function, nx: int, nu: int, N: int, n_p: int = 0, inline_limit: int = INLINE_LIMIT
+) -> ca.Function:
     """(X (nx,N), U (nu,N)[, PM]) -> (c (nx,N), -A (nx, nx N), -B (nx, nu N)), dense, with
     c_i = F(xb_i, ub_i, p_i) - A_i xb_i - B_i ub_i (3.13). SX (inlined) when F evaluates on SX, else MX.
     An F with three outputs (x_next, A, B) supplies its own Jacobians (e.g. ERK4 sensitivities by the chain rule),
@@ -144,8 +145,9 @@ def constraint_stage(h: ca.Function, nx: int, nu: int, n_p: int = 0) -> tuple[ca
     raise SolverError("rti", "path constraint cannot be evaluated symbolically", "build it from CasADi operations")
 
 
-def constraint_function(h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0,
-                        inline_limit: int = INLINE_LIMIT) -> ca.Function:
+def constraint_function(
+    h: ca.Function, nx: int, nu: int, N: int, n_p: int = 0, inline_limit: int = INLINE_LIMIT
+) -> ca.Function:
     """(X (nx,N+1), U (nu,N)[, PM]) -> (d (nh, N), J (nh, nz N)): linearised path constraint
     h(x_i, u_i[, p_i]) ~ J_i z_i + d_i with d_i = h(zb_i) - J_i zb_i, z_i = [x_i; u_i], stages 0..N-1."""
     stage, sym = constraint_stage(h, nx, nu, n_p)

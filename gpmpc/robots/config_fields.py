@@ -8,24 +8,21 @@ from typing import Any
 
 import numpy as np
 
-import gpmpc
 from gpmpc.errors import ConfigError, MissingInputError
-
-
-def repo_root() -> Path:
-    """Repository root: the parent of the ``gpmpc`` package folder."""
-    return Path(gpmpc.__file__).resolve().parent.parent
+from gpmpc.resources import shipped_path
 
 
 def resolve_urdf(cfg: Any, key: str, producer: str, example: str) -> Path:
-    """The URDF file named by ``robot.<key>`` (relative to the repository root); ``producer`` is the command that
-    writes it, ``example`` a path to suggest."""
+    """The URDF file named by ``robot.<key>`` (absolute, or relative to the repository root: ``data/robots/...`` are
+    the shipped descriptions, found in a checkout and in an installed wheel); ``producer`` is the command that writes
+    it, ``example`` a path to suggest."""
     raw = cfg.get(key)
     if raw is None or str(raw).strip() == "":
-        raise ConfigError(f"robot.{key}", "missing",
-                          f"give a URDF path relative to the repository root, e.g. {example}")
+        raise ConfigError(
+            f"robot.{key}", "missing", f"give a URDF path relative to the repository root, e.g. {example}"
+        )
     path = Path(str(raw))
-    path = path if path.is_absolute() else repo_root() / path
+    path = path if path.is_absolute() else shipped_path(path)
     if not path.is_file():
         raise MissingInputError(path, producer)
     return path

@@ -24,8 +24,11 @@ def forward_dynamics_jacobian(fd: ca.Function, inverse_dynamics: ca.Function, na
     same friction)."""
     nx, nq = fd.size1_in(0), fd.size1_in(1)
     if nx != 2 * nq or inverse_dynamics.n_in() != 3 or inverse_dynamics.size1_out(0) != nq:
-        raise ConfigError("prior_model", f"forward dynamics ({nx}, {nq}) and inverse dynamics do not match",
-                          "pass fd (x = [q; qd], tau) and id (q, qd, qdd) -> tau of one model")
+        raise ConfigError(
+            "prior_model",
+            f"forward dynamics ({nx}, {nq}) and inverse dynamics do not match",
+            "pass fd (x = [q; qd], tau) and id (q, qd, qdd) -> tau of one model",
+        )
     x, tau = ca.SX.sym("x", nx), ca.SX.sym("tau", nq)
     q, qd = x[:nq], x[nq:]
     xdot = fd(x, tau)
@@ -33,8 +36,7 @@ def forward_dynamics_jacobian(fd: ca.Function, inverse_dynamics: ca.Function, na
     a = ca.SX.sym("a", nq)
     dID = ca.substitute(ca.jacobian(inverse_dynamics(q, qd, a), x), a, qdd)  # (nq, 2nq) at qdd = FD
     Minv = ca.jacobian(qdd, tau)  # d qdd / d tau = M^{-1}
-    J = ca.vertcat(ca.horzcat(ca.SX(nq, nq), ca.SX.eye(nq), ca.SX(nq, nq)),
-                   ca.horzcat(-ca.mtimes(Minv, dID), Minv))
+    J = ca.vertcat(ca.horzcat(ca.SX(nq, nq), ca.SX.eye(nq), ca.SX(nq, nq)), ca.horzcat(-ca.mtimes(Minv, dID), Minv))
     outs = ca.cse([xdot, ca.densify(J)])
     return ca.Function(name, [x, tau], outs, ["x", "tau"], ["xdot", "J"])
 

@@ -133,8 +133,9 @@ def _force_to_parent(R: ca.SX, p: ca.DM, f: ca.SX) -> ca.SX:
     return ca.vertcat(fl, ca.mtimes(R, f[3:]) + ca.cross(ca.SX(p), fl))
 
 
-def integrate_base_pose(p: np.ndarray, quat: np.ndarray, v_b: np.ndarray, w_b: np.ndarray, dt: float,
-                        method: str = "euler") -> tuple[np.ndarray, np.ndarray]:
+def integrate_base_pose(
+    p: np.ndarray, quat: np.ndarray, v_b: np.ndarray, w_b: np.ndarray, dt: float, method: str = "euler"
+) -> tuple[np.ndarray, np.ndarray]:
     """One step of the base pose kinematics (5.43): p' = R_b^I(Q) v_b, Q' = E(Q) w_b, renormalised.
 
     p (3,) [m] and quat (4,) [w, x, y, z] of the base in the inertial frame; v_b (3,) [m/s], w_b (3,) [rad/s] the
@@ -170,13 +171,24 @@ class FreeFloatingModel:
         com_tol: largest accepted distance [m] of the root link's COM from its frame origin.
     """
 
-    def __init__(self, urdf_path: str | Path, tool_frame: str = "ee", viscous_friction: np.ndarray | None = None,
-                 sx_prune_tol: float = 0.0, com_tol: float = 1e-9) -> None:
+    def __init__(
+        self,
+        urdf_path: str | Path,
+        tool_frame: str = "ee",
+        viscous_friction: np.ndarray | None = None,
+        sx_prune_tol: float = 0.0,
+        com_tol: float = 1e-9,
+    ) -> None:
         self.urdf_path = Path(urdf_path)
         if not self.urdf_path.is_file():
             raise MissingInputError(self.urdf_path, URDF_PRODUCER)
-        self.arm = RigidBodyModel(self.urdf_path, tool_frame=tool_frame, gravity=0.0,
-                                  viscous_friction=viscous_friction, sx_prune_tol=sx_prune_tol)
+        self.arm = RigidBodyModel(
+            self.urdf_path,
+            tool_frame=tool_frame,
+            gravity=0.0,
+            viscous_friction=viscous_friction,
+            sx_prune_tol=sx_prune_tol,
+        )
         self.nq = self.arm.nq
         self.joint_names = list(self.arm.joint_names)
         self.tool_frame = tool_frame
@@ -188,9 +200,12 @@ class FreeFloatingModel:
             raise ArtifactError(self.urdf_path, f"free-flyer model has nv={m.nv}, expected {6 + self.nq}")
         base = m.inertias[1]
         if float(base.mass) <= 0 or float(np.linalg.norm(base.lever)) > com_tol:
-            raise ArtifactError(self.urdf_path, f"root link needs mass > 0 and its COM at the frame origin, got "
-                                f"mass {base.mass}, COM {base.lever.tolist()}",
-                                "put the root link frame at the base centre of mass (inertial origin 0 0 0)")
+            raise ArtifactError(
+                self.urdf_path,
+                f"root link needs mass > 0 and its COM at the frame origin, got "
+                f"mass {base.mass}, COM {base.lever.tolist()}",
+                "put the root link frame at the base centre of mass (inertial origin 0 0 0)",
+            )
         m.gravity.linear = np.zeros(3)
         self._data = m.createData()
         self._tool_id = m.getFrameId(tool_frame)
@@ -339,7 +354,7 @@ class FreeFloatingModel:
     def casadi_forward_dynamics(self, name: str = "fd") -> ca.Function:
         """CasADi SX function (x (2nq,1) = [q; qd], tau (nq,1)) -> xdot (2nq,1) = [qd; qdd] (5.39, with F_v qd)."""
         x, tau = ca.SX.sym("x", 2 * self.nq), ca.SX.sym("tau", self.nq)
-        q, qd = x[: self.nq], x[self.nq:]
+        q, qd = x[: self.nq], x[self.nq :]
         Mstar, cqd, _ = self._reduced_sx(q, qd)
         qdd = ldl_solve_sx(Mstar, tau - ca.DM(self.viscous_friction) * qd - cqd)
         return ca.Function(name, [x, tau], [ca.vertcat(qd, qdd)], ["x", "tau"], ["xdot"])

@@ -38,11 +38,17 @@ class JointLimits:
         for name, v in (("q_max", q_max), ("qd_max", qd_max), ("qdd_max", qdd_max)):
             a = np.asarray(v, dtype=float).reshape(-1)
             if np.any(~(a > 0)):
-                raise ConfigError(f"{field}.{name}", f"limits must be positive, got {a.tolist()}",
-                                  "give positive magnitudes; the limits are applied as [-max, max]")
+                raise ConfigError(
+                    f"{field}.{name}",
+                    f"limits must be positive, got {a.tolist()}",
+                    "give positive magnitudes; the limits are applied as [-max, max]",
+                )
             arrs[name] = a
         n = {a.shape[0] for a in arrs.values()}
         if len(n) != 1:
-            raise ConfigError(field, f"q_max, qd_max, qdd_max lengths differ: {[a.shape[0] for a in arrs.values()]}",
-                              "give one value per joint in each list")
+            raise ConfigError(
+                field,
+                f"q_max, qd_max, qdd_max lengths differ: {[a.shape[0] for a in arrs.values()]}",
+                "give one value per joint in each list",
+            )
         return cls(-arrs["q_max"], arrs["q_max"], -arrs["qd_max"], arrs["qd_max"], -arrs["qdd_max"], arrs["qdd_max"])

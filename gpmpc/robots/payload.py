@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gpmpc.atomic import atomic_path
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
 
 ADAPTER_LINK = "adapter"
@@ -28,8 +28,11 @@ def _payload_args(mass: float, offset: Sequence[float], radius: float) -> tuple[
         raise ConfigError("sim.adapter.mass", f"must be a finite mass >= 0 [kg], got {mass}", "use 0 for no adapter")
     off = np.asarray(list(offset), dtype=float).reshape(-1)
     if off.shape != (3,) or not np.all(np.isfinite(off)):
-        raise ConfigError("sim.adapter.offset", f"needs 3 finite values [m], got {off.tolist()}",
-                          "e.g. [0, 0, 0.05]: 5 cm along the tool z axis")
+        raise ConfigError(
+            "sim.adapter.offset",
+            f"needs 3 finite values [m], got {off.tolist()}",
+            "e.g. [0, 0, 0.05]: 5 cm along the tool z axis",
+        )
     if not (np.isfinite(radius) and radius > 0):
         raise ConfigError("sim.adapter.radius", f"must be positive [m], got {radius}")
     return float(mass), off, float(radius)
@@ -40,11 +43,17 @@ def add_payload_link(root: ET.Element, *, parent_link: str, mass: float, offset:
     (parent frame) to the parsed URDF ``root`` in place."""
     links = {ln.get("name") for ln in root.findall("link")}
     if parent_link not in links:
-        raise ConfigError("sim.adapter.parent_link", f"no link '{parent_link}' in the URDF",
-                          f"choose one of {sorted(n for n in links if n)}")
+        raise ConfigError(
+            "sim.adapter.parent_link",
+            f"no link '{parent_link}' in the URDF",
+            f"choose one of {sorted(n for n in links if n)}",
+        )
     if ADAPTER_LINK in links:
-        raise ConfigError("sim.adapter.parent_link", f"the URDF already has a link '{ADAPTER_LINK}'",
-                          "use the URDF without the payload")
+        raise ConfigError(
+            "sim.adapter.parent_link",
+            f"the URDF already has a link '{ADAPTER_LINK}'",
+            "use the URDF without the payload",
+        )
     i = 0.4 * mass * radius**2  # solid sphere about its centre: (2/5) m r^2 [kg m^2]
     link = ET.SubElement(root, "link", name=ADAPTER_LINK)
     inertial = ET.SubElement(link, "inertial")
@@ -57,8 +66,15 @@ def add_payload_link(root: ET.Element, *, parent_link: str, mass: float, offset:
     ET.SubElement(joint, "origin", xyz=" ".join(repr(float(v)) for v in offset), rpy="0 0 0")
 
 
-def urdf_with_payload(urdf_path: str | Path, *, mass: float = 0.5, offset: Sequence[float] = (0.0, 0.0, 0.05),
-                      parent_link: str = "tool0", radius: float = 0.03, cache_dir: str | Path | None = None) -> Path:
+def urdf_with_payload(
+    urdf_path: str | Path,
+    *,
+    mass: float = 0.5,
+    offset: Sequence[float] = (0.0, 0.0, 0.05),
+    parent_link: str = "tool0",
+    radius: float = 0.03,
+    cache_dir: str | Path | None = None,
+) -> Path:
     """Path of ``urdf_path`` with a payload of ``mass`` [kg] at ``offset`` [m] in ``parent_link``'s frame.
 
     Args:
@@ -88,8 +104,6 @@ def urdf_with_payload(urdf_path: str | Path, *, mass: float = 0.5, offset: Seque
         raise ArtifactError(src, f"not valid XML: {exc}") from exc
     add_payload_link(root, parent_link=parent_link, mass=mass, offset=off, radius=radius)
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".urdf.tmp")  # atomic: parallel runs never read half a file
-    with os.fdopen(fd, "w") as fh:
-        fh.write(ET.tostring(root, encoding="unicode"))
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:  # parallel runs never read half a file
+        tmp.write_text(ET.tostring(root, encoding="unicode"))
     return out

@@ -23,44 +23,9 @@ import numpy as np
 import pinocchio as pin
 
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
+from gpmpc.geometry.rotations import ca_rotation_matrix_to_quat, rotation_matrix_to_quat
 
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
-# Floor under the square roots of the quaternion branches: keeps unselected if_else branches finite.
-_SQRT_FLOOR = 1e-12
-
-
-# ---- rotation matrix -> quaternion (A.11 generalised: Shepperd's largest-component branch) ------------------------
-def _branches(R, t):
-    """Per branch k (largest of 1+t, 1+2R00-t, 1+2R11-t, 1+2R22-t): (4 r_k^2, k, the three off-diagonal sums)."""
-    return [(1 + t, 0, (R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])),
-            (1 + R[0, 0] - R[1, 1] - R[2, 2], 1, (R[2, 1] - R[1, 2], R[0, 1] + R[1, 0], R[0, 2] + R[2, 0])),
-            (1 - R[0, 0] + R[1, 1] - R[2, 2], 2, (R[0, 2] - R[2, 0], R[0, 1] + R[1, 0], R[1, 2] + R[2, 1])),
-            (1 - R[0, 0] - R[1, 1] + R[2, 2], 3, (R[1, 0] - R[0, 1], R[0, 2] + R[2, 0], R[1, 2] + R[2, 1]))]
-
-
-def _assemble(r, pos, sums) -> list:
-    others = iter([s / (4 * r) for s in sums])
-    return [r if i == pos else next(others) for i in range(4)]
-
-
-def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion [w, x, y, z] (4,) of a rotation matrix R (3, 3); defined for every rotation, w >= 0."""
-    R = np.asarray(R, dtype=float)
-    t = float(np.trace(R))
-    arg, pos, sums = _branches(R, t)[int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))]
-    quat = np.array(_assemble(0.5 * np.sqrt(arg), pos, sums))
-    return -quat if quat[0] < 0 else quat
-
-
-def rotation_to_quaternion_sx(R: ca.SX) -> ca.SX:
-    """Symbolic version of :func:`rotation_to_quaternion`: (3, 3) SX -> (4, 1) SX, branch chosen by if_else."""
-    t = R[0, 0] + R[1, 1] + R[2, 2]
-    q0, q1, q2, q3 = (ca.vertcat(*_assemble(0.5 * ca.sqrt(ca.fmax(arg, _SQRT_FLOOR)), pos, sums))
-                      for arg, pos, sums in _branches(R, t))
-    c0 = ca.logic_and(ca.logic_and(t >= R[0, 0], t >= R[1, 1]), t >= R[2, 2])
-    c1 = ca.logic_and(R[0, 0] >= R[1, 1], R[0, 0] >= R[2, 2])
-    quat = ca.if_else(c0, q0, ca.if_else(c1, q1, ca.if_else(R[1, 1] >= R[2, 2], q2, q3)))
-    return ca.if_else(quat[0] < 0, -quat, quat)
 
 
 # ---- small spatial-algebra helpers on SX (Featherstone, Pinocchio ordering [linear; angular]) ----------------------
@@ -97,8 +62,14 @@ class RigidBodyModel:
             that cost SX operations; 1e-9 shrinks the UR10e ABA by about a third at a <1e-9 relative change.
     """
 
-    def __init__(self, urdf_path: str | Path, tool_frame: str = "tool0", gravity: float = 9.81,
-                 viscous_friction: np.ndarray | None = None, sx_prune_tol: float = 0.0) -> None:
+    def __init__(
+        self,
+        urdf_path: str | Path,
+        tool_frame: str = "tool0",
+        gravity: float = 9.81,
+        viscous_friction: np.ndarray | None = None,
+        sx_prune_tol: float = 0.0,
+    ) -> None:
         self.urdf_path = Path(urdf_path)
         if not self.urdf_path.is_file():
             raise MissingInputError(self.urdf_path, "python tools/write_ur10e_urdf.py <ur10e_parameters.yaml>")
@@ -109,11 +80,17 @@ class RigidBodyModel:
         m = self.model
         kinds = [j.shortname() for j in m.joints[1:]]
         if any(k not in _REVOLUTE for k in kinds) or m.nq != m.nv or m.nq != m.njoints - 1:
-            raise ArtifactError(self.urdf_path, f"only bounded revolute joints are supported, got {kinds}",
-                                "use type='revolute' with an <axis> for every moving joint")
+            raise ArtifactError(
+                self.urdf_path,
+                f"only bounded revolute joints are supported, got {kinds}",
+                "use type='revolute' with an <axis> for every moving joint",
+            )
         if not m.existFrame(tool_frame):
-            raise ConfigError("robot.tool_frame", f"frame '{tool_frame}' not in {self.urdf_path.name}",
-                              f"choose one of {[f.name for f in m.frames]}")
+            raise ConfigError(
+                "robot.tool_frame",
+                f"frame '{tool_frame}' not in {self.urdf_path.name}",
+                f"choose one of {[f.name for f in m.frames]}",
+            )
         if not (np.isfinite(gravity) and gravity >= 0):
             raise ConfigError("robot.gravity", f"must be a finite magnitude >= 0, got {gravity}")
         self.nq = int(m.nq)
@@ -122,8 +99,11 @@ class RigidBodyModel:
         self.gravity = float(gravity)
         fv = np.zeros(self.nq) if viscous_friction is None else np.asarray(viscous_friction, dtype=float).reshape(-1)
         if fv.shape != (self.nq,) or np.any(~(fv >= 0)):
-            raise ConfigError("robot.viscous_friction", f"need {self.nq} values >= 0, got {fv.tolist()}",
-                              "give one non-negative coefficient [N m s/rad] per joint")
+            raise ConfigError(
+                "robot.viscous_friction",
+                f"need {self.nq} values >= 0, got {fv.tolist()}",
+                "give one non-negative coefficient [N m s/rad] per joint",
+            )
         self.viscous_friction = fv
         if not (np.isfinite(sx_prune_tol) and 0 <= sx_prune_tol < 1e-3):
             raise ConfigError("robot.sx_prune_tol", f"must lie in [0, 1e-3), got {sx_prune_tol}", "use 0 or 1e-9")
@@ -136,8 +116,9 @@ class RigidBodyModel:
         self._data = m.createData()
         self._tool_id = m.getFrameId(tool_frame)
         self._parents = [int(m.parents[i]) - 1 for i in range(1, m.njoints)]  # -1 = world
-        self._placements = [(prune(m.jointPlacements[i].rotation), prune(m.jointPlacements[i].translation))
-                            for i in range(1, m.njoints)]
+        self._placements = [
+            (prune(m.jointPlacements[i].rotation), prune(m.jointPlacements[i].translation)) for i in range(1, m.njoints)
+        ]
         self._axes = [self._joint_axis(i) for i in range(1, m.njoints)]
         self._inertias = [prune(m.inertias[i].matrix()) for i in range(1, m.njoints)]  # 6x6, joint frame
         tool = m.frames[self._tool_id]
@@ -176,12 +157,13 @@ class RigidBodyModel:
         """Tool position p (3,) [m] and unit quaternion [w, x, y, z] (4,) in the world frame (eqs. 2.20, 5.10)."""
         pin.framesForwardKinematics(self.model, self._data, np.asarray(q, dtype=float))
         oMf = self._data.oMf[self._tool_id]
-        return oMf.translation.copy(), rotation_to_quaternion(oMf.rotation)
+        return oMf.translation.copy(), rotation_matrix_to_quat(oMf.rotation)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian (6, nq) of the tool frame, [linear; angular] in world axes (eq. 2.23)."""
-        return pin.computeFrameJacobian(self.model, self._data, np.asarray(q, dtype=float), self._tool_id,
-                                        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).copy()
+        return pin.computeFrameJacobian(
+            self.model, self._data, np.asarray(q, dtype=float), self._tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).copy()
 
     # ---- symbolic building blocks ----------------------------------------------------------------------------------
     def _joint_transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
@@ -281,7 +263,7 @@ class RigidBodyModel:
     def casadi_forward_dynamics(self, name: str = "fd") -> ca.Function:
         """CasADi SX function (x (2nq,1) = [q; qd], tau (nq,1)) -> xdot (2nq,1) = [qd; qdd] (ABA, with F_v qd)."""
         x, tau = ca.SX.sym("x", 2 * self.nq), ca.SX.sym("tau", self.nq)
-        q, qd = x[: self.nq], x[self.nq:]
+        q, qd = x[: self.nq], x[self.nq :]
         qdd = self._aba_sx(q, qd, tau - ca.DM(self.viscous_friction) * qd)
         return ca.Function(name, [x, tau], [ca.vertcat(qd, qdd)], ["x", "tau"], ["xdot"])
 
@@ -295,7 +277,7 @@ class RigidBodyModel:
         """CasADi SX function q (nq,1) -> tool position p (3,1) [m], quat (4,1) [w, x, y, z] (2.20, 5.10, A.11)."""
         q = ca.SX.sym("q", self.nq)
         R, p = self._tool_pose_sx(self._world_poses_sx(q))
-        return ca.Function(name, [q], [p, rotation_to_quaternion_sx(R)], ["q"], ["p", "quat"])
+        return ca.Function(name, [q], [p, ca_rotation_matrix_to_quat(R)], ["q"], ["p", "quat"])
 
     def casadi_jacobian(self, name: str = "tool_jacobian") -> ca.Function:
         """CasADi SX function q (nq,1) -> J (6, nq), [linear; angular] in world axes at the tool origin (2.23)."""

@@ -54,8 +54,11 @@ class FloatingBaseKinematics:
     def _base(self, base_pose: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         b = self.default_base_pose if base_pose is None else np.asarray(base_pose, dtype=float).reshape(-1)
         if b.shape != (BASE_PARAMS,) or not np.all(np.isfinite(b)):
-            raise ConfigError("base_pose", f"need {BASE_PARAMS} finite values [p (3); quat (4)], got shape {b.shape}",
-                              "pass [x, y, z, w, qx, qy, qz] of the base in the inertial frame")
+            raise ConfigError(
+                "base_pose",
+                f"need {BASE_PARAMS} finite values [p (3); quat (4)], got shape {b.shape}",
+                "pass [x, y, z, w, qx, qy, qz] of the base in the inertial frame",
+            )
         return b[:3], quat_normalize(b[3:])
 
     def forward_kinematics(self, q: np.ndarray, base_pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -129,14 +132,21 @@ class SpaceArm:
         lim = cfg.get("limits")
         if lim is None:
             raise ConfigError("robot.limits", "missing", "give q_max, qd_max and qdd_max, one value per joint")
-        q_max, qd_max, qdd_max = (joint_vector(lim.get(k), f"robot.limits.{k}", n, positive=True)
-                                  for k in ("q_max", "qd_max", "qdd_max"))
+        q_max, qd_max, qdd_max = (
+            joint_vector(lim.get(k), f"robot.limits.{k}", n, positive=True) for k in ("q_max", "qd_max", "qdd_max")
+        )
         limits = JointLimits.symmetric(q_max, qd_max, qdd_max)
         base = cfg.get("base_initial") or {}
         position, rpy_deg = base.get("position", [0.0, 0.0, 0.0]), base.get("rpy_deg", [0.0, 0.0, 0.0])
         kin = FloatingBaseKinematics(prior, position, rpy_deg)
-        return cls(name=str(cfg.get("name", "space3")), true_model=true, prior_model=prior, limits=limits,
-                   tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True), kinematics=kin,
-                   base_initial_pose=kin.default_base_pose.copy(),
-                   base_position=np.asarray(list(position), dtype=float),
-                   base_rpy_deg=np.asarray(list(rpy_deg), dtype=float))
+        return cls(
+            name=str(cfg.get("name", "space3")),
+            true_model=true,
+            prior_model=prior,
+            limits=limits,
+            tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True),
+            kinematics=kin,
+            base_initial_pose=kin.default_base_pose.copy(),
+            base_position=np.asarray(list(position), dtype=float),
+            base_rpy_deg=np.asarray(list(rpy_deg), dtype=float),
+        )

@@ -59,8 +59,11 @@ class UR10eArm:
         prior_gravity = cfg.get("prior_gravity")  # §6.3: g = 0 in the prior when the robot compensates gravity
         prior_gravity = gravity if prior_gravity is None else float(prior_gravity)
         if not (np.isfinite(prior_gravity) and prior_gravity >= 0):
-            raise ConfigError("robot.prior_gravity", f"must be a finite magnitude >= 0, got {prior_gravity}",
-                              "use 0 (the robot compensates gravity), or null for robot.gravity")
+            raise ConfigError(
+                "robot.prior_gravity",
+                f"must be a finite magnitude >= 0, got {prior_gravity}",
+                "use 0 (the robot compensates gravity), or null for robot.gravity",
+            )
         prune = float(cfg.get("sx_prune_tol", 0.0))
         true_urdf, prior_urdf = _urdf(cfg, "urdf_true"), _urdf(cfg, "urdf_prior")
         prior = RigidBodyModel(prior_urdf, tool_frame=tool, gravity=prior_gravity, sx_prune_tol=prune)
@@ -68,8 +71,11 @@ class UR10eArm:
         fv = joint_vector(cfg.get("viscous_friction"), "robot.viscous_friction", n, positive=False)
         true = RigidBodyModel(true_urdf, tool_frame=tool, gravity=gravity, viscous_friction=fv, sx_prune_tol=prune)
         if true.joint_names != prior.joint_names:
-            raise ConfigError("robot.urdf_prior", f"joints {prior.joint_names} differ from the true model's "
-                              f"{true.joint_names}", "both URDFs must describe the same kinematic chain")
+            raise ConfigError(
+                "robot.urdf_prior",
+                f"joints {prior.joint_names} differ from the true model's {true.joint_names}",
+                "both URDFs must describe the same kinematic chain",
+            )
         lim = cfg.get("limits")
         if lim is None:
             raise ConfigError("robot.limits", "missing", "give q_max, qd_max and qdd_max, one value per joint")
@@ -78,5 +84,11 @@ class UR10eArm:
             raise ConfigError("robot.limits", f"{limits.nq} joints, the URDF has {n}", "give one value per joint")
         base = cfg.get("base_in_world") or {}
         kin = WorldFrameKinematics(prior, base.get("position", [0.0, 0.0, 0.0]), base.get("rpy_deg", [0.0, 0.0, 0.0]))
-        return cls(name=str(cfg.get("name", "ur10e")), true_model=true, prior_model=prior, limits=limits,
-                   tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True), kinematics=kin)
+        return cls(
+            name=str(cfg.get("name", "ur10e")),
+            true_model=true,
+            prior_model=prior,
+            limits=limits,
+            tau_max=joint_vector(cfg.get("tau_max"), "robot.tau_max", n, positive=True),
+            kinematics=kin,
+        )

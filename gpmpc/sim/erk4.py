@@ -37,16 +37,20 @@ class ERK4Simulator:
     drawn from a generator seeded by ``seed`` (thesis §6.1: dt = 1 ms, sigma = 2e-4 rad/s).
     """
 
-    def __init__(self, model: ForwardDynamics, *, dt: float, control_period: float,
-                 velocity_noise_std: float, seed: int) -> None:
+    def __init__(
+        self, model: ForwardDynamics, *, dt: float, control_period: float, velocity_noise_std: float, seed: int
+    ) -> None:
         if dt <= 0:
             raise ConfigError("sim.dt", f"must be positive, got {dt}")
         if control_period <= 0:
             raise ConfigError("sim.control_period", f"must be positive, got {control_period}")
         ratio = control_period / dt
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ConfigError("sim.control_period", f"{control_period} s is not a multiple of sim.dt={dt} s",
-                              "choose dt dividing the control period, e.g. dt=0.001 for 0.01")
+            raise ConfigError(
+                "sim.control_period",
+                f"{control_period} s is not a multiple of sim.dt={dt} s",
+                "choose dt dividing the control period, e.g. dt=0.001 for 0.01",
+            )
         if velocity_noise_std < 0:
             raise ConfigError("sim.velocity_noise_std", f"must be >= 0, got {velocity_noise_std}")
         self.model = model

@@ -8,13 +8,16 @@ off so that this term is the only dissipation. PyBullet integrates with semi-imp
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
-import pybullet as p
 
 from gpmpc.errors import ConfigError, GpmpcError, MissingInputError, NonFiniteDataError
 from gpmpc.geometry.placement import placement_from_config
@@ -22,6 +25,29 @@ from gpmpc.geometry.rotations import quat_to_rotation_matrix
 from gpmpc.sim.base import Measurement
 
 log = logging.getLogger(__name__)
+
+
+def _import_pybullet_quietly() -> ModuleType:
+    """``import pybullet`` without its build-time banner, which its C code prints on import (to stderr); a failing
+    import still raises its Python error after the streams are restored."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    try:
+        with open(os.devnull, "w") as null:
+            for fd in saved:
+                os.dup2(null.fileno(), fd)
+            import pybullet
+
+            ctypes.CDLL(None).fflush(None)  # C's buffered streams out before they are restored
+    finally:
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
+    return pybullet
+
+
+p = _import_pybullet_quietly()
 
 
 @dataclass(frozen=True)
@@ -49,8 +75,9 @@ def _base_placement(position, rpy_deg, fixed_base: bool) -> tuple[list[float], l
     """PyBullet (position, quaternion [x, y, z, w]) of the configured initial base pose, or None (URDF pose)."""
     if position is None and rpy_deg is None:
         return None
-    pos, (w, x, y, z) = placement_from_config(position, rpy_deg, "robot.base_initial",
-                                              "e.g. base_initial: {position: [0, 0, 1], rpy_deg: [90, 0, 0]}")
+    pos, (w, x, y, z) = placement_from_config(
+        position, rpy_deg, "robot.base_initial", "e.g. base_initial: {position: [0, 0, 1], rpy_deg: [90, 0, 0]}"
+    )
     return pos.tolist(), [float(x), float(y), float(z), float(w)]
 
 
@@ -62,8 +89,11 @@ def _check_timing(dt: float, control_period: float) -> int:
         raise ConfigError("sim.control_period", f"must be positive, got {control_period}")
     ratio = control_period / dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError("sim.control_period", f"{control_period} s is not a multiple of sim.dt={dt} s",
-                          "choose dt dividing the control period, e.g. dt=0.005 for 0.01 or 0.015")
+        raise ConfigError(
+            "sim.control_period",
+            f"{control_period} s is not a multiple of sim.dt={dt} s",
+            "choose dt dividing the control period, e.g. dt=0.005 for 0.01 or 0.015",
+        )
     return int(round(ratio))
 
 
@@ -98,11 +128,22 @@ class PyBulletSimulator:
     ``true_state`` / ``measure`` use joint coordinates only, shape (2 nq,) = [q (rad), qd (rad/s)].
     """
 
-    def __init__(self, urdf_path: str | Path, *, dt: float, control_period: float, velocity_noise_std: float,
-                 seed: int, viscous_friction: Sequence[float] | np.ndarray, gravity: float,
-                 fixed_base: bool = True, joint_names: Sequence[str] | None = None,
-                 base_position: Sequence[float] | None = None, base_rpy_deg: Sequence[float] | None = None,
-                 base_twist: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        urdf_path: str | Path,
+        *,
+        dt: float,
+        control_period: float,
+        velocity_noise_std: float,
+        seed: int,
+        viscous_friction: Sequence[float] | np.ndarray,
+        gravity: float,
+        fixed_base: bool = True,
+        joint_names: Sequence[str] | None = None,
+        base_position: Sequence[float] | None = None,
+        base_rpy_deg: Sequence[float] | None = None,
+        base_twist: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.substeps = _check_timing(dt, control_period)
         if not velocity_noise_std >= 0:
             raise ConfigError("sim.velocity_noise_std", f"must be >= 0, got {velocity_noise_std}")
@@ -133,11 +174,13 @@ class PyBulletSimulator:
     def _setup(self, path: Path, joint_names: Sequence[str] | None, viscous_friction) -> None:
         cid = self._client
         try:
-            self._body = p.loadURDF(str(path), useFixedBase=self.fixed_base, flags=p.URDF_USE_INERTIA_FROM_FILE,
-                                    physicsClientId=cid)
+            self._body = p.loadURDF(
+                str(path), useFixedBase=self.fixed_base, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid
+            )
         except p.error as exc:
-            raise ConfigError("sim.urdf_path", f"PyBullet cannot load {path}: {exc}",
-                              "check the URDF (and that its mesh files exist)") from exc
+            raise ConfigError(
+                "sim.urdf_path", f"PyBullet cannot load {path}: {exc}", "check the URDF (and that its mesh files exist)"
+            ) from exc
         revolute: dict[str, int] = {}
         for j in range(p.getNumJoints(self._body, physicsClientId=cid)):
             info = p.getJointInfo(self._body, j, physicsClientId=cid)
@@ -149,8 +192,9 @@ class PyBulletSimulator:
             names = list(joint_names)
             unknown = [n for n in names if n not in revolute]
             if unknown:
-                raise ConfigError("sim.joint_names", f"not revolute joints of {path.name}: {unknown}",
-                                  f"choose from {list(revolute)}")
+                raise ConfigError(
+                    "sim.joint_names", f"not revolute joints of {path.name}: {unknown}", f"choose from {list(revolute)}"
+                )
             if len(set(names)) != len(names):
                 raise ConfigError("sim.joint_names", f"contains duplicates: {names}")
         if not names:
@@ -166,13 +210,18 @@ class PyBulletSimulator:
         self.viscous_friction = f_v
         # Joint damping and link damping off for every link (base = -1), so -F_v qd is the only dissipation.
         for link in range(-1, p.getNumJoints(self._body, physicsClientId=cid)):
-            p.changeDynamics(self._body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
-                             physicsClientId=cid)
+            p.changeDynamics(
+                self._body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=cid
+            )
         # Default velocity motors (target 0) act as brakes; zero force disables them for all movable joints.
-        movable = [j for j in range(p.getNumJoints(self._body, physicsClientId=cid))
-                   if p.getJointInfo(self._body, j, physicsClientId=cid)[2] != p.JOINT_FIXED]
-        p.setJointMotorControlArray(self._body, movable, p.VELOCITY_CONTROL, forces=[0.0] * len(movable),
-                                    physicsClientId=cid)
+        movable = [
+            j
+            for j in range(p.getNumJoints(self._body, physicsClientId=cid))
+            if p.getJointInfo(self._body, j, physicsClientId=cid)[2] != p.JOINT_FIXED
+        ]
+        p.setJointMotorControlArray(
+            self._body, movable, p.VELOCITY_CONTROL, forces=[0.0] * len(movable), physicsClientId=cid
+        )
         p.setTimeStep(self.dt, physicsClientId=cid)
         p.setGravity(0.0, 0.0, -self.gravity, physicsClientId=cid)
         self._base_pose = p.getBasePositionAndOrientation(self._body, physicsClientId=cid)
@@ -206,8 +255,9 @@ class PyBulletSimulator:
         cid = self._require_client()
         qd = self._joint_states()[1]
         damping = self._friction(qd)  # explicit joint friction, tau_applied = tau + friction
-        p.setJointMotorControlArray(self._body, self._joints, p.TORQUE_CONTROL, forces=(tau + damping).tolist(),
-                                    physicsClientId=cid)
+        p.setJointMotorControlArray(
+            self._body, self._joints, p.TORQUE_CONTROL, forces=(tau + damping).tolist(), physicsClientId=cid
+        )
         p.stepSimulation(physicsClientId=cid)
         self.last_damping_torque = damping
 
@@ -220,8 +270,11 @@ class PyBulletSimulator:
         return self._noisy(*self._joint_states())
 
     def _noisy(self, q: np.ndarray, qd: np.ndarray) -> Measurement:
-        noise = self._rng.normal(0.0, self.velocity_noise_std, self.nq) if self.velocity_noise_std > 0 \
+        noise = (
+            self._rng.normal(0.0, self.velocity_noise_std, self.nq)
+            if self.velocity_noise_std > 0
             else np.zeros(self.nq)
+        )
         return Measurement(q=q, qd=qd + noise)
 
     @property
@@ -235,8 +288,12 @@ class PyBulletSimulator:
         pos, quat_xyzw = p.getBasePositionAndOrientation(self._body, physicsClientId=cid)
         v, w = p.getBaseVelocity(self._body, physicsClientId=cid)
         x, y, z, qw = quat_xyzw
-        return BaseState(position=np.asarray(pos, float), quat=np.array([qw, x, y, z]),
-                         velocity=np.asarray(v, float), angular_velocity=np.asarray(w, float))
+        return BaseState(
+            position=np.asarray(pos, float),
+            quat=np.array([qw, x, y, z]),
+            velocity=np.asarray(v, float),
+            angular_velocity=np.asarray(w, float),
+        )
 
     # -- lifetime ----------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -271,8 +328,10 @@ class PyBulletSimulator:
     def _vector(self, v: np.ndarray, what: str) -> np.ndarray:
         v = np.asarray(v, dtype=float)
         if v.shape != (self.nq,):
-            raise GpmpcError(f"{what} has shape {v.shape}, expected ({self.nq},) for joints {list(self.joint_names)}",
-                             "pass one value per actuated joint")
+            raise GpmpcError(
+                f"{what} has shape {v.shape}, expected ({self.nq},) for joints {list(self.joint_names)}",
+                "pass one value per actuated joint",
+            )
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise NonFiniteDataError(what, int(bad[0]), "check the controller output / initial state")

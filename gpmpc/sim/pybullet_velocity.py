@@ -44,12 +44,18 @@ class OwnModel(Protocol):
 
 
 def _gain(value: float | Sequence[float], nq: int, field: str, allow_zero: bool) -> np.ndarray:
-    v = np.broadcast_to(np.asarray(value, dtype=float), (nq,)).copy() if np.ndim(value) == 0 \
+    v = (
+        np.broadcast_to(np.asarray(value, dtype=float), (nq,)).copy()
+        if np.ndim(value) == 0
         else np.asarray(list(value), dtype=float)
+    )
     ok = v.shape == (nq,) and np.all(np.isfinite(v)) and (np.all(v >= 0) if allow_zero else np.all(v > 0))
     if not ok:
-        raise ConfigError(field, f"needs a scalar or {nq} finite {'>= 0' if allow_zero else '> 0'} values, got "
-                          f"{np.asarray(value).tolist()}", "see conf/sim/pybullet_velocity.yaml")
+        raise ConfigError(
+            field,
+            f"needs a scalar or {nq} finite {'>= 0' if allow_zero else '> 0'} values, got {np.asarray(value).tolist()}",
+            "see conf/sim/pybullet_velocity.yaml",
+        )
     return v
 
 
@@ -77,22 +83,47 @@ class PyBulletVelocitySimulator(PyBulletSimulator):
 
     command_kind = "velocity"
 
-    def __init__(self, urdf_path: str | Path, *, own_model: OwnModel, dt: float, control_period: float,
-                 velocity_noise_std: float, seed: int, viscous_friction: Sequence[float] | np.ndarray, gravity: float,
-                 tau_max: Sequence[float] | np.ndarray, loop_period: float = 0.002,
-                 kv: float | Sequence[float] = 300.0, ki: float | Sequence[float] = 22500.0,
-                 joint_names: Sequence[str] | None = None, command_latency: float = 0.0,
-                 measurement_latency: float = 0.0, speedj_acceleration: float | None = None,
-                 coulomb_friction: float | Sequence[float] | None = None) -> None:
+    def __init__(
+        self,
+        urdf_path: str | Path,
+        *,
+        own_model: OwnModel,
+        dt: float,
+        control_period: float,
+        velocity_noise_std: float,
+        seed: int,
+        viscous_friction: Sequence[float] | np.ndarray,
+        gravity: float,
+        tau_max: Sequence[float] | np.ndarray,
+        loop_period: float = 0.002,
+        kv: float | Sequence[float] = 300.0,
+        ki: float | Sequence[float] = 22500.0,
+        joint_names: Sequence[str] | None = None,
+        command_latency: float = 0.0,
+        measurement_latency: float = 0.0,
+        speedj_acceleration: float | None = None,
+        coulomb_friction: float | Sequence[float] | None = None,
+    ) -> None:
         if not (np.isfinite(loop_period) and loop_period > 0):
             raise ConfigError("sim.loop_period", f"must be positive, got {loop_period}", "UR controllers: 0.002")
         ratio = loop_period / dt if dt > 0 else np.nan
         if not (np.isfinite(ratio) and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
-            raise ConfigError("sim.loop_period", f"{loop_period} s is not a multiple of sim.dt={dt} s",
-                              "choose dt dividing the loop period, e.g. dt=0.001 for loop_period=0.002")
-        super().__init__(urdf_path, dt=dt, control_period=control_period, velocity_noise_std=velocity_noise_std,
-                         seed=seed, viscous_friction=viscous_friction, gravity=gravity, fixed_base=True,
-                         joint_names=joint_names)
+            raise ConfigError(
+                "sim.loop_period",
+                f"{loop_period} s is not a multiple of sim.dt={dt} s",
+                "choose dt dividing the loop period, e.g. dt=0.001 for loop_period=0.002",
+            )
+        super().__init__(
+            urdf_path,
+            dt=dt,
+            control_period=control_period,
+            velocity_noise_std=velocity_noise_std,
+            seed=seed,
+            viscous_friction=viscous_friction,
+            gravity=gravity,
+            fixed_base=True,
+            joint_names=joint_names,
+        )
         self.loop_period = float(loop_period)
         self.loop_substeps = int(round(ratio))
         self.kv = _gain(kv, self.nq, "sim.kv", allow_zero=False)
@@ -108,13 +139,13 @@ class PyBulletVelocitySimulator(PyBulletSimulator):
         self._reset_loop(np.zeros(2 * self.nq))
 
     def _reset_loop(self, x0: np.ndarray) -> None:
-        self._tick = 0                       # global physics sub-step counter (loop runs when tick % n == 0)
-        self._integral = np.zeros(self.nq)   # integral of the velocity error [rad]
-        self._tau_loop = np.zeros(self.nq)   # motor torque held since the last loop tick [N m]
+        self._tick = 0  # global physics sub-step counter (loop runs when tick % n == 0)
+        self._integral = np.zeros(self.nq)  # integral of the velocity error [rad]
+        self._tau_loop = np.zeros(self.nq)  # motor torque held since the last loop tick [N m]
         self.last_applied_torque = np.zeros(self.nq)
-        self._command.reset(x0[self.nq:])    # the set-point in force before the first command: hold qd0
-        self._measured.reset(x0)             # the state readable before latency has elapsed
-        self._ramp.reset(x0[self.nq:])
+        self._command.reset(x0[self.nq :])  # the set-point in force before the first command: hold qd0
+        self._measured.reset(x0)  # the state readable before latency has elapsed
+        self._ramp.reset(x0[self.nq :])
         if np.any(self.coulomb_friction > 0):
             self._inertia = np.diag(self.own_model.mass_matrix(x0[: self.nq])).copy()
 
@@ -174,20 +205,35 @@ def build_from_config(s: Any, robot: Any, common: dict[str, Any]) -> PyBulletVel
     urdf = getattr(true, "urdf_path", None)
     tau_max = getattr(robot, "tau_max", None)
     if urdf is None or tau_max is None:
-        raise ConfigError("sim.name", f"robot '{robot.name}' has no URDF / tau_max for pybullet_velocity",
-                          "use a URDF robot with torque limits (robot=ur10e)")
+        raise ConfigError(
+            "sim.name",
+            f"robot '{robot.name}' has no URDF / tau_max for pybullet_velocity",
+            "use a URDF robot with torque limits (robot=ur10e)",
+        )
     adapter = s.get("adapter") or {}
-    path = urdf_with_payload(urdf, mass=float(adapter.get("mass", 0.0)),
-                             offset=list(adapter.get("offset", [0.0, 0.0, 0.05])),
-                             parent_link=str(adapter.get("parent_link", "tool0")),
-                             radius=float(adapter.get("radius", 0.03)), cache_dir=adapter.get("cache_dir"))
+    path = urdf_with_payload(
+        urdf,
+        mass=float(adapter.get("mass", 0.0)),
+        offset=list(adapter.get("offset", [0.0, 0.0, 0.05])),
+        parent_link=str(adapter.get("parent_link", "tool0")),
+        radius=float(adapter.get("radius", 0.03)),
+        cache_dir=adapter.get("cache_dir"),
+    )
     kv, ki = s.get("kv", 300.0), s.get("ki", 22500.0)
     coulomb, ramp = s.get("coulomb_friction"), s.get("speedj_acceleration")
     return PyBulletVelocitySimulator(
-        path, own_model=true, **common, viscous_friction=true.viscous_friction, gravity=float(true.gravity),
-        tau_max=tau_max, loop_period=float(s.get("loop_period", 0.002)),
-        kv=list(kv) if hasattr(kv, "__len__") else float(kv), ki=list(ki) if hasattr(ki, "__len__") else float(ki),
-        joint_names=true.joint_names, command_latency=float(s.get("command_latency", 0.0)),
+        path,
+        own_model=true,
+        **common,
+        viscous_friction=true.viscous_friction,
+        gravity=float(true.gravity),
+        tau_max=tau_max,
+        loop_period=float(s.get("loop_period", 0.002)),
+        kv=list(kv) if hasattr(kv, "__len__") else float(kv),
+        ki=list(ki) if hasattr(ki, "__len__") else float(ki),
+        joint_names=true.joint_names,
+        command_latency=float(s.get("command_latency", 0.0)),
         measurement_latency=float(s.get("measurement_latency", 0.0)),
         speedj_acceleration=None if ramp is None else float(ramp),
-        coulomb_friction=list(coulomb) if hasattr(coulomb, "__len__") else coulomb)
+        coulomb_friction=list(coulomb) if hasattr(coulomb, "__len__") else coulomb,
+    )

@@ -60,8 +60,11 @@ class SpeedjRamp:
 
     def __init__(self, acceleration: float | None, period: float, nq: int) -> None:
         if acceleration is not None and not (np.isfinite(acceleration) and acceleration > 0):
-            raise ConfigError("sim.speedj_acceleration", f"must be > 0 [rad/s^2] or null, got {acceleration}",
-                              "e.g. 0.5 (ur_rtde's speedJ default)")
+            raise ConfigError(
+                "sim.speedj_acceleration",
+                f"must be > 0 [rad/s^2] or null, got {acceleration}",
+                "e.g. 0.5 (ur_rtde's speedJ default)",
+            )
         self.acceleration = None if acceleration is None else float(acceleration)
         self.period = float(period)
         self.target = np.zeros(nq)
@@ -91,9 +94,17 @@ def coulomb_torque(qd: np.ndarray, coulomb: np.ndarray, inertia: np.ndarray, dt:
 
 def check_coulomb(values: float | Sequence[float] | None, nq: int) -> np.ndarray:
     """The ``sim.coulomb_friction`` knob (scalar, (nq,) or null = none), validated."""
-    f = np.zeros(nq) if values is None else np.broadcast_to(np.asarray(values, dtype=float), (nq,)).copy() \
-        if np.ndim(values) == 0 else np.asarray(list(values), dtype=float)
+    f = (
+        np.zeros(nq)
+        if values is None
+        else np.broadcast_to(np.asarray(values, dtype=float), (nq,)).copy()
+        if np.ndim(values) == 0
+        else np.asarray(list(values), dtype=float)
+    )
     if f.shape != (nq,) or not np.all(np.isfinite(f)) or np.any(f < 0):
-        raise ConfigError("sim.coulomb_friction", f"needs a scalar or {nq} finite values >= 0 [N m], got "
-                          f"{np.asarray(values).tolist()}", "e.g. [9.9, 9.9, 4.5, 1.7, 1.7, 1.7] (null = none)")
+        raise ConfigError(
+            "sim.coulomb_friction",
+            f"needs a scalar or {nq} finite values >= 0 [N m], got {np.asarray(values).tolist()}",
+            "e.g. [9.9, 9.9, 4.5, 1.7, 1.7, 1.7] (null = none)",
+        )
     return f

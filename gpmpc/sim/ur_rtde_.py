@@ -65,8 +65,11 @@ def _require_reachable(ip: str, port: int, timeout: float) -> None:
         with socket.create_connection((ip, port), timeout=timeout):
             pass
     except OSError as exc:
-        raise ConfigError("sim.robot_ip", f"cannot reach the robot at {ip}:{port} within {timeout} s ({exc})",
-                          "check the IP, the network, and that the robot (or URSim) is on, in remote control") from exc
+        raise ConfigError(
+            "sim.robot_ip",
+            f"cannot reach the robot at {ip}:{port} within {timeout} s ({exc})",
+            "check the IP, the network, and that the robot (or URSim) is on, in remote control",
+        ) from exc
 
 
 class URRTDEInterface:
@@ -84,14 +87,27 @@ class URRTDEInterface:
 
     command_kind = "velocity"
 
-    def __init__(self, control: Any, receive: Any, *, control_period: float, nq: int = 6,
-                 speedj_acceleration: float = 1.5, speedj_time: float = 0.0, movej_speed: float = 0.3,
-                 movej_acceleration: float = 0.5, clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        control: Any,
+        receive: Any,
+        *,
+        control_period: float,
+        nq: int = 6,
+        speedj_acceleration: float = 1.5,
+        speedj_time: float = 0.0,
+        movej_speed: float = 0.3,
+        movej_acceleration: float = 0.5,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if not control_period > 0:
             raise ConfigError("sim.control_period", f"must be positive, got {control_period}")
-        for field, v in (("sim.speedj_acceleration", speedj_acceleration), ("sim.movej_speed", movej_speed),
-                         ("sim.movej_acceleration", movej_acceleration)):
+        for field, v in (
+            ("sim.speedj_acceleration", speedj_acceleration),
+            ("sim.movej_speed", movej_speed),
+            ("sim.movej_acceleration", movej_acceleration),
+        ):
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(field, f"must be positive, got {v}")
         if not (np.isfinite(speedj_time) and speedj_time >= 0):
@@ -123,12 +139,21 @@ class URRTDEInterface:
             control = rtde_control.RTDEControlInterface(ip, freq)
             receive = rtde_receive.RTDEReceiveInterface(ip, freq)
         except RuntimeError as exc:
-            raise ConfigError("sim.robot_ip", f"RTDE connection to {ip} failed: {exc}",
-                              "put the robot in remote control mode and check that no other RTDE client runs") from exc
-        return cls(control, receive, control_period=float(s.control_period), nq=nq,
-                   speedj_acceleration=float(s.get("speedj_acceleration", 1.5)),
-                   speedj_time=float(s.get("speedj_time", 0.0)), movej_speed=float(s.get("movej_speed", 0.3)),
-                   movej_acceleration=float(s.get("movej_acceleration", 0.5)))
+            raise ConfigError(
+                "sim.robot_ip",
+                f"RTDE connection to {ip} failed: {exc}",
+                "put the robot in remote control mode and check that no other RTDE client runs",
+            ) from exc
+        return cls(
+            control,
+            receive,
+            control_period=float(s.control_period),
+            nq=nq,
+            speedj_acceleration=float(s.get("speedj_acceleration", 1.5)),
+            speedj_time=float(s.get("speedj_time", 0.0)),
+            movej_speed=float(s.get("movej_speed", 0.3)),
+            movej_acceleration=float(s.get("movej_acceleration", 0.5)),
+        )
 
     # -- back-end interface ------------------------------------------------------------------------------------
     def reset(self, q0: np.ndarray, qd0: np.ndarray) -> None:
@@ -162,8 +187,9 @@ class URRTDEInterface:
 
     def measure(self) -> Measurement:
         """Joint angles ``getActualQ`` (nq,) [rad] and velocities ``getActualQd`` (nq,) [rad/s]."""
-        return Measurement(q=np.asarray(self.receive.getActualQ(), dtype=float),
-                           qd=np.asarray(self.receive.getActualQd(), dtype=float))
+        return Measurement(
+            q=np.asarray(self.receive.getActualQ(), dtype=float), qd=np.asarray(self.receive.getActualQd(), dtype=float)
+        )
 
     @property
     def true_state(self) -> np.ndarray:

@@ -28,8 +28,18 @@ from gpmpc.stages.sweep_index import read_index
 from gpmpc.stages.tabulate import metrics_from_log, qp_failure_share
 from gpmpc.stages.variants import NOT_IDENTITY
 
-METRICS = ["rmse_q", "rmse_p", "rmse_o_deg", "rmse_pred", "t_solver_mean_ms", "t_solver_median_ms",
-           "t_solver_p99_ms", "t_prep_median_ms", "t_feedback_median_ms", "qp_failure_share"]
+METRICS = [
+    "rmse_q",
+    "rmse_p",
+    "rmse_o_deg",
+    "rmse_pred",
+    "t_solver_mean_ms",
+    "t_solver_median_ms",
+    "t_solver_p99_ms",
+    "t_prep_median_ms",
+    "t_feedback_median_ms",
+    "qp_failure_share",
+]
 NEEDED = (ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER)
 
 
@@ -58,16 +68,25 @@ def log_row(path: Path) -> dict[str, Any]:
     log = read_log(path, require_topics=NEEDED)
     run = log.metadata.get("run", {})
     cfg = log.meta_json("run", "config") if "config" in run else {}
-    return {"experiment": run.get("experiment", ""), "controller": cfg.get("controller", {}).get("name", ""),
-            "stage": run.get("stage", ""), "variant": run.get("variant", ""), "log": str(path),
-            **metrics_from_log(log), "qp_failure_share": qp_failure_share(log)}
+    return {
+        "experiment": run.get("experiment", ""),
+        "controller": cfg.get("controller", {}).get("name", ""),
+        "stage": run.get("stage", ""),
+        "variant": run.get("variant", ""),
+        "log": str(path),
+        **metrics_from_log(log),
+        "qp_failure_share": qp_failure_share(log),
+    }
 
 
 def _sweep_rows(sweep: Path) -> tuple[list[dict], list[dict]]:
     jobs = read_index(sweep)
     if not jobs:
-        raise ConfigError("aggregate.sweep", f"{sweep} has no {sweep / 'index.jsonl'}",
-                          "point it at a folder written by `gpmpc <stage> -m ...` (results/multirun/<name>)")
+        raise ConfigError(
+            "aggregate.sweep",
+            f"{sweep} has no {sweep / 'index.jsonl'}",
+            "point it at a folder written by `gpmpc <stage> -m ...` (results/multirun/<name>)",
+        )
     rows, failed = [], []
     for num, job in sorted(jobs.items()):
         swept = override_columns(job.get("overrides", []))
@@ -95,8 +114,7 @@ def _glob_rows(pattern: str) -> tuple[list[dict], list[dict]]:
         try:
             log = read_log(path, require_topics=NEEDED)
             swept = log.meta_json("run", "config_diff") if "config_diff" in log.metadata.get("run", {}) else {}
-            rows.append({**{k: str(v) if isinstance(v, list | dict) else v for k, v in swept.items()},
-                         **log_row(path)})
+            rows.append({**{k: str(v) if isinstance(v, list | dict) else v for k, v in swept.items()}, **log_row(path)})
         except GpmpcError as err:
             failed.append({"log": str(path), "status": "UNREADABLE", "error": str(err)})
     return rows, failed
@@ -106,8 +124,11 @@ def summary(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
     """Median, mean, std, min, max and count of every metric per group of ``by``."""
     missing = [c for c in by if c not in runs.columns]
     if missing:
-        raise ConfigError("aggregate.by", f"no column {missing} in the runs (columns: {list(runs.columns)})",
-                          "group by an override or a run field, e.g. aggregate.by=[experiment,controller]")
+        raise ConfigError(
+            "aggregate.by",
+            f"no column {missing} in the runs (columns: {list(runs.columns)})",
+            "group by an override or a run field, e.g. aggregate.by=[experiment,controller]",
+        )
     metrics = [m for m in METRICS if m in runs.columns and runs[m].notna().any()]
     grouped = runs.groupby(by, dropna=False, sort=True)[metrics].agg(["median", "mean", "std", "min", "max", "count"])
     grouped.columns = [f"{m}_{stat}" for m, stat in grouped.columns]
@@ -117,8 +138,11 @@ def summary(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
 def run(cfg: DictConfig) -> dict[str, Any]:
     a = cfg.aggregate
     if (a.get("sweep") is None) == (a.get("logs") is None):
-        raise ConfigError("aggregate.sweep", "give exactly one of aggregate.sweep (a sweep folder) and aggregate.logs "
-                          "(a glob of logs)", "e.g. aggregate.sweep=results/multirun/my_study")
+        raise ConfigError(
+            "aggregate.sweep",
+            "give exactly one of aggregate.sweep (a sweep folder) and aggregate.logs (a glob of logs)",
+            "e.g. aggregate.sweep=results/multirun/my_study",
+        )
     rows, failed = _sweep_rows(Path(str(a.sweep))) if a.get("sweep") is not None else _glob_rows(str(a.logs))
     runs = pd.DataFrame(rows)
     out = Path(str(a.out))
@@ -130,6 +154,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     failed_table = pd.DataFrame(failed) if failed else pd.DataFrame(columns=["job", "status", "output", "error"])
     atomic_write_text(out / "failed.csv", failed_table.to_csv(index=False))
-    common.progress(f"[aggregate] {len(runs)} runs, {len(failed)} failed or missing -> {out}/runs.csv, runs.parquet, "
-                    f"summary.csv, failed.csv" + ("".join(f"\n  failed: {f}" for f in failed[:10]) if failed else ""))
+    common.progress(
+        f"[aggregate] {len(runs)} runs, {len(failed)} failed or missing -> {out}/runs.csv, runs.parquet, "
+        f"summary.csv, failed.csv" + ("".join(f"\n  failed: {f}" for f in failed[:10]) if failed else "")
+    )
     return {"runs": runs, "summary": table, "failed": failed, "out": str(out)}

@@ -26,10 +26,12 @@ from gpmpc.stages.rollout import build_controller
 
 
 class _Recorder:
-    """Collects per-step solver results by wrapping a controller's feedback()."""
+    """Collects per-step solver results by wrapping a controller's feedback(), with the RTI solver's phase profile
+    (:class:`gpmpc.ocp.rti_results.PhaseProfile`, read after the timed call) and whether the plan touches a bound."""
 
     def __init__(self, ctrl: Any) -> None:
-        self.ctrl, self.results = ctrl, []
+        self.ctrl, self.results, self.profiles, self.active = ctrl, [], [], []
+        self._solver = getattr(ctrl, "solver", None)
         self.input_kind = getattr(ctrl, "input_kind", "acceleration")
         self.horizon, self.nx, self.nu = ctrl.horizon, getattr(ctrl, "nx", None), getattr(ctrl, "nu", None)
 
@@ -46,6 +48,22 @@ class _Recorder:
     def feedback(self, x0: np.ndarray):
         res = self.ctrl.feedback(x0)
         self.results.append(res)
+        prof = getattr(self._solver, "profile", None)
+        if prof is not None:
+            self.profiles.append(
+                (
+                    prof.prep_ns,
+                    prof.prep_qp_ns,
+                    prof.feedback_ns,
+                    prof.qp_ns,
+                    prof.qp_data_ns,
+                    prof.qp_core_ms,
+                    prof.qp_calls,
+                    prof.qp_iterations,
+                    prof.presolved,
+                )
+            )
+            self.active.append(self._solver.bounds_active())
         e = x0 - self._r0
         self.cost += float(e @ self.ctrl.Q @ e + res.u @ self.ctrl.R @ res.u)
         return res
@@ -81,16 +99,23 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
         return run_gp(cfg)
     if str(b.experiment) != str(cfg.experiment.name):
-        raise ConfigError("bench.experiment", f"'{b.experiment}' differs from experiment={cfg.experiment.name}",
-                          f"run `gpmpc bench solver experiment={b.experiment}`")
+        raise ConfigError(
+            "bench.experiment",
+            f"'{b.experiment}' differs from experiment={cfg.experiment.name}",
+            f"run `gpmpc bench solver experiment={b.experiment}`",
+        )
     if not isinstance(b.get("controllers"), DictConfig) or not b.controllers:
-        raise ConfigError("bench.controllers", "must map names to controller configs",
-                          "see conf/bench/solver.yaml")
+        raise ConfigError("bench.controllers", "must map names to controller configs", "see conf/bench/solver.yaml")
     records = []
     skip = {str(n) for n in (b.get("skip") or [])}
+    systems = b.get("systems") or {}
+    scales = b.get("reference_scale") or {}
     for name, ctrl_cfg in b.controllers.items():
-        if str(name) in skip:
+        if str(name) in skip or (name in systems and str(b.system) not in [str(v) for v in systems[name]]):
             continue
+        scale = float(scales.get(name, 1.0))
+        if not (np.isfinite(scale) and scale > 0):
+            raise ConfigError(f"bench.reference_scale.{name}", f"must be a positive number, got {scale}", "e.g. 1.6")
         ccfg = cfg.copy()
         with open_dict(ccfg):
             ccfg.controller = ctrl_cfg
@@ -101,42 +126,79 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         ctrl, _ = build_controller(ccfg, robot)
         setup_s = time.perf_counter() - t0
         ref = common.controller_reference(ccfg, robot, ctrl, steps + N)
+        if scale != 1.0:
+            if getattr(ctrl, "reference_kind", "joint") != "joint":
+                raise ConfigError(
+                    f"bench.reference_scale.{name}",
+                    "scales joint-space references only",
+                    "drop it for task-space controllers",
+                )
+            ref = ref * scale  # [q, qd] scaled together: still a consistent trajectory
         rec = _Recorder(ctrl)
         for _ in range(int(b.repeats)):
             sim = common.build_simulator(ccfg, robot)
-            run_closed_loop(sim=sim, controller=rec, prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
-                            reference=ref, q0=q0, qd0=qd0, steps=steps, writer=None)
+            run_closed_loop(
+                sim=sim,
+                controller=rec,
+                prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
+                reference=ref,
+                q0=q0,
+                qd0=qd0,
+                steps=steps,
+                writer=None,
+            )
         res = rec.results
         extra = {}
         if b.get("suboptimality", False):
             sqp = _Recorder(_ConvergedSQP(ctrl, b.get("sqp_max_iter", 30), b.get("sqp_tol", 1e-8)))
-            run_closed_loop(sim=common.build_simulator(ccfg, robot), controller=sqp,
-                            prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
-                            reference=ref, q0=q0, qd0=qd0, steps=steps, writer=None)
+            run_closed_loop(
+                sim=common.build_simulator(ccfg, robot),
+                controller=sqp,
+                prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
+                reference=ref,
+                q0=q0,
+                qd0=qd0,
+                steps=steps,
+                writer=None,
+            )
             cost_rti = rec.cost / max(1, int(b.repeats))
-            extra = {"cost_rti": cost_rti, "cost_sqp": sqp.cost,
-                     "rti_suboptimality_pct": 100.0 * (cost_rti - sqp.cost) / sqp.cost,
-                     "sqp_failures": int(sum(r.failed for r in sqp.results))}
+            extra = {
+                "cost_rti": cost_rti,
+                "cost_sqp": sqp.cost,
+                "rti_suboptimality_pct": 100.0 * (cost_rti - sqp.cost) / sqp.cost,
+                "sqp_failures": int(sum(r.failed for r in sqp.results)),
+            }
         tot = np.array([r.t_prep_ms + r.t_feedback_ms for r in res])
-        records.append({
-            "system": str(b.system), "experiment": str(b.experiment), "controller": str(name), "horizon": N,
-            "qp_solver": str(getattr(ctrl, "qp_solver", "osqp")),
-            "steps": len(res),
-            "t_total_median_ms": float(np.median(tot)), "t_total_p99_ms": float(np.percentile(tot, 99)),
-            "t_total_max_ms": float(np.max(tot)), "t_total_mean_ms": float(np.mean(tot)),
-            "t_prep_median_ms": float(np.median([r.t_prep_ms for r in res])),
-            "t_feedback_median_ms": float(np.median([r.t_feedback_ms for r in res])),
-            "qp_iter_median": float(np.median([r.qp_iter for r in res])),
-            # generation + gcc time of this build (0 when the cache had it or on the CasADi VM)
-            "compile_s": float(getattr(getattr(ctrl, "solver", None), "compile_s", 0.0)),
-            "codegen": bool(getattr(getattr(ctrl, "solver", None), "compiled", False)),
-            "setup_s": setup_s,
-            "failures": int(sum(r.failed for r in res)),
-            "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip(),
-            **extra,
-        })
-        common.progress(f"[bench] {name}: median {records[-1]['t_total_median_ms']:.3f} ms, "
-                        f"p99 {records[-1]['t_total_p99_ms']:.3f} ms")
+        records.append(
+            {
+                "system": str(b.system),
+                "experiment": str(b.experiment),
+                "controller": str(name),
+                "horizon": N,
+                "qp_solver": str(getattr(ctrl, "qp_solver", "osqp")),
+                "steps": len(res),
+                "t_total_median_ms": float(np.median(tot)),
+                "t_total_p99_ms": float(np.percentile(tot, 99)),
+                "t_total_max_ms": float(np.max(tot)),
+                "t_total_mean_ms": float(np.mean(tot)),
+                "t_prep_median_ms": float(np.median([r.t_prep_ms for r in res])),
+                "t_feedback_median_ms": float(np.median([r.t_feedback_ms for r in res])),
+                "qp_iter_median": float(np.median([r.qp_iter for r in res])),
+                # generation + gcc time of this build (0 when the cache had it or on the CasADi VM)
+                "compile_s": float(getattr(getattr(ctrl, "solver", None), "compile_s", 0.0)),
+                "codegen": bool(getattr(getattr(ctrl, "solver", None), "compiled", False)),
+                "setup_s": setup_s,
+                "failures": int(sum(r.failed for r in res)),
+                "reference_scale": scale,
+                **_profile_fields(rec),
+                "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip(),
+                **extra,
+            }
+        )
+        common.progress(
+            f"[bench] {name}: median {records[-1]['t_total_median_ms']:.3f} ms, "
+            f"p99 {records[-1]['t_total_p99_ms']:.3f} ms"
+        )
     base = records[0]["t_total_median_ms"]
     for r in records:
         r["ratio_to_" + records[0]["controller"]] = r["t_total_median_ms"] / base
@@ -146,6 +208,28 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
     common.progress(f"[bench] wrote {out}.json ({len(records)} new of {len(merged)} records)")
     return {"records": records}
+
+
+def _profile_fields(rec: _Recorder) -> dict[str, Any]:
+    """Per-step breakdown of the RTI phases (medians over the steps, ms): the QP solver call vs the Python around it
+    (data movement, crossings, setup), iterations, solver calls, presolved steps and steps touching a bound."""
+    if not rec.profiles:
+        return {}
+    p = np.array(rec.profiles, dtype=float)
+    prep, prep_qp, fb, qp, qp_data, core, calls, iters, pre = p.T
+    med = lambda v: float(np.median(v))  # noqa: E731
+    return {
+        "t_qp_median_ms": med(qp) * 1e-6,  # the back end's solve() calls (0 on steps without a solver call)
+        "t_qp_core_median_ms": med(core),  # the back end's own solve time (HPIPM: the C call)
+        "t_qp_data_median_ms": med(qp_data) * 1e-6,  # feedback's bound-vector update and warm start
+        "t_python_overhead_median_ms": med(fb - qp) * 1e-6,  # feedback total minus the solve() calls
+        "t_prep_qp_median_ms": med(prep_qp) * 1e-6,  # prepare's back-end update (matrices, q; OSQP: refactorisation)
+        "t_prep_python_overhead_median_ms": med(prep - prep_qp) * 1e-6,  # prepare total minus that update
+        "qp_iterations_median": med(iters),
+        "qp_calls_mean": float(np.mean(calls)),
+        "share_steps_presolved": float(np.mean(pre)),  # QP solved by the equality presolve, no solver call
+        "share_steps_bounds_active": float(np.mean(rec.active)),  # plan on an x or u bound (RTISolver.bounds_active)
+    }
 
 
 def _merge_records(path: Path, new: list[dict], key: tuple[str, ...]) -> list[dict]:

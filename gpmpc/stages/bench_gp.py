@@ -47,11 +47,14 @@ def _bench_dataset(cfg: DictConfig, name: str):
 
     if name == "ur10e_synthetic":
         s = cfg.bench.synthetic
-        return synthetic_arm_dataset(int(s.n), 6, tuple(float(v) for v in s.scales), int(s.components),
-                                     float(s.noise_std), int(s.seed))
-    log = read_log(common.collect_log_path(cfg, name),
-                   producer=common.producer(cfg, "collect", f"gpmpc collect experiment={name}"),
-                   require_topics=("/state/measured", "/control/u"))
+        return synthetic_arm_dataset(
+            int(s.n), 6, tuple(float(v) for v in s.scales), int(s.components), float(s.noise_std), int(s.seed)
+        )
+    log = read_log(
+        common.collect_log_path(cfg, name),
+        producer=common.producer(cfg, "collect", f"gpmpc collect experiment={name}"),
+        require_topics=("/state/measured", "/control/u"),
+    )
     check_collect_log(cfg, log, name, same_settings=False)  # a data set with its own settings
     if "config" in log.metadata.get("run", {}):  # the collect run's own sampling time
         ts = float(log.meta_json("run", "config")["sim"]["control_period"])
@@ -83,8 +86,15 @@ def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:
     return base
 
 
-LBFGS_ONLY_KEYS = ("tolerance", "tolerance_window", "grad_tolerance", "history_size", "warm_start_steps",
-                   "warm_start_learning_rate", "lbfgs_outputs")
+LBFGS_ONLY_KEYS = (
+    "tolerance",
+    "tolerance_window",
+    "grad_tolerance",
+    "history_size",
+    "warm_start_steps",
+    "warm_start_learning_rate",
+    "lbfgs_outputs",
+)
 #: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
 NEUTRAL_VALUES = {"restarts": 1}
 #: the lengthscale-prior keys, left out of a cached fit's identity when the prior is off
@@ -112,9 +122,19 @@ class _FitCache:
         revision = OBJECTIVE_REVISIONS.get(method, 1)
         if revision != 1:  # revision 1 predates the field: its fits keep their identity
             gp["objective_revision"] = revision
-        ident = json.dumps({"n": data.num_samples, "d": data.input_dim, "p": data.output_dim,
-                            "z": float(np.sum(data.Z)), "y": float(np.sum(data.Y)), "seed": seed, "part": part,
-                            "gp": gp}, sort_keys=True)
+        ident = json.dumps(
+            {
+                "n": data.num_samples,
+                "d": data.input_dim,
+                "p": data.output_dim,
+                "z": float(np.sum(data.Z)),
+                "y": float(np.sum(data.Y)),
+                "seed": seed,
+                "part": part,
+                "gp": gp,
+            },
+            sort_keys=True,
+        )
         digest = hashlib.sha256(ident.encode()).hexdigest()[:12]
         return self.root / f"{ds_name}_{method}_{part}_{digest}.json"
 
@@ -158,12 +178,16 @@ def _seeds(b: DictConfig, seed: int) -> list[int]:
 
 def _cv_summary(rmse: np.ndarray, prefix: str) -> dict:
     """The per-seed, per-fold CV RMSE (S, K, P) as record fields: all folds, per-seed means, overall means."""
-    return {f"{prefix}cv_rmse_folds": rmse.tolist(), f"{prefix}cv_rmse_seeds": rmse.mean(1).tolist(),
-            f"{prefix}cv_rmse": rmse.mean((0, 1)).tolist()}
+    return {
+        f"{prefix}cv_rmse_folds": rmse.tolist(),
+        f"{prefix}cv_rmse_seeds": rmse.mean(1).tolist(),
+        f"{prefix}cv_rmse": rmse.mean((0, 1)).tolist(),
+    }
 
 
-def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig, cache: _FitCache,
-              seeds: list[int]) -> dict:
+def _baseline(
+    cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig, cache: _FitCache, seeds: list[int]
+) -> dict:
     """Baseline figures, reusing cached fits; parts not in bench.baseline_parts and not cached stay missing.
     Fold parts run for every CV seed (named ``<seed>/<fold>`` in baseline_parts_done), ``full`` for the first."""
     from gpmpc.stages.cv import cross_validate_fold, fit_from_config, time_block_folds
@@ -178,12 +202,17 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
         path = cache.path(data, ds_name, method, base, seed, part)
         hit = cache.get(path)
         if hit is None and part in allowed:
-            common.progress(f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: seed {seed} "
-                            f"fit '{part}' (load {_loadavg()})")
+            common.progress(
+                f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: seed {seed} "
+                f"fit '{part}' (load {_loadavg()})"
+            )
             if part == "full":
                 model, secs = fit_from_config(data, base, seed)
-                hit = {"train_s": secs, "iterations_run": int(model.metadata.get("iterations_run", -1)),
-                       "objective": _objective(model)}
+                hit = {
+                    "train_s": secs,
+                    "iterations_run": int(model.metadata.get("iterations_run", -1)),
+                    "objective": _objective(model),
+                }
             else:
                 row = cross_validate_fold(data, base, folds[int(part)], seed)
                 hit = {"train_s": row["train_s"], "rmse": np.asarray(row["rmse"]).tolist()}
@@ -193,15 +222,21 @@ def _baseline(cfg: DictConfig, data, ds_name: str, method: str, base: DictConfig
             got[(seed, part)] = hit
     have_cv = bool(cv_parts) and all(p in got for p in cv_parts)
     full = got.get((seeds[0], "full"))
-    out = {"baseline_cv_rmse_folds": None, "baseline_cv_rmse_seeds": None, "baseline_cv_rmse": None,
-           "baseline_cv_train_s_mean": None,
-           "baseline_train_s": full["train_s"] if full else None,
-           "baseline_objective": full.get("objective") if full else None,
-           "baseline_parts_done": ["full"] * bool(full) + [f"{s}/{p}" for s, p in cv_parts if (s, p) in got]}
+    out = {
+        "baseline_cv_rmse_folds": None,
+        "baseline_cv_rmse_seeds": None,
+        "baseline_cv_rmse": None,
+        "baseline_cv_train_s_mean": None,
+        "baseline_train_s": full["train_s"] if full else None,
+        "baseline_objective": full.get("objective") if full else None,
+        "baseline_parts_done": ["full"] * bool(full) + [f"{s}/{p}" for s, p in cv_parts if (s, p) in got],
+    }
     if have_cv:
         rmse = np.array([[got[(s, str(k))]["rmse"] for k in range(K)] for s in seeds])  # (S, K, P)
-        out.update(_cv_summary(rmse, "baseline_"),
-                   baseline_cv_train_s_mean=float(np.mean([got[p]["train_s"] for p in cv_parts])))
+        out.update(
+            _cv_summary(rmse, "baseline_"),
+            baseline_cv_train_s_mean=float(np.mean([got[p]["train_s"] for p in cv_parts])),
+        )
     return out
 
 
@@ -230,12 +265,18 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
     model, train_s = fit_from_config(data, g, seeds[0])
     cv = [cross_validate(data, g, int(b.folds), s) for s in seeds]
     rmse = np.array([[f["rmse"] for f in folds] for folds in cv])  # (S, K, P)
-    return {"train_s": train_s, **_cv_summary(rmse, ""), "objective": _objective(model),
-            "iterations_run": int(model.metadata.get("iterations_run", -1)),
-            "stop_reason": model.metadata.get("stop_reason"), "cv_folds": int(b.folds),
-            "cv_train_s_mean": float(np.mean([f["train_s"] for folds in cv for f in folds])),
-            "num_threads": resolve_threads(g.get("num_threads")), "loadavg_before": load0,
-            "loadavg_after": _loadavg()}
+    return {
+        "train_s": train_s,
+        **_cv_summary(rmse, ""),
+        "objective": _objective(model),
+        "iterations_run": int(model.metadata.get("iterations_run", -1)),
+        "stop_reason": model.metadata.get("stop_reason"),
+        "cv_folds": int(b.folds),
+        "cv_train_s_mean": float(np.mean([f["train_s"] for folds in cv for f in folds])),
+        "num_threads": resolve_threads(g.get("num_threads")),
+        "loadavg_before": load0,
+        "loadavg_after": _loadavg(),
+    }
 
 
 def run_gp(cfg: DictConfig) -> dict[str, Any]:
@@ -249,31 +290,52 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
         data = _bench_dataset(cfg, str(ds_name))
         for method in b.compare:
             if method not in b.methods:
-                raise ConfigError("bench.compare", f"no gp config for method '{method}'",
-                                  "add it to the defaults of conf/bench/gp.yaml")
+                raise ConfigError(
+                    "bench.compare",
+                    f"no gp config for method '{method}'",
+                    "add it to the defaults of conf/bench/gp.yaml",
+                )
             g = b.methods[method].copy()
             g.num_inducing = int(b.num_inducing)
-            rec = {"dataset": str(ds_name), "method": str(method),
-                   "optimizer": str(g.get("optimizer", "adam+natgrad" if method == "svgp" else "lbfgs")),
-                   "n_train": data.num_samples, "n_inputs": data.input_dim, "n_outputs": data.output_dim,
-                   "num_inducing": int(b.num_inducing), "seeds": seeds, "train_s": None, "cv_rmse": None,
-                   "baseline_train_s": None, "baseline_cv_rmse": None}
+            rec = {
+                "dataset": str(ds_name),
+                "method": str(method),
+                "optimizer": str(g.get("optimizer", "adam+natgrad" if method == "svgp" else "lbfgs")),
+                "n_train": data.num_samples,
+                "n_inputs": data.input_dim,
+                "n_outputs": data.output_dim,
+                "num_inducing": int(b.num_inducing),
+                "seeds": seeds,
+                "train_s": None,
+                "cv_rmse": None,
+                "baseline_train_s": None,
+                "baseline_cv_rmse": None,
+            }
             if not bool(b.get("baseline_only", False)):
                 rec.update(_main_figures(data, g, b, seeds))
-                common.progress(f"[bench gp] {ds_name} {method}: {rec['train_s']:.2f} s "
-                                f"({rec['iterations_run']} it, {rec['stop_reason']}), CV RMSE "
-                                f"{np.round(rec['cv_rmse'], 4).tolist()} over seeds {seeds} "
-                                f"(load {rec['loadavg_after']})")
-            rec.update(baseline_optimizer="adam", baseline_iterations=int(b.baseline_iterations),
-                       baseline_learning_rate=float(b.baseline_learning_rate), machine=_machine())
+                common.progress(
+                    f"[bench gp] {ds_name} {method}: {rec['train_s']:.2f} s "
+                    f"({rec['iterations_run']} it, {rec['stop_reason']}), CV RMSE "
+                    f"{np.round(rec['cv_rmse'], 4).tolist()} over seeds {seeds} "
+                    f"(load {rec['loadavg_after']})"
+                )
+            rec.update(
+                baseline_optimizer="adam",
+                baseline_iterations=int(b.baseline_iterations),
+                baseline_learning_rate=float(b.baseline_learning_rate),
+                machine=_machine(),
+            )
             if int(b.baseline_iterations) > 0:
-                rec.update(_baseline(cfg, data, str(ds_name), str(method), _baseline_config(b, str(method), g),
-                                     cache, seeds))
+                rec.update(
+                    _baseline(cfg, data, str(ds_name), str(method), _baseline_config(b, str(method), g), cache, seeds)
+                )
                 base_cv = rec["baseline_cv_rmse"]
-                common.progress(f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: "
-                                f"{rec['baseline_train_s']} s, CV RMSE "
-                                f"{None if base_cv is None else np.round(base_cv, 4).tolist()} "
-                                f"(parts done {rec['baseline_parts_done']})")
+                common.progress(
+                    f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: "
+                    f"{rec['baseline_train_s']} s, CV RMSE "
+                    f"{None if base_cv is None else np.round(base_cv, 4).tolist()} "
+                    f"(parts done {rec['baseline_parts_done']})"
+                )
             rec = _merge_previous(str(b.out), rec)
             rec.update(_verdict(rec, float(b.noise_sems)))
             records.append(rec)
@@ -282,8 +344,20 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
     return {"records": records}
 
 
-MAIN_KEYS = ("train_s", "cv_rmse", "cv_rmse_folds", "cv_rmse_seeds", "objective", "iterations_run", "stop_reason",
-             "cv_folds", "cv_train_s_mean", "num_threads", "loadavg_before", "loadavg_after")
+MAIN_KEYS = (
+    "train_s",
+    "cv_rmse",
+    "cv_rmse_folds",
+    "cv_rmse_seeds",
+    "objective",
+    "iterations_run",
+    "stop_reason",
+    "cv_folds",
+    "cv_train_s_mean",
+    "num_threads",
+    "loadavg_before",
+    "loadavg_after",
+)
 
 
 def _verdict(rec: dict, noise_sems: float) -> dict:
@@ -293,8 +367,14 @@ def _verdict(rec: dict, noise_sems: float) -> dict:
     two or more seeds also the baseline's spread against itself: the largest ratio of one seed's CV RMSE (mean over
     the folds) to the other seeds' (``baseline_seed_ratio_max``), i.e. how much worse the baseline is than itself
     with another k-means start -- the resolution of any per-output comparison with it."""
-    keys = ("cv_rmse_ratio", "cv_no_worse", "cv_diff_mean", "cv_diff_sem", "cv_no_worse_within_noise",
-            "baseline_seed_ratio_max")
+    keys = (
+        "cv_rmse_ratio",
+        "cv_no_worse",
+        "cv_diff_mean",
+        "cv_diff_sem",
+        "cv_no_worse_within_noise",
+        "baseline_seed_ratio_max",
+    )
     if rec.get("cv_rmse") is None or rec.get("baseline_cv_rmse") is None:
         return dict.fromkeys(keys)
     ours, base = np.asarray(rec["cv_rmse"]), np.asarray(rec["baseline_cv_rmse"])
@@ -303,8 +383,11 @@ def _verdict(rec: dict, noise_sems: float) -> dict:
     if a.ndim == 3 and a.shape == c.shape:  # (S, K, P) on both sides, the same seeds and folds
         d = (a - c).mean(0)  # (K, P)
         mean, sem = d.mean(0), d.std(0, ddof=1) / np.sqrt(len(d))
-        out.update(cv_diff_mean=mean.tolist(), cv_diff_sem=sem.tolist(),
-                   cv_no_worse_within_noise=(mean <= noise_sems * sem).tolist())
+        out.update(
+            cv_diff_mean=mean.tolist(),
+            cv_diff_sem=sem.tolist(),
+            cv_no_worse_within_noise=(mean <= noise_sems * sem).tolist(),
+        )
     if c.ndim == 3 and c.shape[0] > 1:
         per_seed = c.mean(1)  # (S, P)
         others = (per_seed.sum(0) - per_seed) / (len(per_seed) - 1)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +55,17 @@ def gp_artifact_path(cfg: DictConfig, experiment: str | None = None) -> Path:
     return Path(cfg.paths.data_dir) / exp / f"gp_{cfg.gp.method}{path_variant(cfg, 'train')}.npz"
 
 
+def gp_source_path(cfg: DictConfig) -> Path:
+    """The GP artifact controller=gp_mpc loads: that of ``experiment.gp_source`` at this run's train variant, or at
+    ``experiment.gp_variant`` when set (e.g. "" for the GP of the source's default run, used by every seed of a
+    study: its runs are keyed by ``paths.variant`` but share one GP)."""
+    source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
+    fixed = cfg.experiment.get("gp_variant")
+    if fixed is None:
+        return gp_artifact_path(cfg, source)
+    return Path(cfg.paths.data_dir) / source / f"gp_{cfg.gp.method}{fixed}.npz"
+
+
 def gp_training_log_path(cfg: DictConfig, experiment: str | None = None) -> Path:
     exp = experiment or cfg.experiment.name
     return Path(cfg.paths.data_dir) / exp / f"gp_{cfg.gp.method}{path_variant(cfg, 'train')}_training.mcap"
@@ -79,8 +91,12 @@ def build_simulator(cfg: DictConfig, robot: Any) -> Any:
     real robot (sim.name: ur_rtde)."""
     s = cfg.sim
     name = s.get("name")
-    common = {"dt": float(s.dt), "control_period": float(s.control_period),
-              "velocity_noise_std": float(s.velocity_noise_std), "seed": int(cfg.seed)}
+    common = {
+        "dt": float(s.dt),
+        "control_period": float(s.control_period),
+        "velocity_noise_std": float(s.velocity_noise_std),
+        "seed": int(cfg.seed),
+    }
     if name == "erk4":
         return ERK4Simulator(robot.true_model, **common)
     if name == "ur_rtde":
@@ -98,11 +114,24 @@ def build_simulator(cfg: DictConfig, robot: Any) -> Any:
         if urdf is None:
             raise ConfigError("sim.name", f"robot '{robot.name}' has no URDF for PyBullet", "use sim=erk4")
         floating = getattr(robot, "base_initial_pose", None) is not None  # free-floating base (§6.4)
-        base = {"fixed_base": False, "base_position": robot.base_position, "base_rpy_deg": robot.base_rpy_deg,
-                "base_twist": robot.true_model.base_twist} if floating else {}
-        return PyBulletSimulator(urdf, **common, viscous_friction=robot.true_model.viscous_friction,
-                                 gravity=float(robot.true_model.gravity), joint_names=robot.true_model.joint_names,
-                                 **base)
+        base = (
+            {
+                "fixed_base": False,
+                "base_position": robot.base_position,
+                "base_rpy_deg": robot.base_rpy_deg,
+                "base_twist": robot.true_model.base_twist,
+            }
+            if floating
+            else {}
+        )
+        return PyBulletSimulator(
+            urdf,
+            **common,
+            viscous_friction=robot.true_model.viscous_friction,
+            gravity=float(robot.true_model.gravity),
+            joint_names=robot.true_model.joint_names,
+            **base,
+        )
     raise ConfigError("sim.name", f"unknown simulator '{name}'", f"choose one of {list(SIMULATORS)}")
 
 
@@ -118,8 +147,12 @@ def n_steps(cfg: DictConfig, stage: str = "evaluate") -> int:
         raise ConfigError("sim.control_period", f"must be a positive sampling time [s], got {ts}")
     steps = int(round(duration / ts))
     if steps < 1:
-        raise ConfigError(field, f"{duration} s is shorter than one control period (sim.control_period = {ts} s): "
-                          "the run would have no step", f"give at least {ts} s")
+        raise ConfigError(
+            field,
+            f"{duration} s is shorter than one control period (sim.control_period = {ts} s): "
+            "the run would have no step",
+            f"give at least {ts} s",
+        )
     return steps
 
 
@@ -129,7 +162,18 @@ def horizon(cfg: DictConfig) -> int:
 
 def trajectory_kind(cfg: DictConfig) -> str:
     """planar (task-space curve mapped to joints by IK), fourier (joint space) or trefoil3d (pose, task space)."""
-    return str(cfg.trajectory.get("kind", "planar"))
+    return str(trajectory_config(cfg).get("kind", "planar"))
+
+
+def trajectory_config(cfg: DictConfig) -> Any:
+    """The trajectory config the reference builders take: ``cfg.trajectory``, or for a random family (``kind:
+    random``, gpmpc/trajectories/random.py) the ordinary config its ``seed`` draws."""
+    from gpmpc.stages.random_reference import sampled_reference
+    from gpmpc.trajectories.random import is_random
+
+    if not is_random(cfg.trajectory):
+        return cfg.trajectory
+    return OmegaConf.create(sampled_reference(cfg)[0])
 
 
 def state_reference(cfg: DictConfig, robot: Any, steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -137,15 +181,18 @@ def state_reference(cfg: DictConfig, robot: Any, steps: int) -> tuple[np.ndarray
     t = np.arange(steps + 1) * float(cfg.sim.control_period)
     kind = trajectory_kind(cfg)
     if kind == "planar":
-        curve = curve_from_config(cfg.trajectory)
+        curve = curve_from_config(trajectory_config(cfg))
         return t, joint_reference(curve, robot.prior_model, t, elbow=robot.ik_elbow)
     if kind == "fourier":
         from gpmpc.trajectories.fourier import FourierTrajectory
 
         q0, _ = initial_state(cfg, robot.limits.nq)
-        return t, FourierTrajectory.from_config(cfg.trajectory, q0=q0).joint_state_reference(t)
-    raise ConfigError("trajectory.kind", f"'{kind}' is not a joint-space reference",
-                      "joint-space controllers need trajectory kind planar or fourier")
+        return t, FourierTrajectory.from_config(trajectory_config(cfg), q0=q0).joint_state_reference(t)
+    raise ConfigError(
+        "trajectory.kind",
+        f"'{kind}' is not a joint-space reference",
+        "joint-space controllers need trajectory kind planar or fourier",
+    )
 
 
 def controller_reference(cfg: DictConfig, robot: Any, ctrl: Any, steps: int) -> np.ndarray:
@@ -163,12 +210,15 @@ def pose_reference(cfg: DictConfig, robot: Any, steps: int) -> np.ndarray:
 
     kind = trajectory_kind(cfg)
     if kind not in POSE_KINDS:
-        raise ConfigError("trajectory.kind", f"'{kind}' is not a pose reference",
-                          f"task-space controllers need a pose trajectory (kind: one of {POSE_KINDS})")
+        raise ConfigError(
+            "trajectory.kind",
+            f"'{kind}' is not a pose reference",
+            f"task-space controllers need a pose trajectory (kind: one of {POSE_KINDS})",
+        )
     t = np.arange(steps + 1) * float(cfg.sim.control_period)
     q0, _ = initial_state(cfg, robot.limits.nq)
     p0, quat0 = initial_tool_pose(robot, q0)
-    pos, quat, _ = PoseReference.from_config(cfg.trajectory).sample(t, np.asarray(p0), np.asarray(quat0))
+    pos, quat, _ = PoseReference.from_config(trajectory_config(cfg)).sample(t, np.asarray(p0), np.asarray(quat0))
     return np.hstack([pos, quat])
 
 
@@ -199,16 +249,20 @@ def logged_tool_pose(robot: Any, log: Any) -> tuple[np.ndarray, np.ndarray]:
     return tool_pose_euler_deg(robot, log.vector(ch.T_MEASURED, "q"), base)
 
 
-def tool_pose_euler_deg(robot: Any, q: np.ndarray, base_pose: np.ndarray | None = None
-                        ) -> tuple[np.ndarray, np.ndarray]:
+def tool_pose_euler_deg(
+    robot: Any, q: np.ndarray, base_pose: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """World-frame tool positions (T, 3) [m] and Euler ZYX angles (T, 3) [deg] of joint angles q (T, nq) (prior
     kinematics = true kinematics: the models differ in inertia and friction only). A floating base needs its
     logged pose base_pose (T, 7) = [r_s, Q_s] at the same instants (5.46)."""
     q = np.asarray(q, float)
     if getattr(robot.kinematics, "base_params", 0):
         if base_pose is None or np.shape(base_pose)[0] != q.shape[0]:
-            raise ConfigError("robot.name", f"'{robot.name}' has a floating base: its tool pose needs the logged "
-                              "base pose at every sample", "evaluate with a simulator that logs /base/state")
+            raise ConfigError(
+                "robot.name",
+                f"'{robot.name}' has a floating base: its tool pose needs the logged base pose at every sample",
+                "evaluate with a simulator that logs /base/state",
+            )
         poses = [robot.kinematics.forward_kinematics(qk, bk) for qk, bk in zip(q, np.asarray(base_pose), strict=True)]
     else:
         poses = [robot.kinematics.forward_kinematics(qk) for qk in q]
@@ -218,10 +272,20 @@ def tool_pose_euler_deg(robot: Any, q: np.ndarray, base_pose: np.ndarray | None 
 
 def task_reference(cfg: DictConfig, t: np.ndarray) -> np.ndarray:
     """End-effector position reference (len(t), 2) of a planar experiment."""
-    return curve_from_config(cfg.trajectory).position(t)
+    return curve_from_config(trajectory_config(cfg)).position(t)
 
 
 def initial_state(cfg: DictConfig, nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """q0 [rad], qd0 [rad/s] of the run: the experiment's, or for a random reference family the drawn reference at
+    t = 0, at rest."""
+    from gpmpc.stages.random_reference import sampled_reference
+    from gpmpc.trajectories.random import is_random
+
+    if is_random(cfg.trajectory):
+        q0 = sampled_reference(cfg)[1]
+        if q0.shape != (nq,):
+            raise ConfigError("experiment.q0_deg", f"expected {nq} values for q0_deg", "give one value per joint")
+        return q0, np.zeros(nq)
     q0 = np.deg2rad(np.asarray(list(cfg.experiment.q0_deg), float))
     qd0 = np.asarray(list(cfg.experiment.get("qd0", [0.0] * nq)), float)
     if q0.shape != (nq,) or qd0.shape != (nq,):
@@ -234,8 +298,13 @@ def git_commit() -> str:
     here = Path(__file__).resolve().parent
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=here)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=10, cwd=here)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            cwd=here,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     commit = head.stdout.strip()
@@ -286,9 +355,32 @@ def announce_variant(cfg: DictConfig, stage: str, label: str) -> None:
     diff = stage_diff(cfg, stage)
     if diff and not explicit_variant(cfg):
         shown = ", ".join(f"{k}={v}" for k, v in list(diff.items())[:6]) + (" ..." if len(diff) > 6 else "")
-        progress(f"{label} config differs from the experiment's defaults ({shown}): outputs keyed by variant "
-                 f"'{path_variant(cfg, stage)}' (set paths.variant to name it)")
+        progress(
+            f"{label} config differs from the experiment's defaults ({shown}): outputs keyed by variant "
+            f"'{path_variant(cfg, stage)}' (set paths.variant to name it)"
+        )
 
 
 def progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    return f"{int(seconds // 3600)}:{int(seconds % 3600 // 60):02d}:{int(seconds % 60):02d}"
+
+
+class ProgressClock:
+    """Elapsed time and ETA of a long loop, the ETA extrapolating the mean rate so far."""
+
+    def __init__(self) -> None:
+        self.start = time.perf_counter()
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+    def line(self, done: int, total: int, unit: str) -> str:
+        """``" 42% (420/1000 steps), elapsed 0:01:02, ETA 0:01:25"``."""
+        elapsed = self.elapsed()
+        eta = f"ETA {_clock(elapsed * (total - done) / done)}" if done > 0 else "ETA -"
+        return f"{100 * done // max(total, 1):3d}% ({done}/{total} {unit}), elapsed {_clock(elapsed)}, {eta}"

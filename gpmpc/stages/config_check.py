@@ -13,12 +13,13 @@ import difflib
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from gpmpc.errors import ConfigError
 from gpmpc.stages.variants import compose_config
 
 #: Maps whose keys the user chooses (an entry may be added with ``+``).
-OPEN_MAPS = ("tabulate.experiments",)
+OPEN_MAPS = ("tabulate.experiments", "study.systems", "study.variants")
 
 
 def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
@@ -54,8 +55,9 @@ def _fits(value: Any, reference: Any) -> bool:
     if isinstance(reference, bool):
         return isinstance(value, bool)
     if isinstance(reference, int):
-        return not isinstance(value, bool) and (isinstance(value, int) or
-                                                 (isinstance(value, float) and value.is_integer()))
+        return not isinstance(value, bool) and (
+            isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        )
     if isinstance(reference, float):
         return not isinstance(value, bool) and isinstance(value, int | float)
     if isinstance(reference, str):
@@ -75,27 +77,52 @@ def _fits(value: Any, reference: Any) -> bool:
 def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
     """Raise ConfigError for the first unknown key or ill-typed value of ``cfg`` against ``reference``."""
     mine = _flat(OmegaConf.to_container(cfg, resolve=False))
-    ref = _flat(OmegaConf.to_container(reference, resolve=False))
+    ref = _resolved_leaves(reference)
     for path, value in mine.items():
         if path in ref:
             if not _fits(value, ref[path]) and not _interpolation(value):
                 kind = _kind(ref[path])
-                raise ConfigError(path, f"expected {'an' if kind[0] in 'aeiou' else 'a'} {kind} (like "
-                                  f"{ref[path]!r}), got {value!r}",
-                                  f"e.g. {path}={ref[path]!r}" if not isinstance(ref[path], list)
-                                  else f"give a list like {ref[path]!r}")
+                raise ConfigError(
+                    path,
+                    f"expected {'an' if kind[0] in 'aeiou' else 'a'} {kind} (like {ref[path]!r}), got {value!r}",
+                    f"e.g. {path}={ref[path]!r}"
+                    if not isinstance(ref[path], list)
+                    else f"give a list like {ref[path]!r}",
+                )
             continue
         if any(path == m or path.startswith(m + ".") for m in OPEN_MAPS):
             continue
         parent, _, key = path.rpartition(".")
-        siblings = sorted({p[len(parent) + 1:].split(".", 1)[0] for p in ref if p.startswith(parent + ".")}
-                          if parent else {p.split(".", 1)[0] for p in ref})
+        siblings = sorted(
+            {p[len(parent) + 1 :].split(".", 1)[0] for p in ref if p.startswith(parent + ".")}
+            if parent
+            else {p.split(".", 1)[0] for p in ref}
+        )
         if not siblings and parent:
             continue  # a whole new subtree under a key the reference leaves open (e.g. null)
         near = difflib.get_close_matches(key, siblings, n=1)
-        raise ConfigError(path, f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""),
-                          f"did you mean '{near[0]}'? (known: {', '.join(siblings[:12])})" if near
-                          else f"known settings here: {', '.join(siblings[:12])}")
+        raise ConfigError(
+            path,
+            f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""),
+            f"did you mean '{near[0]}'? (known: {', '.join(siblings[:12])})"
+            if near
+            else f"known settings here: {', '.join(siblings[:12])}",
+        )
+
+
+def _resolved_leaves(reference: DictConfig) -> dict[str, Any]:
+    """Leaves of ``reference``, each interpolation replaced by its value where it resolves (its type is the one a
+    value given in its place must have: ``controller.mpc.horizon`` is ``${tuning.horizon}``, an integer)."""
+    leaves = _flat(OmegaConf.to_container(reference, resolve=False))
+    for path, value in leaves.items():
+        if _interpolation(value):
+            try:
+                leaves[path] = OmegaConf.select(reference, path, throw_on_resolution_failure=True)
+            except OmegaConfBaseException:  # one that needs a Hydra run (e.g. ${now:...}) stays as text
+                continue
+            if not isinstance(leaves[path], bool | int | float | str | None):
+                leaves[path] = value
+    return leaves
 
 
 def _interpolation(value: Any) -> bool:
@@ -110,6 +137,9 @@ def check_cli_config(cfg: DictConfig) -> None:
     if not HydraConfig.initialized():
         return
     choices = HydraConfig.get().runtime.choices
-    overrides = tuple(f"{g}={c}" for g, c in choices.items()
-                      if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g))
+    overrides = tuple(
+        f"{g}={c}"
+        for g, c in choices.items()
+        if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
+    )
     check_against_defaults(cfg, compose_config(overrides))

@@ -37,11 +37,30 @@ def time_block_folds(n: int, k: int) -> list[np.ndarray]:
 
 
 # gp/<method>.yaml keys passed to fit_gp only when the config sets them (absent -> fit_gp's documented default)
-OPTIONAL_GP_KEYS = ("optimizer", "tolerance", "grad_tolerance", "tolerance_window", "history_size", "jitter",
-                    "num_threads", "train_inducing", "init_lengthscale", "init_signal_var", "init_noise_var",
-                    "init_q", "q_update", "natgrad_step", "final_lr_fraction", "final_q", "restarts",
-                    "warm_start_steps", "warm_start_learning_rate", "lbfgs_outputs", "lengthscale_prior_std",
-                    "lengthscale_prior_median")
+OPTIONAL_GP_KEYS = (
+    "optimizer",
+    "tolerance",
+    "grad_tolerance",
+    "tolerance_window",
+    "history_size",
+    "jitter",
+    "num_threads",
+    "train_inducing",
+    "init_lengthscale",
+    "init_signal_var",
+    "init_noise_var",
+    "init_q",
+    "q_update",
+    "natgrad_step",
+    "final_lr_fraction",
+    "final_q",
+    "restarts",
+    "warm_start_steps",
+    "warm_start_learning_rate",
+    "lbfgs_outputs",
+    "lengthscale_prior_std",
+    "lengthscale_prior_median",
+)
 
 
 def optional_gp_args(g: DictConfig) -> dict[str, Any]:
@@ -53,14 +72,25 @@ def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel,
     """Train the GP described by one gp/<method>.yaml config (as `gpmpc train` does); returns (model, seconds)."""
     optional = optional_gp_args(g)
     t0 = time.perf_counter()
-    model, _ = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
-                      learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
-                      noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing), seed=seed,
-                      log_every=int(g.log_every), device=str(g.device), **optional)
+    model, _ = fit_gp(
+        data,
+        str(g.method),
+        num_inducing=int(g.num_inducing),
+        iterations=int(g.iterations),
+        learning_rate=float(g.learning_rate),
+        batch_size=int(g.batch_size),
+        noise_std_floor=float(g.noise_std_floor),
+        init_inducing=str(g.init_inducing),
+        seed=seed,
+        log_every=int(g.log_every),
+        device=str(g.device),
+        **optional,
+    )
     hyper = str(g.get("hyperparameters", "elbo"))
     if hyper == "exact_ml" and g.method == "svgp":
-        model = with_exact_ml_hyperparameters(model, data, iterations=int(g.exact_ml_iterations), seed=seed,
-                                              noise_std_floor=float(g.noise_std_floor))
+        model = with_exact_ml_hyperparameters(
+            model, data, iterations=int(g.exact_ml_iterations), seed=seed, noise_std_floor=float(g.noise_std_floor)
+        )
     elif hyper not in ("elbo", "exact_ml"):
         raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
     return model, time.perf_counter() - t0
@@ -78,8 +108,10 @@ def cross_validate_fold(data: GPDataset, g: DictConfig, test: np.ndarray, seed: 
 
 def cross_validate(data: GPDataset, g: DictConfig, k: int, seed: int) -> list[dict[str, Any]]:
     """K-fold time-block CV of one gp config. One record per fold: fold, n_train, n_test, rmse (P,), train_s."""
-    return [{"fold": i, **cross_validate_fold(data, g, test, seed)}
-            for i, test in enumerate(time_block_folds(data.num_samples, k))]
+    return [
+        {"fold": i, **cross_validate_fold(data, g, test, seed)}
+        for i, test in enumerate(time_block_folds(data.num_samples, k))
+    ]
 
 
 def summarise(label: dict[str, Any], folds: list[dict[str, Any]], outputs: list[str]) -> tuple[list, list]:
@@ -87,20 +119,43 @@ def summarise(label: dict[str, Any], folds: list[dict[str, Any]], outputs: list[
     rmse = np.array([f["rmse"] for f in folds])  # (K, P)
     secs = np.array([f["train_s"] for f in folds])
     P = rmse.shape[1]
-    summary = [{**label, "output": name, "rmse_mean": float(rmse[:, j].mean()), "rmse_std": float(rmse[:, j].std()),
-                "train_s_mean": float(secs.mean()), "train_s_std": float(secs.std()),
-                "train_s_per_output": float(secs.mean() / P), "folds": len(folds)}
-               for j, name in enumerate(outputs)]
-    per_fold = [{**label, "fold": f["fold"], "output": name, "rmse": float(f["rmse"][j]), "train_s": f["train_s"],
-                 "n_train": f["n_train"], "n_test": f["n_test"]} for f in folds for j, name in enumerate(outputs)]
+    summary = [
+        {
+            **label,
+            "output": name,
+            "rmse_mean": float(rmse[:, j].mean()),
+            "rmse_std": float(rmse[:, j].std()),
+            "train_s_mean": float(secs.mean()),
+            "train_s_std": float(secs.std()),
+            "train_s_per_output": float(secs.mean() / P),
+            "folds": len(folds),
+        }
+        for j, name in enumerate(outputs)
+    ]
+    per_fold = [
+        {
+            **label,
+            "fold": f["fold"],
+            "output": name,
+            "rmse": float(f["rmse"][j]),
+            "train_s": f["train_s"],
+            "n_train": f["n_train"],
+            "n_test": f["n_test"],
+        }
+        for f in folds
+        for j, name in enumerate(outputs)
+    ]
     return summary, per_fold
 
 
 def _method_cfg(cfg: DictConfig, name: str) -> DictConfig:
     methods = cfg.cv.get("methods")
     if not isinstance(methods, DictConfig) or name not in methods:
-        raise ConfigError("cv.methods", f"no gp config for method '{name}'",
-                          "add it to conf/cv/default.yaml defaults, e.g. `- /gp@methods.fitc: fitc`")
+        raise ConfigError(
+            "cv.methods",
+            f"no gp config for method '{name}'",
+            "add it to conf/cv/default.yaml defaults, e.g. `- /gp@methods.fitc: fitc`",
+        )
     return methods[name]
 
 
@@ -129,8 +184,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if unknown:
         raise ConfigError("cv.studies", f"unknown studies {unknown}", f"choose from {list(STUDIES)}")
     src = common.collect_log_path(cfg)
-    log = read_log(src, producer=common.producer(cfg, "collect", f"gpmpc collect experiment={exp}"),
-                   require_topics=("/state/measured", "/control/u"))
+    log = read_log(
+        src,
+        producer=common.producer(cfg, "collect", f"gpmpc collect experiment={exp}"),
+        require_topics=("/state/measured", "/control/u"),
+    )
     check_collect_log(cfg, log, exp)
     data = dataset_from_log(log, float(cfg.sim.control_period))
     k, seed = int(c.folds), int(cfg.seed)
@@ -141,18 +199,32 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     label = f"[cv {exp}]"
     common.progress(f"{label} N={data.num_samples}, {k} contiguous time-block folds")
+    studies_total = (len(_as_list(c.compare, "cv.compare")) if "methods" in studies else 0) + (
+        len(_as_list(c.sweep_num_inducing, "cv.sweep_num_inducing")) if "inducing" in studies else 0
+    )
+    clock, done = common.ProgressClock(), 0
     if "methods" in studies:
         summary, per_fold = [], []
         for name in _as_list(c.compare, "cv.compare"):
             g = _method_cfg(cfg, str(name))
-            s, f = summarise({"method": str(name), "num_inducing": int(g.num_inducing)},
-                             cross_validate(data, g, k, seed), data.output_names)
+            s, f = summarise(
+                {"method": str(name), "num_inducing": int(g.num_inducing)},
+                cross_validate(data, g, k, seed),
+                data.output_names,
+            )
             summary += s
             per_fold += f
-            common.progress(f"{label} {name}: RMSE " + ", ".join(f"{r['rmse_mean']:.4g}±{r['rmse_std']:.2g}" for r in s)
-                            + f"; {s[0]['train_s_mean']:.2f} s per fit ({s[0]['train_s_per_output']:.2f} s/output)")
-        out["methods"] = {"csv": str(_write(exp_dir, "methods", summary, per_fold)),
-                          "figure": str(cv_methods(exp, pd.DataFrame(summary), fig_dir)), "summary": summary}
+            done += 1
+            rmses = ", ".join(f"{r['rmse_mean']:.4g}±{r['rmse_std']:.2g}" for r in s)
+            common.progress(
+                f"{label} {clock.line(done, studies_total, 'CV runs')}; {name}: RMSE {rmses}"
+                + f"; {s[0]['train_s_mean']:.2f} s per fit ({s[0]['train_s_per_output']:.2f} s/output)"
+            )
+        out["methods"] = {
+            "csv": str(_write(exp_dir, "methods", summary, per_fold)),
+            "figure": str(cv_methods(exp, pd.DataFrame(summary), fig_dir)),
+            "summary": summary,
+        }
     if "inducing" in studies:
         name = str(c.sweep_method)
         base = _method_cfg(cfg, name)
@@ -160,11 +232,17 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         for m in _as_list(c.sweep_num_inducing, "cv.sweep_num_inducing"):
             g = base.copy()
             g.num_inducing = int(m)
-            s, f = summarise({"method": name, "num_inducing": int(m)}, cross_validate(data, g, k, seed),
-                             data.output_names)
+            s, f = summarise(
+                {"method": name, "num_inducing": int(m)}, cross_validate(data, g, k, seed), data.output_names
+            )
             summary += s
             per_fold += f
-            common.progress(f"{label} {name} M={m}: RMSE " + ", ".join(f"{r['rmse_mean']:.4g}" for r in s))
-        out["inducing"] = {"csv": str(_write(exp_dir, "inducing", summary, per_fold)),
-                           "figure": str(cv_inducing(exp, pd.DataFrame(summary), fig_dir)), "summary": summary}
+            done += 1
+            rmses = ", ".join(f"{r['rmse_mean']:.4g}" for r in s)
+            common.progress(f"{label} {clock.line(done, studies_total, 'CV runs')}; {name} M={m}: RMSE {rmses}")
+        out["inducing"] = {
+            "csv": str(_write(exp_dir, "inducing", summary, per_fold)),
+            "figure": str(cv_inducing(exp, pd.DataFrame(summary), fig_dir)),
+            "summary": summary,
+        }
     return out

@@ -23,8 +23,11 @@ from gpmpc.stages.provenance import check_collect_log
 
 def eval_csv_path(cfg: DictConfig, other: str) -> Path:
     """results/<experiment>/gp_<method><variant>_eval_<other>.csv"""
-    return (Path(cfg.paths.results_dir) / str(cfg.experiment.name)
-            / f"gp_{cfg.gp.method}{common.path_variant(cfg, 'train')}_eval_{other}.csv")
+    return (
+        Path(cfg.paths.results_dir)
+        / str(cfg.experiment.name)
+        / f"gp_{cfg.gp.method}{common.path_variant(cfg, 'train')}_eval_{other}.csv"
+    )
 
 
 def heldout_metrics(model: GPModel, data: GPDataset) -> dict[str, Any]:
@@ -33,9 +36,12 @@ def heldout_metrics(model: GPModel, data: GPDataset) -> dict[str, Any]:
     Raises ConfigError when the data's input/output dimensions differ from the model's.
     """
     if data.input_dim != model.input_dim or data.output_dim != model.output_dim:
-        raise ConfigError("eval_on", f"evaluation data have D={data.input_dim}, P={data.output_dim} but the GP "
-                          f"has D={model.input_dim}, P={model.output_dim}",
-                          "evaluate on an experiment with the same robot")
+        raise ConfigError(
+            "eval_on",
+            f"evaluation data have D={data.input_dim}, P={data.output_dim} but the GP "
+            f"has D={model.input_dim}, P={model.output_dim}",
+            "evaluate on an experiment with the same robot",
+        )
     mean, var = model.predict(data.Z)
     std = np.sqrt(var + model.noise_variance)
     err = mean - data.Y
@@ -56,23 +62,43 @@ def evaluate_on(cfg: DictConfig, model: GPModel, other: str) -> dict[str, Any]:
     from gpmpc.stages.train import dataset_from_log
 
     src = common.collect_log_path(cfg, other)
-    log = read_log(src, producer=common.producer(cfg, "collect", f"gpmpc collect experiment={other}"),
-                   require_topics=("/state/measured", "/control/u"))
+    log = read_log(
+        src,
+        producer=common.producer(cfg, "collect", f"gpmpc collect experiment={other}"),
+        require_topics=("/state/measured", "/control/u"),
+    )
     check_collect_log(cfg, log, other)
     ts = float(cfg.sim.control_period)
     data = dataset_from_log(log, ts)
     res = heldout_metrics(model, data)
     mean, std = res.pop("_mean"), res.pop("_std")
-    table = pd.DataFrame({"output": model.output_names, "rmse": res["rmse"], "mae": res["mae"],
-                          "coverage_2sigma": res["coverage_2sigma"], "n": res["n"],
-                          "method": str(cfg.gp.method), "train_experiment": str(cfg.experiment.name),
-                          "eval_experiment": other})
+    table = pd.DataFrame(
+        {
+            "output": model.output_names,
+            "rmse": res["rmse"],
+            "mae": res["mae"],
+            "coverage_2sigma": res["coverage_2sigma"],
+            "n": res["n"],
+            "method": str(cfg.gp.method),
+            "train_experiment": str(cfg.experiment.name),
+            "eval_experiment": other,
+        }
+    )
     csv = eval_csv_path(cfg, other)
     csv.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(csv, table.to_csv(index=False))
     fig_dir = Path(cfg.paths.results_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     t = np.arange(data.num_samples) * ts
-    fig = gp_heldout(str(cfg.experiment.name), other, str(cfg.gp.method), t, data.Y, mean, std, fig_dir,
-                     variant=common.path_variant(cfg, "train"))
+    fig = gp_heldout(
+        str(cfg.experiment.name),
+        other,
+        str(cfg.gp.method),
+        t,
+        data.Y,
+        mean,
+        std,
+        fig_dir,
+        variant=common.path_variant(cfg, "train"),
+    )
     return {"experiment": other, **res, "csv": str(csv), "figure": str(fig)}

@@ -18,8 +18,15 @@ from gpmpc.logs.reader import LogData
 from gpmpc.stages import common
 
 
-def collect_log_problems(log: LogData, *, experiment: str, robot: str | None, nq: int | None,
-                         control_period: float | None, variant: str | None) -> list[str]:
+def collect_log_problems(
+    log: LogData,
+    *,
+    experiment: str,
+    robot: str | None,
+    nq: int | None,
+    control_period: float | None,
+    variant: str | None,
+) -> list[str]:
     """What in ``log``'s provenance differs from a collect log of ``experiment`` (None: not checked)."""
     run: dict[str, Any] = log.metadata.get("run", {}) or {}
     if not run:
@@ -53,16 +60,22 @@ def check_collect_log(cfg: DictConfig, log: LogData, experiment: str, *, same_se
     with its own settings, e.g. a benchmark's)."""
     robot = common.build_robot(cfg)
     problems = collect_log_problems(
-        log, experiment=experiment, robot=str(cfg.robot.name) if same_settings else None,
+        log,
+        experiment=experiment,
+        robot=str(cfg.robot.name) if same_settings else None,
         nq=robot.limits.nq if same_settings else None,
         control_period=float(cfg.sim.control_period) if same_settings else None,
-        variant=common.path_variant(cfg, "collect") if same_settings else None)
+        variant=common.path_variant(cfg, "collect") if same_settings else None,
+    )
     if not problems:
         return
     text = "; ".join(problems)
     if bool(cfg.get("allow_foreign_inputs", False)):
         common.progress(f"[{experiment}] warning: using {log.path} although {text} (allow_foreign_inputs=true)")
         return
-    raise LogError(log.path, f"not the collect log this stage needs: {text}",
-                   f"run `gpmpc collect experiment={experiment}` with this run's settings, or pass "
-                   "allow_foreign_inputs=true to use this log deliberately")
+    raise LogError(
+        log.path,
+        f"not the collect log this stage needs: {text}",
+        f"run `gpmpc collect experiment={experiment}` with this run's settings, or pass "
+        "allow_foreign_inputs=true to use this log deliberately",
+    )

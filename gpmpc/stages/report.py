@@ -15,9 +15,13 @@ from gpmpc.errors import ConfigError
 from gpmpc.stages.variants import NOT_IDENTITY
 
 #: metric -> (its ours / thesis ratio column, its name in the text)
-RATIOS = {"rmse_q": ("rmse_q_ratio", "RMSE_q"), "rmse_p": ("rmse_p_ratio", "RMSE_p"),
-          "rmse_o_deg": ("rmse_o_ratio", "RMSE_o"), "rmse_pred": ("rmse_pred_ratio", "RMSE_pred"),
-          "t_solver_mean_ms": ("t_solver_mean_ratio", "t_solver mean")}
+RATIOS = {
+    "rmse_q": ("rmse_q_ratio", "RMSE_q"),
+    "rmse_p": ("rmse_p_ratio", "RMSE_p"),
+    "rmse_o_deg": ("rmse_o_ratio", "RMSE_o"),
+    "rmse_pred": ("rmse_pred_ratio", "RMSE_pred"),
+    "t_solver_mean_ms": ("t_solver_mean_ratio", "t_solver mean"),
+}
 UNITS = {"rmse_q": "rad", "rmse_p": "m", "rmse_o_deg": "deg", "rmse_pred": "", "t_solver_mean_ms": "ms"}
 THESIS = "thesis"
 
@@ -28,8 +32,10 @@ def with_ratios(table: pd.DataFrame) -> pd.DataFrame:
     out = table.copy()
     ref = table[table.source == THESIS].set_index(["experiment", "controller"])
     for metric, (col, _) in RATIOS.items():
-        theirs = [ref[metric].get((e, c), np.nan) if (e, c) in ref.index else np.nan
-                  for e, c in zip(table.experiment, table.controller, strict=True)]
+        theirs = [
+            ref[metric].get((e, c), np.nan) if (e, c) in ref.index else np.nan
+            for e, c in zip(table.experiment, table.controller, strict=True)
+        ]
         ratio = table[metric].to_numpy(float) / np.asarray(theirs, float)
         out[col] = np.where(table.source.to_numpy() == THESIS, np.nan, ratio)
     return out
@@ -74,8 +80,9 @@ def _chain(order: list[tuple[str, float]], rtol: float) -> str:
     return text
 
 
-def ordering_verdicts(table: pd.DataFrame, experiment: str, metrics: list[str], rtol: float = TIE_RTOL
-                      ) -> list[tuple[str, str, str]]:
+def ordering_verdicts(
+    table: pd.DataFrame, experiment: str, metrics: list[str], rtol: float = TIE_RTOL
+) -> list[tuple[str, str, str]]:
     """(metric, verdict, text) for every metric whose ordering both the thesis and we can give on ``experiment``.
 
     Verdict per pair of controllers, both sides strictly ordered (values more than ``rtol`` apart) and in the same
@@ -92,8 +99,11 @@ def ordering_verdicts(table: pd.DataFrame, experiment: str, metrics: list[str], 
         if a is None or b is None:
             continue
         va, vb = dict(a), dict(b)
-        rel = [(_relation(va[x], va[y], rtol), _relation(vb[x], vb[y], rtol))
-               for i, x in enumerate(common) for y in common[i + 1:]]
+        rel = [
+            (_relation(va[x], va[y], rtol), _relation(vb[x], vb[y], rtol))
+            for i, x in enumerate(common)
+            for y in common[i + 1 :]
+        ]
         if any("≈" not in (r, s) and r != s for r, s in rel):
             verdict = "✗"
         elif any("≈" in (r, s) and r != s for r, s in rel):
@@ -113,8 +123,10 @@ def conclusions(table: pd.DataFrame, experiments: list[str], metric: str, rtol: 
             parts.append(f"{exp}, ordering by {RATIOS[m][1]}: {verdict} ({text})")
     if not parts:
         return "**Conclusions:** no ordering to compare (fewer than two controllers with values on both sides)."
-    return (f"**Conclusions** (✔ same order as the thesis, ✗ an opposite pair, ≈ a pair tied within "
-            f"{100 * rtol:g} % on one side): " + "; ".join(parts) + ".")
+    return (
+        f"**Conclusions** (✔ same order as the thesis, ✗ an opposite pair, ≈ a pair tied within "
+        f"{100 * rtol:g} % on one side): " + "; ".join(parts) + "."
+    )
 
 
 def table_groups(tcfg: DictConfig, experiments: list[str]) -> list[dict[str, Any]]:
@@ -124,11 +136,15 @@ def table_groups(tcfg: DictConfig, experiments: list[str]) -> list[dict[str, Any
     for k, t in enumerate(tcfg.get("tables") or []):
         for key in ("id", "title", "experiments", "metric"):
             if t.get(key) is None:
-                raise ConfigError(f"tabulate.tables[{k}].{key}", "missing",
-                                  "e.g. {id: '6.11', title: ..., experiments: [ur10e_joint], metric: rmse_q}")
+                raise ConfigError(
+                    f"tabulate.tables[{k}].{key}",
+                    "missing",
+                    "e.g. {id: '6.11', title: ..., experiments: [ur10e_joint], metric: rmse_q}",
+                )
         if str(t.metric) not in RATIOS:
-            raise ConfigError(f"tabulate.tables[{k}].metric", f"unknown metric {t.metric!r}",
-                              f"one of {sorted(RATIOS)}")
+            raise ConfigError(
+                f"tabulate.tables[{k}].metric", f"unknown metric {t.metric!r}", f"one of {sorted(RATIOS)}"
+            )
         exps = [str(e) for e in t.experiments if str(e) in experiments]
         seen |= set(exps)
         if exps:
@@ -153,14 +169,26 @@ def collect_deviations(configs: Mapping[str, Mapping[str, Any]]) -> pd.DataFrame
                     raise ConfigError(where, f"missing {missing}", "give field, file, thesis and reason")
                 value = OmegaConf.select(OmegaConf.create(dict(cfg)), str(d["field"]), default="<missing>")
                 if isinstance(value, str) and value == "<missing>":
-                    raise ConfigError(f"{where}.field", f"{d['field']!r} is not a field of {exp}'s config",
-                                      "name the dotted config path whose value deviates from the thesis")
+                    raise ConfigError(
+                        f"{where}.field",
+                        f"{d['field']!r} is not a field of {exp}'s config",
+                        "name the dotted config path whose value deviates from the thesis",
+                    )
                 if OmegaConf.is_config(value):
                     value = OmegaConf.to_container(value, resolve=True)
                 shown = json.dumps(value) if not isinstance(value, str) else value
                 key = (str(d["file"]), str(d["field"]), shown)
-                row = rows.setdefault(key, {"experiments": [], "file": key[0], "field": key[1], "value": shown,
-                                            "thesis": str(d["thesis"]), "reason": str(d["reason"])})
+                row = rows.setdefault(
+                    key,
+                    {
+                        "experiments": [],
+                        "file": key[0],
+                        "field": key[1],
+                        "value": shown,
+                        "thesis": str(d["thesis"]),
+                        "reason": str(d["reason"]),
+                    },
+                )
                 if exp not in row["experiments"]:
                     row["experiments"].append(exp)
     out = pd.DataFrame(list(rows.values()), columns=["experiments", "file", "field", "value", "thesis", "reason"])
@@ -179,21 +207,35 @@ def _deviation_lists(node: Any, path: str):
                 yield from _deviation_lists(v, f"{path}.{k}" if path else str(k))
 
 
-def render(table: pd.DataFrame, groups: list[dict[str, Any]], deviations: pd.DataFrame, header: str,
-           columns: list[str]) -> str:
+def render(
+    table: pd.DataFrame, groups: list[dict[str, Any]], deviations: pd.DataFrame, header: str, columns: list[str]
+) -> str:
     """The whole tables.md: header, one section per thesis table (rows of both sources, ratio columns, failed-QP
     share, Conclusions), the Deviations section."""
     parts = [header]
     for g in groups:
         title = f"Table {g['id']}: {g['title']}" if g["id"] else g["title"]
         rows = table[table.experiment.isin(g["experiments"])]
-        shown = [c for c in columns if c in rows.columns and (c in ("experiment", "controller", "source")
-                                                              or rows[c].notna().any())]
-        parts += [f"## {title}", "", to_markdown(rows[shown]), "", conclusions(table, g["experiments"], g["metric"]),
-                  ""]
-    parts += ["## Deviations from the thesis", "",
-              "Every setting that differs from the thesis' printed value, generated from the configs of the runs "
-              "above (`deviations` entries beside the value in the named file; the value is read from the run's "
-              "config).", ""]
+        shown = [
+            c
+            for c in columns
+            if c in rows.columns and (c in ("experiment", "controller", "source") or rows[c].notna().any())
+        ]
+        parts += [
+            f"## {title}",
+            "",
+            to_markdown(rows[shown]),
+            "",
+            conclusions(table, g["experiments"], g["metric"]),
+            "",
+        ]
+    parts += [
+        "## Deviations from the thesis",
+        "",
+        "Every setting that differs from the thesis' printed value, generated from the configs of the runs "
+        "above (`deviations` entries beside the value in the named file; the value is read from the run's "
+        "config).",
+        "",
+    ]
     parts.append(to_markdown(deviations) if len(deviations) else "None.")
     return "\n".join(parts) + "\n"

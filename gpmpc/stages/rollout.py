@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -10,9 +11,11 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from gpmpc.closed_loop import run_closed_loop
+from gpmpc.closed_loop import T_BASE, T_REFERENCE, T_TRUE, run_closed_loop
 from gpmpc.errors import ConfigError, MissingInputError, RunFailedError
 from gpmpc.gp import load_gp
+from gpmpc.logs.foxglove import FoxgloveRecorder
+from gpmpc.logs.frames import robot_frames
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
 from gpmpc.stages.variants import check_collect_controller
@@ -42,19 +45,26 @@ def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     if not cfg.controller.get("needs_gp", False):
         return make(**model_kwargs), None
     source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
-    path = common.gp_artifact_path(cfg, source)
+    path = common.gp_source_path(cfg)
     nq = robot.limits.nq
     if not path.exists():
-        command = f"gpmpc train experiment={source} gp={cfg.gp.method}"
-        raise MissingInputError(path, producer=common.producer(cfg, "train", command))
+        command = f"gpmpc collect experiment={source} && gpmpc train experiment={source} gp={cfg.gp.method}"
+        fixed = cfg.experiment.get("gp_variant")  # a fixed GP (experiment.gp_variant): made by the source's own run
+        if fixed is None:
+            command = common.producer(cfg, "train", f"gpmpc train experiment={source} gp={cfg.gp.method}")
+        elif fixed:
+            command += f" paths.variant={fixed}"
+        raise MissingInputError(path, producer=command)
     gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq)
     support = gp.predictive_terms().centres.shape[1]  # points the prediction sums over (M, or N for exact)
     limit = int(cfg.controller.get("max_gp_support", 200))
     if support > limit:
-        raise ConfigError("controller.max_gp_support",
-                          f"the {gp.method} GP in {path} predicts from {support} points (limit {limit}); its CasADi "
-                          "expression inside the OCP would be too large to build and evaluate in real time",
-                          "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support")
+        raise ConfigError(
+            "controller.max_gp_support",
+            f"the {gp.method} GP in {path} predicts from {support} points (limit {limit}); its CasADi "
+            "expression inside the OCP would be too large to build and evaluate in real time",
+            "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support",
+        )
     ctrl = make(**model_kwargs, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
     return ctrl, gp
 
@@ -69,8 +79,9 @@ def white_excitation(std: float, nu: int, seed: int, field: str) -> Callable[[in
     return lambda _k: rng.normal(0.0, std, nu)
 
 
-def rollout(cfg: DictConfig, out_path: Path, stage: str,
-            excitation: Callable[[int], np.ndarray] | None = None) -> dict[str, Any]:
+def rollout(
+    cfg: DictConfig, out_path: Path, stage: str, excitation: Callable[[int], np.ndarray] | None = None
+) -> dict[str, Any]:
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
     steps = common.n_steps(cfg, stage)
@@ -83,20 +94,52 @@ def rollout(cfg: DictConfig, out_path: Path, stage: str,
     common.announce_variant(cfg, stage, label)
     every = max(1, int(round(float(cfg.get("progress_every", 0.25)) * steps))) if cfg.get("progress_every") else 0
 
+    clock = common.ProgressClock()
+
     def report(k: int, total: int) -> None:
         if every and (k % every == 0 or k == total):
-            common.progress(f"{label} {100 * k // total:3d}% ({k}/{total} steps)")
+            common.progress(f"{label} {clock.line(k, total, 'steps')}")
 
-    with LogWriter(out_path, metadata=common.run_metadata(cfg, stage)) as writer:
-        summary = run_closed_loop(sim=sim, controller=ctrl, prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
-                                  reference=ref, q0=q0, qd0=qd0, steps=steps, writer=writer, gp_eval=gp_eval,
-                                  progress=report, excitation=excitation)
-        writer.add_metadata("summary", {"steps": steps, "qp_failures": summary.failures,
-                                        "qp_failure_share": summary.failure_share, "statuses": summary.statuses})
+    # log_time on a real epoch: the run's start wall-clock time + simulation time (the reader returns the latter)
+    with LogWriter(out_path, metadata=common.run_metadata(cfg, stage), time_offset_ns=time.time_ns()) as writer:
+        foxglove = FoxgloveRecorder(
+            writer, robot_frames(robot), state_topic=T_TRUE, reference_topic=T_REFERENCE, base_topic=T_BASE
+        )
+        foxglove.write_reference_path(
+            ref[: steps + 1],
+            getattr(ctrl, "reference_kind", "joint"),
+            robot.limits.nq,
+            getattr(robot, "base_initial_pose", None),
+        )
+        summary = run_closed_loop(
+            sim=sim,
+            controller=ctrl,
+            prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
+            reference=ref,
+            q0=q0,
+            qd0=qd0,
+            steps=steps,
+            writer=writer,
+            gp_eval=gp_eval,
+            progress=report,
+            excitation=excitation,
+        )
+        foxglove.finish()
+        writer.add_metadata(
+            "summary",
+            {
+                "steps": steps,
+                "qp_failures": summary.failures,
+                "qp_failure_share": summary.failure_share,
+                "statuses": summary.statuses,
+            },
+        )
     med = float(np.median(summary.t_total_ms))
     share = summary.failure_share
-    common.progress(f"{label} wrote {out_path} (median step {med:.3f} ms, {summary.failures} QP failures = "
-                    f"{100 * share:.1f} % of the steps)")
+    common.progress(
+        f"{label} wrote {out_path} (median step {med:.3f} ms, {summary.failures} QP failures = "
+        f"{100 * share:.1f} % of the steps)"
+    )
     limit = float(cfg.get("max_qp_failure_share", 1.0))
     if share > limit:
         raise RunFailedError(out_path, share, steps, limit)
@@ -107,8 +150,9 @@ def run_collect(cfg: DictConfig) -> dict[str, Any]:
     check_collect_controller(cfg)
     nu = common.build_robot(cfg).limits.nq
     std = float(cfg.collect.excitation_std)
-    return rollout(cfg, common.collect_log_path(cfg), "collect",
-                   white_excitation(std, nu, int(cfg.seed), "collect.excitation_std"))
+    return rollout(
+        cfg, common.collect_log_path(cfg), "collect", white_excitation(std, nu, int(cfg.seed), "collect.excitation_std")
+    )
 
 
 def run_evaluate(cfg: DictConfig) -> dict[str, Any]:

@@ -39,7 +39,9 @@ def _job(config: DictConfig) -> tuple[Path, dict[str, Any]] | None:
     return Path(str(hydra.sweep.dir)) / INDEX, {
         "job": int(OmegaConf.select(hydra, "job.num", default=-1)),
         "overrides": list(OmegaConf.select(hydra, "overrides.task", default=[]) or []),
-        "stage": str(OmegaConf.select(hydra, "job.name", default="")), "pid": os.getpid()}
+        "stage": str(OmegaConf.select(hydra, "job.name", default="")),
+        "pid": os.getpid(),
+    }
 
 
 class SweepIndex(Callback):

@@ -20,6 +20,26 @@ from gpmpc.stages.provenance import check_collect_log
 T_TRAINING = "/gp/training"
 
 
+#: What each optimiser stop reason means (gpmpc/gp/optimise.py, lbfgs_batched.py).
+STOP_MEANINGS = {
+    "tolerance": "the objective's relative change fell below gp.tolerance",
+    "grad_tolerance": "the largest gradient entry fell below gp.grad_tolerance",
+    "iterations": "the iteration cap gp.iterations was reached",
+}
+
+
+def stop_text(metadata: dict[str, Any], iterations: int) -> str:
+    """Why training stopped, from the artifact's metadata (one reason, or one per output); a method without early
+    stopping (SVGP, Adam) runs all ``iterations``."""
+    reason = metadata.get("stop_reason")
+    if reason is None:
+        return f"ran all {iterations} iterations"
+    reasons = [reason] if isinstance(reason, str) else list(reason)
+    if len(set(reasons)) == 1:
+        return f"stopped: {STOP_MEANINGS.get(reasons[0], reasons[0])}"
+    return "stopped per output: " + ", ".join(f"{i}: {r}" for i, r in enumerate(reasons))
+
+
 def dataset_from_log(log: LogData, ts: float) -> GPDataset:
     """Inputs z_k = [q_k, qd_k, u_k], targets y_k = B_d^+ (x_{k+1} - A x_k - B u_k) (eqs. 4.33, 5.3, 5.8)."""
     q, qd = log.vector("/state/measured", "q"), log.vector("/state/measured", "qd")
@@ -30,8 +50,9 @@ def dataset_from_log(log: LogData, ts: float) -> GPDataset:
     Bd = disturbance_matrix(nq, ts)
     x = x[: u.shape[0] + 1]
     names = [f"q{i + 1}" for i in range(nq)] + [f"qd{i + 1}" for i in range(nq)] + [f"u{i + 1}" for i in range(nq)]
-    return residual_dataset(x, u, lambda xk, uk: xk @ A.T + uk @ B.T, Bd,
-                            input_names=names, output_names=[f"d{i + 1}" for i in range(nq)])
+    return residual_dataset(
+        x, u, lambda xk, uk: xk @ A.T + uk @ B.T, Bd, input_names=names, output_names=[f"d{i + 1}" for i in range(nq)]
+    )
 
 
 def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
@@ -49,8 +70,11 @@ def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
 def run(cfg: DictConfig) -> dict[str, Any]:
     exp = str(cfg.experiment.name)
     src = common.collect_log_path(cfg)
-    log = read_log(src, producer=common.producer(cfg, "collect", f"gpmpc collect experiment={exp}"),
-                   require_topics=("/state/measured", "/control/u"))
+    log = read_log(
+        src,
+        producer=common.producer(cfg, "collect", f"gpmpc collect experiment={exp}"),
+        require_topics=("/state/measured", "/control/u"),
+    )
     check_collect_log(cfg, log, exp)
     data = dataset_from_log(log, float(cfg.sim.control_period))
     g = cfg.gp
@@ -59,28 +83,52 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     common.progress(f"{label} N={data.Z.shape[0]} samples, D={data.Z.shape[1]} inputs, P={data.Y.shape[1]} outputs")
     every = max(1, int(g.iterations) // 10)
 
+    clock = common.ProgressClock()
+
     def report(it: int, total: int, objective: float) -> None:
         if it % every == 0 or it == total:
-            common.progress(f"{label} {it}/{total} objective {objective:.4g}")
+            common.progress(f"{label} {clock.line(it, total, 'iterations')}, objective {objective:.4g}")
 
     t0 = time.perf_counter()
-    model, history = fit_gp(data, str(g.method), num_inducing=int(g.num_inducing), iterations=int(g.iterations),
-                            learning_rate=float(g.learning_rate), batch_size=int(g.batch_size),
-                            noise_std_floor=float(g.noise_std_floor), init_inducing=str(g.init_inducing),
-                            seed=int(cfg.seed), log_every=int(g.log_every), device=str(g.device), progress=report,
-                            **_optional_gp_args(g))
+    model, history = fit_gp(
+        data,
+        str(g.method),
+        num_inducing=int(g.num_inducing),
+        iterations=int(g.iterations),
+        learning_rate=float(g.learning_rate),
+        batch_size=int(g.batch_size),
+        noise_std_floor=float(g.noise_std_floor),
+        init_inducing=str(g.init_inducing),
+        seed=int(cfg.seed),
+        log_every=int(g.log_every),
+        device=str(g.device),
+        progress=report,
+        **_optional_gp_args(g),
+    )
     hyper = str(g.get("hyperparameters", "elbo"))
     if hyper == "exact_ml" and g.method == "svgp":
         common.progress(f"{label} kernel hyperparameters by exact type-II ML (gp.hyperparameters=exact_ml)")
-        model = with_exact_ml_hyperparameters(model, data, iterations=int(g.exact_ml_iterations), seed=int(cfg.seed),
-                                              noise_std_floor=float(g.noise_std_floor))
+        model = with_exact_ml_hyperparameters(
+            model,
+            data,
+            iterations=int(g.exact_ml_iterations),
+            seed=int(cfg.seed),
+            noise_std_floor=float(g.noise_std_floor),
+        )
     elif hyper not in ("elbo", "exact_ml"):
         raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
     train_s = time.perf_counter() - t0
     mean, _ = model.predict(data.Z)
     rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
-    model.metadata.update({"experiment": exp, "source_log": str(src), "train_s": train_s, "seed": int(cfg.seed),
-                           "train_rmse": rmse.tolist()})
+    model.metadata.update(
+        {
+            "experiment": exp,
+            "source_log": str(src),
+            "train_s": train_s,
+            "seed": int(cfg.seed),
+            "train_rmse": rmse.tolist(),
+        }
+    )
     other = cfg.get("eval_on")
     heldout = None
     if other is not None:
@@ -88,15 +136,20 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
         heldout = evaluate_on(cfg, model, str(other))
         model.metadata["heldout"] = {k: heldout[k] for k in ("experiment", "n", "rmse", "mae", "coverage_2sigma")}
-        common.progress(f"{label} held-out RMSE per output on {other}: {np.round(heldout['rmse'], 5).tolist()} "
-                        f"(±2σ coverage {np.round(heldout['coverage_2sigma'], 3).tolist()}); wrote {heldout['csv']}, "
-                        f"{heldout['figure']}")
+        common.progress(
+            f"{label} held-out RMSE per output on {other}: {np.round(heldout['rmse'], 5).tolist()} "
+            f"(±2σ coverage {np.round(heldout['coverage_2sigma'], 3).tolist()}); wrote {heldout['csv']}, "
+            f"{heldout['figure']}"
+        )
     out = common.gp_artifact_path(cfg)
     model.save(out)
     with LogWriter(common.gp_training_log_path(cfg), metadata=common.run_metadata(cfg, "train")) as w:
         for rec in history.records():  # log time = iteration x 1 ms (a training "clock" for Foxglove)
             w.write(T_TRAINING, float(rec["iteration"]) * 1e-3, flat_record(rec))
-    common.progress(f"{label} wrote {out} in {train_s:.1f} s; training RMSE per output {np.round(rmse, 5).tolist()}")
+    common.progress(
+        f"{label} wrote {out} in {train_s:.1f} s ({stop_text(model.metadata, int(g.iterations))}); "
+        f"training RMSE per output {np.round(rmse, 5).tolist()}"
+    )
     result = {"path": str(out), "train_s": train_s, "train_rmse": rmse.tolist()}
     if heldout is not None:
         result["heldout"] = heldout

@@ -30,11 +30,21 @@ from omegaconf import DictConfig, OmegaConf
 from gpmpc.errors import ConfigError
 
 #: Top-level keys that never change a run's outputs (locations, progress output, other stages' settings).
-NOT_IDENTITY = ("paths", "progress_every", "tabulate", "bench", "cv", "aggregate", "eval_on", "allow_foreign_inputs",
-                "max_qp_failure_share", "hydra")
+NOT_IDENTITY = (
+    "paths",
+    "progress_every",
+    "tabulate",
+    "bench",
+    "cv",
+    "aggregate",
+    "study",
+    "eval_on",
+    "allow_foreign_inputs",
+    "max_qp_failure_share",
+    "hydra",
+)
 #: Top-level keys outside each stage's identity (see the module docstring).
-STAGE_EXCLUDES = {"collect": ("gp", "controller", "tuning"), "train": ("controller", "tuning"),
-                  "evaluate": ("tuning",)}
+STAGE_EXCLUDES = {"collect": ("gp", "controller", "tuning"), "train": ("controller", "tuning"), "evaluate": ("tuning",)}
 #: The controller `gpmpc collect` runs.
 COLLECT_CONTROLLER = "linear_mpc"
 ABSENT = "<absent>"
@@ -48,8 +58,10 @@ def compose_config(overrides: tuple[str, ...]) -> DictConfig:
 
     if GlobalHydra.instance().is_initialized():
         return compose(config_name="config", overrides=list(overrides))
-    from gpmpc.cli import conf_dir
+    from gpmpc.config_schema import register_schema
+    from gpmpc.resources import conf_dir
 
+    register_schema()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return compose(config_name="config", overrides=list(overrides))
 
@@ -120,9 +132,19 @@ def default_overrides(cfg: DictConfig, stage: str) -> tuple[str, ...]:
 
 
 def leaf_diff(mine: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
-    """{path: value in ``mine``} where two flat leaf maps differ (a leaf missing from ``mine``: "<absent>")."""
-    return {k: mine.get(k, ABSENT) for k in sorted(set(mine) | set(reference))
-            if mine.get(k, ABSENT) != reference.get(k, ABSENT)}
+    """{path: value in ``mine``} where two flat leaf maps differ (a leaf missing from ``mine``: "<absent>"). A leaf
+    missing on one side and null on the other is no difference: a knob added later with the default null (off)
+    leaves the runs made before it valid."""
+    out = {}
+    for k in sorted(set(mine) | set(reference)):
+        a, b = mine.get(k, ABSENT), reference.get(k, ABSENT)
+        if a != b and not (_absent_or_null(a) and _absent_or_null(b)):
+            out[k] = a
+    return out
+
+
+def _absent_or_null(value: Any) -> bool:
+    return value is None or (isinstance(value, str) and value == ABSENT)
 
 
 @lru_cache(maxsize=64)
@@ -162,10 +184,13 @@ def check_collect_controller(cfg: DictConfig) -> None:
     changed = sorted(leaf_diff(have, flat_leaves({"controller": collect_controller(cfg)})))
     if changed:
         shown = ", ".join(changed[:4]) + (" ..." if len(changed) > 4 else "")
-        raise ConfigError("controller", f"collect runs the experiment's data-collection controller "
-                          f"({COLLECT_CONTROLLER} with its defaults); this run changes {shown}",
-                          "drop the controller overrides (tuning.* overrides reach it), or name the run with "
-                          "paths.variant=_<name> and pass the same paths.variant to train and evaluate")
+        raise ConfigError(
+            "controller",
+            f"collect runs the experiment's data-collection controller "
+            f"({COLLECT_CONTROLLER} with its defaults); this run changes {shown}",
+            "drop the controller overrides (tuning.* overrides reach it), or name the run with "
+            "paths.variant=_<name> and pass the same paths.variant to train and evaluate",
+        )
 
 
 def run_overrides(cfg: DictConfig) -> tuple[str, ...]:
@@ -193,7 +218,8 @@ def expected_config(cfg: DictConfig, experiment: str, controller: str) -> DictCo
     cfg's paths: what `gpmpc tabulate` expects to find in that run's log."""
     out = compose_config((f"experiment={experiment}", f"controller={controller}", *run_overrides(cfg)))
     OmegaConf.set_struct(out, False)
-    out.paths = OmegaConf.create(OmegaConf.to_container(cfg.paths, resolve=True))
+    for key, value in OmegaConf.to_container(cfg.paths, resolve=True).items():
+        out.paths[key] = value
     return out
 
 

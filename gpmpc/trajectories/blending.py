@@ -149,8 +149,9 @@ def require(cfg: Any, key: str, field: str) -> Any:
     return value
 
 
-def blend_linear(t: np.ndarray, start: np.ndarray, target: np.ndarray, target_rate: np.ndarray,
-                 blend: Blend) -> tuple[np.ndarray, np.ndarray]:
+def blend_linear(
+    t: np.ndarray, start: np.ndarray, target: np.ndarray, target_rate: np.ndarray, blend: Blend
+) -> tuple[np.ndarray, np.ndarray]:
     """Linear blend (5.18) and its rate (5.23) of a position or joint trajectory.
 
     t (T,) [s]; start (d,); target, target_rate (T, d): the desired trajectory and its time derivative.

@@ -34,8 +34,11 @@ class FourierTrajectory:
         q0, a, b = (np.atleast_1d(np.asarray(v, float)) for v in (self.q0, self.a, self.b))
         a, b = np.atleast_2d(a), np.atleast_2d(b)
         if q0.ndim != 1 or a.shape != b.shape or a.shape[0] != q0.shape[0]:
-            raise ConfigError("trajectory.a/b/q0", f"shapes q0 {q0.shape}, a {a.shape}, b {b.shape} do not match",
-                              "give a and b as one row of L coefficients per joint, q0 with one value per joint")
+            raise ConfigError(
+                "trajectory.a/b/q0",
+                f"shapes q0 {q0.shape}, a {a.shape}, b {b.shape} do not match",
+                "give a and b as one row of L coefficients per joint, q0 with one value per joint",
+            )
         if not np.all(np.isfinite(np.concatenate([q0, a.ravel(), b.ravel()]))):
             raise ConfigError("trajectory.a/b/q0", "non-finite coefficient", "check the coefficient table")
         if not self.omega_f > 0:
@@ -97,14 +100,25 @@ class FourierTrajectory:
         """
         field = "trajectory"
         if cfg.get("kind") != "fourier":
-            raise ConfigError(f"{field}.kind", f"expected 'fourier', got '{cfg.get('kind')}'",
-                              "use conf/trajectory/ur10e_fourier.yaml or set kind: fourier")
+            raise ConfigError(
+                f"{field}.kind",
+                f"expected 'fourier', got '{cfg.get('kind')}'",
+                "use conf/trajectory/ur10e_fourier.yaml or set kind: fourier",
+            )
         a = np.asarray(require(cfg, "a", field), float)
         b = np.asarray(require(cfg, "b", field), float)
         L = cfg.get("n_harmonics")
         if L is not None and (a.ndim != 2 or a.shape[1] != int(L)):
-            raise ConfigError(f"{field}.n_harmonics", f"L = {L} but a has shape {a.shape}",
-                              "give L coefficients per joint or fix n_harmonics")
+            raise ConfigError(
+                f"{field}.n_harmonics",
+                f"L = {L} but a has shape {a.shape}",
+                "give L coefficients per joint or fix n_harmonics",
+            )
         q0_rad = np.deg2rad(np.asarray(require(cfg, "q0_deg", field), float)) if q0 is None else q0
-        return cls(q0_rad, a, b, float(require(cfg, "omega_f", field)),
-                   blend_from_config(cfg.get("blending"), f"{field}.blending"))
+        return cls(
+            q0_rad,
+            a,
+            b,
+            float(require(cfg, "omega_f", field)),
+            blend_from_config(cfg.get("blending"), f"{field}.blending"),
+        )

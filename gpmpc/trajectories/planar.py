@@ -9,6 +9,7 @@ import numpy as np
 
 from gpmpc.errors import ConfigError, NumericalError
 from gpmpc.robots.planar2 import Planar2Model
+from gpmpc.trajectories.blending import Blend, blend_from_config, blend_linear
 
 
 class PlanarCurve(Protocol):
@@ -56,8 +57,36 @@ class Lissajous:
         return np.stack([-self.a * om * np.sin(w + self.phi), self.b * self.n * om * np.cos(self.n * w)], -1)
 
 
+@dataclass(frozen=True)
+class BlendedCurve:
+    """A curve blended (5.18)/(5.23) from its own start point curve(0), so that it starts there at rest (with the
+    exponential shape (5.21), whose rate is zero at t = 0). ``blend``: the time blend over T_b."""
+
+    curve: PlanarCurve
+    blend: Blend
+
+    def _blended(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, float))
+        start = self.curve.position(np.zeros(1))[0]
+        return blend_linear(t, start, self.curve.position(t), self.curve.velocity(t), self.blend)
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        return self._blended(t)[0]
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        return self._blended(t)[1]
+
+
 def curve_from_config(cfg: Any) -> PlanarCurve:
-    """Build the curve named by ``trajectory.name`` from its config group."""
+    """Build the curve named by ``trajectory.name`` from its config group, blended from its start point when the
+    group has a ``blending`` entry (the random references of gpmpc.trajectories.random; the thesis' curves have
+    none)."""
+    curve = _raw_curve(cfg)
+    blend = blend_from_config(cfg.get("blending"), "trajectory.blending")
+    return curve if blend is None else BlendedCurve(curve, blend)
+
+
+def _raw_curve(cfg: Any) -> PlanarCurve:
     name = cfg.get("name")
     try:
         if name == "trefoil":
@@ -83,7 +112,10 @@ def joint_reference(curve: PlanarCurve, model: Planar2Model, t: np.ndarray, elbo
     det = np.linalg.det(J)
     if np.any(np.abs(det) < 1e-9):
         k = int(np.argmin(np.abs(det)))
-        raise NumericalError("reference Jacobian", f"singular configuration at t={float(t[k]):.3f} s",
-                             "keep the trajectory away from the workspace boundary (fully stretched/folded arm)")
+        raise NumericalError(
+            "reference Jacobian",
+            f"singular configuration at t={float(t[k]):.3f} s",
+            "keep the trajectory away from the workspace boundary (fully stretched/folded arm)",
+        )
     qd = np.linalg.solve(J, curve.velocity(t)[..., None])[..., 0]
     return np.concatenate([q, qd], axis=-1)

@@ -76,14 +76,20 @@ class Lissajous3D:
         if self.centre is not None:
             c = np.asarray(self.centre, float)
             if c.shape != (3,):
-                raise ConfigError("trajectory.centre", f"expected 3 values or null, got shape {c.shape}",
-                                  "e.g. [0.7, -1.1, 1.0], or null for the initial end-effector position")
+                raise ConfigError(
+                    "trajectory.centre",
+                    f"expected 3 values or null, got shape {c.shape}",
+                    "e.g. [0.7, -1.1, 1.0], or null for the initial end-effector position",
+                )
             object.__setattr__(self, "centre", c)
 
     def _centre(self) -> np.ndarray:
         if self.centre is None:
-            raise ConfigError("trajectory.centre", "null centre needs the initial end-effector position",
-                              "sample through PoseReference.sample(t, p0, quat0)")
+            raise ConfigError(
+                "trajectory.centre",
+                "null centre needs the initial end-effector position",
+                "sample through PoseReference.sample(t, p0, quat0)",
+            )
         return self.centre
 
     def position(self, t: np.ndarray) -> np.ndarray:
@@ -171,10 +177,15 @@ class PoseReference:
         field = "trajectory"
         kind = cfg.get("kind")
         if kind not in POSE_KINDS:
-            raise ConfigError(f"{field}.kind", f"expected one of {POSE_KINDS}, got '{kind}'",
-                              "use conf/trajectory/trefoil3d.yaml or lissajous3d.yaml")
-        num = {k: float(require(cfg, k, field)) for k in (("a", "omega") if kind == "trefoil3d"
-                                                           else ("a", "omega", "n", "m", "phi", "psi"))}
+            raise ConfigError(
+                f"{field}.kind",
+                f"expected one of {POSE_KINDS}, got '{kind}'",
+                "use conf/trajectory/trefoil3d.yaml or lissajous3d.yaml",
+            )
+        num = {
+            k: float(require(cfg, k, field))
+            for k in (("a", "omega") if kind == "trefoil3d" else ("a", "omega", "n", "m", "phi", "psi"))
+        }
         if kind == "trefoil3d":
             curve: PositionCurve = Trefoil3D(**num, centre=np.asarray(require(cfg, "centre", field), float))
         else:
@@ -184,8 +195,11 @@ class PoseReference:
         if cfg.get("orientation_euler_zyx_deg") is not None:
             euler = np.deg2rad(np.asarray(list(cfg.get("orientation_euler_zyx_deg")), float))
             if euler.shape != (3,):
-                raise ConfigError(f"{field}.orientation_euler_zyx_deg", f"expected 3 angles, got {euler.shape}",
-                                  "give [roll, pitch, yaw] in degrees, or null to hold the initial orientation")
+                raise ConfigError(
+                    f"{field}.orientation_euler_zyx_deg",
+                    f"expected 3 angles, got {euler.shape}",
+                    "give [roll, pitch, yaw] in degrees, or null to hold the initial orientation",
+                )
             orientation = euler_zyx_to_quat(euler)
         return cls(curve, orientation, blend_from_config(cfg.get("blending"), f"{field}.blending"))
 

@@ -37,9 +37,7 @@ def toy_gp(
         k = sf2 * ca.exp(-0.5 * ca.sum2(diff**2) / ell**2)  # (M, 1)
         means.append(ca.mtimes(k.T, ca.DM(alpha)))
         variances.append(sf2 + ca.mtimes([k.T, ca.DM(W), k]))
-    return ca.Function(
-        "toy_gp", [z], [ca.vertcat(*means), ca.vertcat(*variances)], ["z"], ["mean", "var"]
-    )
+    return ca.Function("toy_gp", [z], [ca.vertcat(*means), ca.vertcat(*variances)], ["z"], ["mean", "var"])
 
 
 def linear_gp(G: np.ndarray, var: np.ndarray) -> ca.Function:
@@ -48,22 +46,16 @@ def linear_gp(G: np.ndarray, var: np.ndarray) -> ca.Function:
     return ca.Function("linear_gp", [z], [ca.mtimes(ca.DM(G), z), ca.DM(var) + 0 * z[0]])
 
 
-def planar_limits(
-    q_max: float = np.pi, qd_max: float = 1.0, qdd_max: float = 8.0, nq: int = 2
-) -> JointLimits:
+def planar_limits(q_max: float = np.pi, qd_max: float = 1.0, qdd_max: float = 8.0, nq: int = 2) -> JointLimits:
     return JointLimits.symmetric([q_max] * nq, [qd_max] * nq, [qdd_max] * nq)
 
 
 WEIGHTS = {"q_weight": [100.0, 100.0], "qd_weight": [10.0, 10.0], "r_weight": [1.0, 1.0]}
 
 
-def sinusoid_reference(
-    k: int, N: int, ts: float, amp: float = 0.5, omega: float = 1.0
-) -> np.ndarray:
+def sinusoid_reference(k: int, N: int, ts: float, amp: float = 0.5, omega: float = 1.0) -> np.ndarray:
     """(N+1, 4) reference [q, qd] from step k: q = (a sin(w t), -a sin(0.7 w t)), qd = dq/dt."""
     t = (k + np.arange(N + 1)) * ts
     q = np.stack([amp * np.sin(omega * t), -amp * np.sin(0.7 * omega * t)], axis=1)
-    qd = np.stack(
-        [amp * omega * np.cos(omega * t), -0.7 * amp * omega * np.cos(0.7 * omega * t)], axis=1
-    )
+    qd = np.stack([amp * omega * np.cos(omega * t), -0.7 * amp * omega * np.cos(0.7 * omega * t)], axis=1)
     return np.hstack([q, qd])

@@ -32,9 +32,7 @@ def stack(S: np.ndarray) -> list[np.ndarray]:
 
 def test_tightening_factor_two_sided():
     assert tightening_factor(0.0456) == pytest.approx(NormalDist().inv_cdf(1 - 0.0228), rel=1e-12)
-    assert tightening_factor(0.0456) == pytest.approx(
-        2.0, abs=1e-3
-    )  # 2-sigma for the thesis' epsilon
+    assert tightening_factor(0.0456) == pytest.approx(2.0, abs=1e-3)  # 2-sigma for the thesis' epsilon
     assert tightening_factor(0.01) > tightening_factor(0.1)
     for bad in (0.0, 1.0, -0.1, 2.0):
         with pytest.raises(ConfigError):
@@ -68,9 +66,7 @@ def test_covariance_equals_closed_form_for_linear_mean(seed, noise):
     assert len(seq) == N + 1
     np.testing.assert_array_equal(seq[0], 0.0)
     for k in range(1, N + 1):
-        closed = (
-            closed + np.linalg.matrix_power(Acl, k - 1) @ W @ np.linalg.matrix_power(Acl, k - 1).T
-        )
+        closed = closed + np.linalg.matrix_power(Acl, k - 1) @ W @ np.linalg.matrix_power(Acl, k - 1).T
         np.testing.assert_allclose(seq[k], closed, rtol=1e-10, atol=1e-14)
         np.testing.assert_array_equal(seq[k], seq[k].T)
         assert np.linalg.eigvalsh(seq[k]).min() >= -1e-14
@@ -98,16 +94,10 @@ def test_margins_vanish_at_zero_variance_and_grow_with_it():
     Bd = disturbance_matrix(NQ, TS)
     G = np.zeros((NQ, 3 * NQ))
     X, U = np.zeros((4, N + 1)), np.zeros((2, N))
-    zero = np.asarray(
-        margin_function(linear_gp(G, np.zeros(NQ)), prior(), Bd, N, 0.0456, None)(X, U)
-    )
+    zero = np.asarray(margin_function(linear_gp(G, np.zeros(NQ)), prior(), Bd, N, 0.0456, None)(X, U))
     np.testing.assert_array_equal(zero, 0.0)
-    small = np.asarray(
-        margin_function(linear_gp(G, np.full(NQ, 0.1)), prior(), Bd, N, 0.0456, None)(X, U)
-    )
-    large = np.asarray(
-        margin_function(linear_gp(G, np.full(NQ, 0.2)), prior(), Bd, N, 0.0456, None)(X, U)
-    )
+    small = np.asarray(margin_function(linear_gp(G, np.full(NQ, 0.1)), prior(), Bd, N, 0.0456, None)(X, U))
+    large = np.asarray(margin_function(linear_gp(G, np.full(NQ, 0.2)), prior(), Bd, N, 0.0456, None)(X, U))
     assert np.all(large[2:, 1:] > small[2:, 1:]) and np.all(large[:2, 2:] > small[:2, 2:])
     assert np.all(small[2:, 1:] > 0) and np.all(small[:2, 2:] > 0)
     assert np.all(np.diff(small[:, 1:], axis=1) > 0)  # the uncertainty grows along the horizon

@@ -37,9 +37,7 @@ def test_disturbance_matrix_acts_on_velocities_only():
     np.testing.assert_allclose(Bd[3:], 0.02 * np.eye(3))
 
 
-@pytest.mark.parametrize(
-    "nq, ts, field", [(0, 0.01, "nq"), (2, 0.0, "ts"), (2, -1.0, "ts"), (2, np.inf, "ts")]
-)
+@pytest.mark.parametrize("nq, ts, field", [(0, 0.01, "nq"), (2, 0.0, "ts"), (2, -1.0, "ts"), (2, np.inf, "ts")])
 def test_bad_arguments(nq, ts, field):
     with pytest.raises(ConfigError) as exc:
         double_integrator(nq, ts)

@@ -28,9 +28,7 @@ def gp() -> ca.Function:
 
 
 def make(gp_fn, **over) -> GPMPC:
-    kw = dict(
-        limits=planar_limits(), ts=TS, horizon=N, gp=gp_fn, gp_noise_var=NOISE, qp=TIGHT, **WEIGHTS
-    )
+    kw = dict(limits=planar_limits(), ts=TS, horizon=N, gp=gp_fn, gp_noise_var=NOISE, qp=TIGHT, **WEIGHTS)
     kw.update(over)
     return GPMPC(**kw)
 
@@ -65,11 +63,7 @@ def test_margins_follow_the_shifted_plan(gp):
     xb, ub = c.solver.linearisation_point
     f = margin_function(gp, _prior(c), c.Bd, N, 0.0456, np.asarray(NOISE))
     np.testing.assert_allclose(res.margins, np.asarray(f(xb.T, ub.T)).T, rtol=1e-10, atol=1e-14)
-    assert (
-        res.margins.shape == (N + 1, 4)
-        and np.all(res.margins[0] == 0.0)
-        and np.all(res.margins[1, 2:] > 0)
-    )
+    assert res.margins.shape == (N + 1, 4) and np.all(res.margins[0] == 0.0) and np.all(res.margins[1, 2:] > 0)
     planned_qd = np.abs(res.x_plan[1:, 2:])
     assert np.all(planned_qd <= 1.0 - res.margins[1:, 2:] + 1e-4)
 
@@ -139,9 +133,7 @@ def test_gp_eval_matches_function(gp):
 
 def test_non_finite_gp_falls_back_without_raising():
     z = ca.SX.sym("z", 6)
-    nan_gp = ca.Function(
-        "nan_gp", [z], [ca.vertcat(ca.sqrt(z[0]), 0.0 * z[1]), ca.vertcat(0.1, 0.1) + 0 * z[0]]
-    )
+    nan_gp = ca.Function("nan_gp", [z], [ca.vertcat(ca.sqrt(z[0]), 0.0 * z[1]), ca.vertcat(0.1, 0.1) + 0 * z[0]])
     c = make(nan_gp)
     x0 = np.array([-0.5, 0.0, 0.0, 0.0])  # sqrt(q1 < 0) on the linearisation trajectory
     c.reset(x0)

@@ -44,9 +44,7 @@ def test_unconstrained_riccati_mpc_equals_lqr(seed):
     res = c.feedback(x0)
     assert isinstance(res, StepResult) and not res.failed
     lim = c.limits
-    assert np.all(np.abs(res.u_plan) < 0.9 * lim.qdd_max) and np.all(
-        np.abs(res.x_plan[:, 2:]) < 0.9
-    )  # inactive
+    assert np.all(np.abs(res.u_plan) < 0.9 * lim.qdd_max) and np.all(np.abs(res.x_plan[:, 2:]) < 0.9)  # inactive
     np.testing.assert_allclose(res.u, -c.K @ (x0 - r), atol=1e-7)
     # the whole plan is the LQR closed loop
     x = x0.copy()
@@ -68,9 +66,7 @@ def test_closed_loop_tracking_of_a_sinusoid():
         assert np.all(res.u <= c.limits.qdd_max + 1e-4) and np.all(res.u >= c.limits.qdd_min - 1e-4)
         x = c.A @ x + c.B @ res.u
         errs.append(np.abs(x[:2] - ref[1, :2]).max())
-    assert (
-        max(errs[100:]) < 2e-2
-    )  # lag from the input regularisation only (reference amplitude 0.5)
+    assert max(errs[100:]) < 2e-2  # lag from the input regularisation only (reference amplitude 0.5)
 
 
 def test_infeasible_qp_reports_failure_and_keeps_shifted_plan():

@@ -17,8 +17,16 @@ from gpmpc.sim.erk4 import ERK4Simulator
 
 LIM = JointLimits.symmetric([np.pi] * 2, [1.0] * 2, [8.0] * 2)
 PRIOR = Planar2Model(Planar2Params(link_length=(1.0, 1.0), mass=(4.0, 6.25), inertia=(5e-3, 7.813e-3)))
-KW = dict(limits=LIM, ts=0.01, prior_model=PRIOR, q_weight=[100.0, 100.0], qd_weight=[10.0, 10.0],
-          r_qdd_weight=[1.0, 1.0], r_tau_weight=[1e-6, 1e-6], tau_max=[250.0, 100.0])
+KW = dict(
+    limits=LIM,
+    ts=0.01,
+    prior_model=PRIOR,
+    q_weight=[100.0, 100.0],
+    qd_weight=[10.0, 10.0],
+    r_qdd_weight=[1.0, 1.0],
+    r_tau_weight=[1e-6, 1e-6],
+    tau_max=[250.0, 100.0],
+)
 TIGHT = {"eps_abs": 1e-11, "eps_rel": 1e-11, "polish": True, "max_iter": 100000}
 X0 = np.array([0.2, 1.3, 0.0, 0.0])
 
@@ -74,8 +82,16 @@ def test_closed_loop_applies_torque_and_tracks():
     def no_inverse_dynamics(q, qd, u):
         raise AssertionError("torque controllers must not go through the inverse dynamics")
 
-    out = run_closed_loop(sim=Spy(sim), controller=c, prior_inverse_dynamics=no_inverse_dynamics,
-                          reference=ref, q0=X0[:2], qd0=X0[2:], steps=250, writer=None)
+    out = run_closed_loop(
+        sim=Spy(sim),
+        controller=c,
+        prior_inverse_dynamics=no_inverse_dynamics,
+        reference=ref,
+        q0=X0[:2],
+        qd0=X0[2:],
+        steps=250,
+        writer=None,
+    )
     assert out.failures == 0
     err = np.abs(sim.true_state - ref[0])
     assert err[:2].max() < 1e-2 and err[2:].max() < 2e-2, err  # started 0.3 rad away
@@ -92,8 +108,15 @@ def test_erk4_matches_exact_linear_solution():
     assert e1 < 1e-4 and e4 < e1 / 100  # fourth order: 4 sub-steps -> ~256x smaller
 
 
-@pytest.mark.parametrize("over, field", [({"rk4_steps": 0}, "rk4_steps"), ({"tau_max": [1.0, -1.0]}, "tau_max"),
-                                         ({"prior_model": 3}, "prior_model"), ({"qp_solver": "x"}, "qp_solver")])
+@pytest.mark.parametrize(
+    "over, field",
+    [
+        ({"rk4_steps": 0}, "rk4_steps"),
+        ({"tau_max": [1.0, -1.0]}, "tau_max"),
+        ({"prior_model": 3}, "prior_model"),
+        ({"qp_solver": "x"}, "qp_solver"),
+    ],
+)
 def test_config_errors(over, field):
     with pytest.raises(ConfigError, match=field):
         NMPC(**{**KW, "horizon": 4, **over}, field_prefix="controller.mpc")
@@ -108,8 +131,9 @@ def test_prior_model_from_parameters():
 def test_residual_validation():
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     F = ca.Function("F", [x, u], [x])
-    kw = dict(N=3, nx=2, nu=1, F=F, Q=np.eye(2), R=np.eye(1), P=np.eye(2), x_min=[-1, -1], x_max=[1, 1],
-              u_min=[-1], u_max=[1])
+    kw = dict(
+        N=3, nx=2, nu=1, F=F, Q=np.eye(2), R=np.eye(1), P=np.eye(2), x_min=[-1, -1], x_max=[1, 1], u_min=[-1], u_max=[1]
+    )
     with pytest.raises(ConfigError, match="W"):
         OCP(**kw, W=np.eye(1))
     with pytest.raises(ConfigError, match="W"):

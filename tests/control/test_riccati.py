@@ -32,9 +32,7 @@ def test_lqr_gain_formula_and_stability():
     A, B = double_integrator(2, 0.01)
     Q, R = np.diag([100.0, 100.0, 10.0, 10.0]), np.eye(2)
     K, P = lqr_gain(A, B, Q, R)
-    np.testing.assert_allclose(
-        K, np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A), rtol=1e-12
-    )  # (3.6)
+    np.testing.assert_allclose(K, np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A), rtol=1e-12)  # (3.6)
     assert np.max(np.abs(np.linalg.eigvals(A - B @ K))) < 1.0
 
 

@@ -47,8 +47,9 @@ def test_position_error_and_jacobian(robot):
     qs, rs = ca.SX.sym("q", 6), ca.SX.sym("r", 7)
     J = ca.Function("J", [qs, rs], [ca.jacobian(err(qs, rs), qs)])
     h = 1e-6
-    fd = np.column_stack([(np.asarray(err(q + h * e, ref)) - np.asarray(err(q - h * e, ref))).ravel() / (2 * h)
-                          for e in np.eye(6)])
+    fd = np.column_stack(
+        [(np.asarray(err(q + h * e, ref)) - np.asarray(err(q - h * e, ref))).ravel() / (2 * h) for e in np.eye(6)]
+    )
     np.testing.assert_allclose(np.asarray(J(q, ref)), fd, atol=1e-7)
 
 
@@ -101,9 +102,17 @@ def test_task_space_controllers_solve_no_joint_space_riccati(robot, monkeypatch,
         raise AssertionError("a task-space controller must not solve the joint-space Riccati equation")
 
     monkeypatch.setattr(lm, "lqr_gain", no_dare)
-    kw = dict(limits=robot.limits, ts=ts, horizon=5, q_weight=[0.0] * 6, qd_weight=[0.0] * 6, r_weight=[r] * 6,
-              task_space={"pose_weight": [1e4] * 6, "terminal_scale": 20.0}, kinematics=robot.kinematics,
-              qp_solver="hpipm")
+    kw = dict(
+        limits=robot.limits,
+        ts=ts,
+        horizon=5,
+        q_weight=[0.0] * 6,
+        qd_weight=[0.0] * 6,
+        r_weight=[r] * 6,
+        task_space={"pose_weight": [1e4] * 6, "terminal_scale": 20.0},
+        kinematics=robot.kinematics,
+        qp_solver="hpipm",
+    )
     c = LinearMPC(**kw)
     assert c.K is None and np.all(c.P == 0)
     np.testing.assert_allclose(c.solver.ocp.W_N, 20.0 * 1e4 * np.eye(6))  # the pose terminal, unscaled
@@ -113,7 +122,15 @@ def test_task_space_controllers_solve_no_joint_space_riccati(robot, monkeypatch,
 
 def test_task_space_with_joint_weights_is_refused(robot):
     with pytest.raises(ConfigError) as err:
-        LinearMPC(limits=robot.limits, ts=0.015, horizon=5, q_weight=[1.0] * 6, qd_weight=[0.0] * 6,
-                  r_weight=[1.0] * 6, task_space={"pose_weight": [1e4] * 6}, kinematics=robot.kinematics,
-                  field_prefix="controller.mpc")
+        LinearMPC(
+            limits=robot.limits,
+            ts=0.015,
+            horizon=5,
+            q_weight=[1.0] * 6,
+            qd_weight=[0.0] * 6,
+            r_weight=[1.0] * 6,
+            task_space={"pose_weight": [1e4] * 6},
+            kinematics=robot.kinematics,
+            field_prefix="controller.mpc",
+        )
     assert err.value.field == "controller.mpc.q_weight"

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation, Slerp
 
 from gpmpc.errors import NumericalError
 from gpmpc.geometry import rotations as rot
@@ -85,8 +86,11 @@ def test_matrix_to_quat_handles_every_shepperd_branch():
         q = rot.rotvec_to_quat(np.pi * axis)
         _same_rotation(rot.rotation_matrix_to_quat(rot.quat_to_rotation_matrix(q)), q, 1e-12)
     qs = rot.quat_normalize(np.random.default_rng(0).normal(size=(50, 4)))
-    _same_rotation(rot.rotation_matrix_to_quat(rot.quat_to_rotation_matrix(qs)) * np.sign(qs[:, :1]),
-                   rot.quat_canonical(qs) * np.sign(qs[:, :1]), 1e-9)
+    _same_rotation(
+        rot.rotation_matrix_to_quat(rot.quat_to_rotation_matrix(qs)) * np.sign(qs[:, :1]),
+        rot.quat_canonical(qs) * np.sign(qs[:, :1]),
+        1e-9,
+    )
 
 
 @SETTINGS
@@ -190,18 +194,21 @@ def test_error_vector_zero_at_reference_sign_invariant_and_small_angle(q, q_ref)
     _same_rotation(np.r_[0.0, e], np.r_[0.0, e513], 1e-12)
     # small error: e ~ half the rotation vector from q_ref to q expressed in the reference frame
     dv = np.array([1e-4, -2e-4, 3e-4])
-    np.testing.assert_allclose(rot.quat_error_vector(rot.quat_product(q_ref, rot.rotvec_to_quat(dv)), q_ref),
-                               dv / 2, atol=1e-11)
+    np.testing.assert_allclose(
+        rot.quat_error_vector(rot.quat_product(q_ref, rot.rotvec_to_quat(dv)), q_ref), dv / 2, atol=1e-11
+    )
 
 
 def _casadi_functions(sym):
     q, p, R = sym.sym("q", 4), sym.sym("p", 4), sym.sym("R", 3, 3)
-    return (ca.Function("prod", [q, p], [rot.ca_quat_product(q, p)]),
-            ca.Function("conj", [q], [rot.ca_quat_conjugate(q)]),
-            ca.Function("R", [q], [rot.ca_quat_to_rotation_matrix(q)]),
-            ca.Function("m2q", [R], [rot.ca_rotation_matrix_to_quat(R)]),
-            ca.Function("err", [q, p], [rot.ca_quat_error_vector(q, p)]),
-            ca.Function("dq_dR", [R], [ca.jacobian(rot.ca_rotation_matrix_to_quat(R), R)]))
+    return (
+        ca.Function("prod", [q, p], [rot.ca_quat_product(q, p)]),
+        ca.Function("conj", [q], [rot.ca_quat_conjugate(q)]),
+        ca.Function("R", [q], [rot.ca_quat_to_rotation_matrix(q)]),
+        ca.Function("m2q", [R], [rot.ca_rotation_matrix_to_quat(R)]),
+        ca.Function("err", [q, p], [rot.ca_quat_error_vector(q, p)]),
+        ca.Function("dq_dR", [R], [ca.jacobian(rot.ca_rotation_matrix_to_quat(R), R)]),
+    )
 
 
 FUNCS = {"SX": _casadi_functions(ca.SX), "MX": _casadi_functions(ca.MX)}
@@ -233,3 +240,53 @@ def test_casadi_matrix_to_quat_branches_and_finite_jacobian(sym):
         R = rot.quat_to_rotation_matrix(q)
         _same_rotation(np.array(m2q(R)).ravel(), q, 1e-12)
         assert np.all(np.isfinite(np.array(jac(R))))
+
+
+# ---- scipy.spatial.transform.Rotation as the oracle (scalar first, active matrices, intrinsic "ZYX") -------------
+@SETTINGS
+@given(unit_quats(), unit_quats(), arrays(float, 3, elements=FLOATS))
+def test_quaternion_algebra_matches_scipy(q1, q2, x):
+    r1, r2 = Rotation.from_quat(q1, scalar_first=True), Rotation.from_quat(q2, scalar_first=True)
+    np.testing.assert_allclose(rot.quat_to_rotation_matrix(q1), r1.as_matrix(), atol=1e-12)
+    _same_rotation(rot.quat_product(q1, q2), (r1 * r2).as_quat(scalar_first=True), 1e-12)
+    _same_rotation(rot.quat_inverse(q1), r1.inv().as_quat(scalar_first=True), 1e-12)
+    np.testing.assert_allclose(rot.quat_rotate(q1, x), r1.apply(x), atol=1e-12)
+
+
+@SETTINGS
+@given(unit_quats())
+def test_matrix_to_quat_numpy_and_casadi_match_scipy(q):
+    R = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    ref = Rotation.from_matrix(R).as_quat(canonical=True, scalar_first=True)
+    ours = rot.rotation_matrix_to_quat(R)
+    assert ours[0] >= 0
+    _same_rotation(ours, ref, 1e-12)
+    np.testing.assert_array_equal(np.array(FUNCS["SX"][3](R)).ravel(), ours)  # one formula: bit-identical
+
+
+@SETTINGS
+@given(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1))
+def test_euler_zyx_matches_scipy_intrinsic_zyx(phi, theta, psi):
+    r = Rotation.from_euler("ZYX", [psi, theta, phi])
+    _same_rotation(rot.euler_zyx_to_quat(np.array([phi, theta, psi])), r.as_quat(scalar_first=True), 1e-12)
+    np.testing.assert_allclose(rot.quat_to_euler_zyx(r.as_quat(scalar_first=True)), r.as_euler("ZYX")[::-1], atol=1e-9)
+
+
+@SETTINGS
+@given(rotvecs())
+def test_rotvec_maps_match_scipy(v):
+    r = Rotation.from_rotvec(v)
+    _same_rotation(rot.rotvec_to_quat(v), r.as_quat(scalar_first=True), 1e-12)
+    np.testing.assert_allclose(rot.rotvec_to_rotation_matrix(v), r.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(rot.quat_to_rotvec(r.as_quat(scalar_first=True)), r.as_rotvec(), atol=1e-9)
+    np.testing.assert_allclose(rot.rotation_matrix_to_rotvec(r.as_matrix()), r.as_rotvec(), atol=1e-7)
+
+
+@SETTINGS
+@given(unit_quats(), unit_quats())
+def test_slerp_matches_scipy(q0, q1):
+    assume(1e-6 < abs(q0 @ q1) < 1 - 1e-9)  # 180 degrees apart both arcs are shortest
+    s = np.linspace(0.0, 1.0, 7)
+    ref = Slerp([0.0, 1.0], Rotation.from_quat(np.stack([q0, q1]), scalar_first=True))(s)
+    for ours, theirs in zip(rot.slerp(q0, q1, s), ref.as_quat(scalar_first=True), strict=True):
+        _same_rotation(ours, theirs, 1e-9)

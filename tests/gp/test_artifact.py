@@ -172,7 +172,8 @@ def test_a_member_larger_than_its_shape_needs_is_refused(models, tmp_path):
     big = rewrite(src, tmp_path / "big.npz", replace={"q_mu": np.zeros((2, M, 1000))})
     with pytest.raises(ArtifactError, match="member 'q_mu' holds .* bytes, more than"):
         load_gp(big)
-    huge = rewrite(src, tmp_path / "huge.npz", meta_update={"settings": {"num_inducing": 10 ** 6,
-                                                                         "noise_std_floor": 1e-4}})
+    huge = rewrite(
+        src, tmp_path / "huge.npz", meta_update={"settings": {"num_inducing": 10**6, "noise_std_floor": 1e-4}}
+    )
     with pytest.raises(ArtifactError, match="meta declares arrays of"):
         load_gp(huge)

@@ -56,8 +56,9 @@ def test_predictions_equal_exact_with_inducing_at_training_inputs(small, method)
     m, v = given(CLASSES[method], ds, ds.Z, jitter=0.0).predict(Xs)
     np.testing.assert_allclose(m, me, atol=1e-8 * np.abs(me).max())
     np.testing.assert_allclose(v, ve, atol=1e-8 * ve.max())
-    np.testing.assert_allclose(given(FITC, ds, ds.Z, jitter=0.0).objective(), exact(ds).log_marginal_likelihood(),
-                               rtol=1e-8)
+    np.testing.assert_allclose(
+        given(FITC, ds, ds.Z, jitter=0.0).objective(), exact(ds).log_marginal_likelihood(), rtol=1e-8
+    )
 
 
 def test_fitc_differs_from_vfe_with_few_inducing_points(small):
@@ -86,8 +87,8 @@ def test_batched_equals_one_output_at_a_time(small, method):
     obj, (mean, var) = both.objective(), both.predict(Xs)
     for p in range(2):
         one = CLASSES[method].from_hyperparameters(
-            GPDataset(ds.Z, ds.Y[:, [p]]), ds.Z[:7], [HYP["lengthscales"][p]], HYP["signal_var"][p],
-            HYP["noise_var"][p])
+            GPDataset(ds.Z, ds.Y[:, [p]]), ds.Z[:7], [HYP["lengthscales"][p]], HYP["signal_var"][p], HYP["noise_var"][p]
+        )
         np.testing.assert_allclose(one.objective(), obj[p], rtol=1e-12)
         m1, v1 = one.predict(Xs)
         np.testing.assert_allclose(m1[:, 0], mean[:, p], rtol=1e-10, atol=1e-12)
@@ -139,8 +140,9 @@ def test_adam_warm_start_then_lbfgs_continues_from_the_adam_end_point(small):
     from gpmpc.gp.collapsed import train_collapsed
 
     ds, _ = small
-    model, hist = fit_gp(ds, "vfe", num_inducing=5, iterations=25, log_every=5, warm_start_steps=10,
-                         warm_start_learning_rate=0.05)
+    model, hist = fit_gp(
+        ds, "vfe", num_inducing=5, iterations=25, log_every=5, warm_start_steps=10, warm_start_learning_rate=0.05
+    )
     assert hist.iteration[0] == 0 and np.all(np.diff(hist.iteration) > 0) and 10 in hist.iteration.tolist()
     assert model.metadata["warm_start_steps"] == 10 and model.metadata["iterations_run"] == hist.iteration[-1]
     init = VFE.initial(ds, 5)
@@ -165,8 +167,9 @@ def test_separate_lbfgs_fits_each_output_as_if_alone(small, method):
     assert hist.objective[-1] > hist.objective[0] + 1.0
     np.testing.assert_allclose(both.objective().sum(), hist.objective[-1], rtol=1e-10)
     for p in range(2):
-        alone, _ = fit_gp(GPDataset(ds.Z, ds.Y[:, [p]]), method, num_inducing=6, iterations=20,
-                          lbfgs_outputs="separate")
+        alone, _ = fit_gp(
+            GPDataset(ds.Z, ds.Y[:, [p]]), method, num_inducing=6, iterations=20, lbfgs_outputs="separate"
+        )
         np.testing.assert_allclose(alone.objective(), both.objective()[p], rtol=1e-10)
         np.testing.assert_allclose(alone.inducing[0], both.inducing[p], rtol=1e-8, atol=1e-10)
 
@@ -303,13 +306,15 @@ def test_fewer_inducing_points_than_data_equal_the_dense_formulas(small, method,
     """M < N: objective and latent predictions against the N x N formulas (no jitter, original units)."""
     ds, Xs = small
     Zu = ds.Z[::4][:M]
-    model = CLASSES[method].from_hyperparameters(ds, Zu, HYP["lengthscales"], HYP["signal_var"], HYP["noise_var"],
-                                                  jitter=0.0, normalise=False)
+    model = CLASSES[method].from_hyperparameters(
+        ds, Zu, HYP["lengthscales"], HYP["signal_var"], HYP["noise_var"], jitter=0.0, normalise=False
+    )
     mean, var = model.predict(Xs)
     objective = model.objective()
     for p in range(2):
-        obj, m, v = _dense_sparse_gp(method, ds.Z, ds.Y[:, p], Zu, HYP["lengthscales"][p], HYP["signal_var"][p],
-                                     HYP["noise_var"][p], Xs)
+        obj, m, v = _dense_sparse_gp(
+            method, ds.Z, ds.Y[:, p], Zu, HYP["lengthscales"][p], HYP["signal_var"][p], HYP["noise_var"][p], Xs
+        )
         np.testing.assert_allclose(objective[p], obj, rtol=1e-9)
         np.testing.assert_allclose(mean[:, p], m, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(var[:, p], v, rtol=1e-7, atol=1e-10)

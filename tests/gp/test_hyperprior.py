@@ -31,8 +31,10 @@ def test_log_density_is_the_normal_density_of_log_lengthscale():
     assert torch.argmax(prior.log_density(torch.log(torch.tensor([[3.0], [30.0]], dtype=torch.float64)))) == 0
 
 
-@pytest.mark.parametrize(("median", "std", "field"), [(0.0, 2.0, "median"), (3.0, -1.0, "std"),
-                                                      (3.0, float("nan"), "std"), (float("inf"), 1.0, "median")])
+@pytest.mark.parametrize(
+    ("median", "std", "field"),
+    [(0.0, 2.0, "median"), (3.0, -1.0, "std"), (3.0, float("nan"), "std"), (float("inf"), 1.0, "median")],
+)
 def test_bad_prior_settings_name_the_field(median, std, field):
     with pytest.raises(ConfigError, match=f"lengthscale_prior_{field}"):
         lengthscale_prior(median, std)
@@ -50,8 +52,15 @@ def test_training_maximises_bound_plus_log_prior(small, lbfgs_outputs):
     """The logged objective is bound + log prior; objective() is the bound alone; a narrow prior pins the
     (standardised) lengthscales at its median, also for the irrelevant input that maximum likelihood switches off."""
     free, _ = fit_gp(small, "vfe", num_inducing=6, iterations=60, lbfgs_outputs=lbfgs_outputs)
-    model, hist = fit_gp(small, "vfe", num_inducing=6, iterations=60, lbfgs_outputs=lbfgs_outputs,
-                         lengthscale_prior_std=0.05, lengthscale_prior_median=2.0)
+    model, hist = fit_gp(
+        small,
+        "vfe",
+        num_inducing=6,
+        iterations=60,
+        lbfgs_outputs=lbfgs_outputs,
+        lengthscale_prior_std=0.05,
+        lengthscale_prior_median=2.0,
+    )
     prior = LengthscalePrior(2.0, 0.05)
     log_prior = prior.log_density(torch.as_tensor(model.raw_lengthscale)).numpy()
     np.testing.assert_allclose(hist.objective[-1], model.objective().sum() + log_prior.sum(), rtol=1e-10)

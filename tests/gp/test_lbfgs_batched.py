@@ -69,8 +69,9 @@ def quadratics(P: int, n: int, seed: int = 0):
 
 def test_converges_on_quadratics_and_finished_problems_leave_the_batch():
     evaluate, x_star, calls = quadratics(3, 8)
-    res = minimise_batched(evaluate, torch.zeros(3, 8, dtype=F64), iterations=500, tolerance=0.0,
-                           grad_tolerance=1e-7, history_size=10)
+    res = minimise_batched(
+        evaluate, torch.zeros(3, 8, dtype=F64), iterations=500, tolerance=0.0, grad_tolerance=1e-7, history_size=10
+    )
     torch.testing.assert_close(res.x, x_star, rtol=0, atol=1e-6)
     assert res.reasons == ["grad_tolerance"] * 3
     assert len(set(res.iterations)) > 1  # each problem stops on its own
@@ -105,9 +106,13 @@ def test_batched_run_equals_each_problem_alone():
 def test_on_step_sees_monotone_losses_and_the_aux_of_accepted_points():
     scales = torch.tensor([1.0, 5.0], dtype=F64)
     seen = []
-    res = minimise_batched(rosenbrock(scales), torch.tensor([[-1.2, 1.0], [0.0, 0.0]], dtype=F64), iterations=200,
-                           tolerance=1e-10, on_step=lambda it, x, loss, aux, last: seen.append(
-                               (it, loss.clone(), x.clone(), aux.clone(), last)))
+    res = minimise_batched(
+        rosenbrock(scales),
+        torch.tensor([[-1.2, 1.0], [0.0, 0.0]], dtype=F64),
+        iterations=200,
+        tolerance=1e-10,
+        on_step=lambda it, x, loss, aux, last: seen.append((it, loss.clone(), x.clone(), aux.clone(), last)),
+    )
     assert [s[0] for s in seen] == list(range(len(seen))) and seen[-1][4] and not any(s[4] for s in seen[:-1])
     losses = torch.stack([s[1] for s in seen])
     assert bool((losses[1:] <= losses[:-1]).all())  # Armijo: every accepted step decreases the loss
@@ -121,8 +126,14 @@ def test_non_finite_trial_points_are_rejected_and_a_non_finite_start_raises():
         loss = torch.where(x[:, 0] > 3, torch.nan, (x[:, 0] - 2) ** 2)
         return loss, 2 * (x - 2), None
 
-    res = minimise_batched(evaluate, torch.tensor([[-40.0]], dtype=F64), iterations=100, tolerance=0.0,
-                           grad_tolerance=1e-9, learning_rate=2.0)
+    res = minimise_batched(
+        evaluate,
+        torch.tensor([[-40.0]], dtype=F64),
+        iterations=100,
+        tolerance=0.0,
+        grad_tolerance=1e-9,
+        learning_rate=2.0,
+    )
     assert abs(float(res.x[0, 0]) - 2.0) < 1e-6 and res.reasons == ["grad_tolerance"]
     with pytest.raises(ValueError, match="non-finite"):
         minimise_batched(evaluate, torch.tensor([[5.0]], dtype=F64), iterations=5, tolerance=0.0)
@@ -133,8 +144,7 @@ def test_relative_tolerance_uses_the_offset_objective():
     evaluate, _, _ = quadratics(2, 5, seed=3)
     x0 = torch.full((2, 5), 3.0, dtype=F64)
     base = minimise_batched(evaluate, x0, iterations=200, tolerance=1e-6)
-    early = minimise_batched(evaluate, x0, iterations=200, tolerance=1e-6,
-                             offset=torch.tensor([0.0, 1e6], dtype=F64))
+    early = minimise_batched(evaluate, x0, iterations=200, tolerance=1e-6, offset=torch.tensor([0.0, 1e6], dtype=F64))
     assert base.reasons == early.reasons == ["tolerance"] * 2
     assert early.iterations[0] == base.iterations[0] and early.iterations[1] < base.iterations[1]
     torch.testing.assert_close(early.x[0], base.x[0], rtol=1e-12, atol=1e-12)

@@ -64,11 +64,15 @@ def test_collapsed_objective_finite_at_far_line_search_trial_points(method):
     rng = np.random.default_rng(0)
     xs, ys, zu = (torch.as_tensor(rng.normal(size=s)) for s in ((40, 3), (40, 2), (2, 5, 3)))
     y_std, f64 = torch.ones(2, dtype=torch.float64), {"dtype": torch.float64}
-    ok = constrained_hyperparameters(torch.zeros(2, 3, **f64), torch.zeros(2, **f64), torch.full((2,), -2.0, **f64),
-                                     1e-4, y_std)
+    ok = constrained_hyperparameters(
+        torch.zeros(2, 3, **f64), torch.zeros(2, **f64), torch.full((2,), -2.0, **f64), 1e-4, y_std
+    )
     f_ok = collapsed_objective(method, xs, ys, zu, *ok, 1e-6)[0]
-    raw = (torch.tensor([[-600.0, 0.0, 700.0], [800.0, 900.0, -1000.0]], **f64), torch.tensor([800.0, -700.0], **f64),
-           torch.tensor([-900.0, 600.0], **f64))
+    raw = (
+        torch.tensor([[-600.0, 0.0, 700.0], [800.0, 900.0, -1000.0]], **f64),
+        torch.tensor([800.0, -700.0], **f64),
+        torch.tensor([-900.0, 600.0], **f64),
+    )
     far = constrained_hyperparameters(*raw, 1e-4, y_std)
     f_far = collapsed_objective(method, xs, ys, zu, *far, 1e-6)[0]
     assert torch.all(torch.isfinite(f_far)) and torch.all(f_far < f_ok)

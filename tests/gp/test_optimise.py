@@ -31,8 +31,19 @@ def _quadratic(dim: int = 5, scale: float = 1.0):
 
 
 def _run(x, evaluate, logged, **kw):
-    args = dict(n_samples=1, log_y_std=np.zeros(1), optimizer="lbfgs", learning_rate=1.0, iterations=100,
-                tolerance=0.0, log_every=1, history_size=10, max_line_search=25, cache_size=8, what="test")
+    args = dict(
+        n_samples=1,
+        log_y_std=np.zeros(1),
+        optimizer="lbfgs",
+        learning_rate=1.0,
+        iterations=100,
+        tolerance=0.0,
+        log_every=1,
+        history_size=10,
+        max_line_search=25,
+        cache_size=8,
+        what="test",
+    )
     args.update(kw)
     return maximise_full_batch([x], evaluate, lambda it, o, m: logged.append(it) or float(o.sum()), **args)
 
@@ -79,8 +90,9 @@ def test_log_every_is_respected_for_lbfgs(log_every):
 def test_adam_runs_exactly_the_iterations_and_logs_every_k():
     x, evaluate, calls = _quadratic()
     logged: list[int] = []
-    it, _, reason = _run(x, evaluate, logged, optimizer="adam", learning_rate=0.1, iterations=25, log_every=10,
-                         tolerance=1.0)  # tolerance is an L-BFGS rule: Adam ignores it
+    it, _, reason = _run(
+        x, evaluate, logged, optimizer="adam", learning_rate=0.1, iterations=25, log_every=10, tolerance=1.0
+    )  # tolerance is an L-BFGS rule: Adam ignores it
     assert (it, reason) == (25, "iterations")
     assert logged == [0, 10, 20, 25]
     assert calls["grad"] == 25  # one gradient per step, nothing more
@@ -106,8 +118,9 @@ def test_fused_cross_kernel_matches_se_ard(seed, m, n, d):
     x = torch.as_tensor(rng.normal(size=(n, d)) * 2)
     ls = torch.as_tensor(rng.uniform(0.3, 3.0, size=(2, d)))
     sf2 = torch.as_tensor(rng.uniform(0.1, 2.0, size=2))
-    np.testing.assert_allclose(se_ard_cross(z, x, ls, sf2).numpy(), se_ard(z, x, ls, sf2).numpy(),
-                               rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(
+        se_ard_cross(z, x, ls, sf2).numpy(), se_ard(z, x, ls, sf2).numpy(), rtol=1e-11, atol=1e-13
+    )
 
 
 def test_gram_backward_matches_autograd():
@@ -130,11 +143,11 @@ def test_fit_gp_records_stop_reason_and_log_every():
     rng = np.random.default_rng(3)
     X = rng.uniform(-2, 2, size=(60, 2))
     ds = GPDataset(X, np.sin(X[:, :1]) + 0.05 * rng.normal(size=(60, 1)))
-    model, hist = fit_gp(ds, "vfe", num_inducing=6, iterations=500, tolerance=1e-7, tolerance_window=5,
-                         log_every=10)
+    model, hist = fit_gp(ds, "vfe", num_inducing=6, iterations=500, tolerance=1e-7, tolerance_window=5, log_every=10)
     last = int(hist.iteration[-1])
     assert model.metadata["stop_reason"] == "tolerance" and last < 500
     assert hist.iteration.tolist() == [*range(0, last, 10), last] or hist.iteration.tolist() == [
-        *range(0, last + 1, 10)]
+        *range(0, last + 1, 10)
+    ]
     with pytest.raises(ConfigError, match="tolerance_window"):
         fit_gp(ds, "vfe", num_inducing=6, tolerance_window=0)

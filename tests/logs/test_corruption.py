@@ -93,14 +93,10 @@ def test_cut_at_named_offsets_of_a_multichunk_file(tmp_path: Path) -> None:
     assert "truncated" in _expect_log_error(bad, raw[:footer]).problem
 
 
-@settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(n=st.integers(1, 40), data=st.data())
 def test_random_cuts_and_byte_flips(tmp_path: Path, n: int, data: st.DataObject) -> None:
-    raw = _good_file(
-        tmp_path / "good.mcap", n=n, chunk_size=data.draw(st.sampled_from([128, 1 << 20]))
-    )
+    raw = _good_file(tmp_path / "good.mcap", n=n, chunk_size=data.draw(st.sampled_from([128, 1 << 20])))
     cut = data.draw(st.integers(0, len(raw) - 1))
     _expect_log_error(tmp_path / "cut.mcap", raw[:cut])
     pos = data.draw(st.integers(0, len(raw) - 1))
@@ -187,9 +183,7 @@ def test_raw_non_finite_in_vector_uses_sorted_row(tmp_path: Path) -> None:
 
 def test_raw_finite_file_reads(tmp_path: Path) -> None:
     path = tmp_path / "raw.mcap"
-    _raw_log(
-        path, [b'{"x":1,"v":[1,2]}', b'{"x":2.5,"v":[3.5,4]}'], compression=CompressionType.NONE
-    )
+    _raw_log(path, [b'{"x":1,"v":[1,2]}', b'{"x":2.5,"v":[3.5,4]}'], compression=CompressionType.NONE)
     data = read_log(path)
     assert data.topic("/raw")["x"].tolist() == [1.0, 2.5]
     np.testing.assert_array_equal(data.vector("/raw", "v"), [[1.0, 2.0], [3.5, 4.0]])

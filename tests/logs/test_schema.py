@@ -54,9 +54,7 @@ def topics(draw: st.DrawFn) -> tuple[list[FieldSpec], list[float], list[dict[str
 
 @settings(max_examples=60, deadline=None)
 @given(topics())
-def test_round_trip_property(
-    case: tuple[list[FieldSpec], list[float], list[dict[str, Any]]],
-) -> None:
+def test_round_trip_property(case: tuple[list[FieldSpec], list[float], list[dict[str, Any]]]) -> None:
     specs, times, msgs = case
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "p.mcap"

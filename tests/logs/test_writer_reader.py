@@ -91,9 +91,7 @@ def _write_sample(path: Path, n: int = 20, **kwargs: Any) -> None:
     with LogWriter(path, metadata={"config": {"dt": 0.01, "robot": "planar2"}}, **kwargs) as log:
         for i in range(n):
             t = 0.01 * i
-            log.write(
-                "/state", t, {"q": np.array([i, -i], float), "dq": (0.5 * i, 1.0), "e": 1.5 * i}
-            )
+            log.write("/state", t, {"q": np.array([i, -i], float), "dq": (0.5 * i, 1.0), "e": 1.5 * i})
             log.write("/info", t, {"step": i, "ok": i % 2 == 0, "status": f"s{i}"})
 
 

@@ -117,7 +117,7 @@ def test_a_planted_or_overwritten_library_is_rebuilt_not_loaded(tmp_path, caplog
     assert _lib(tmp_path)[1].cached  # verified: reused
     evil = tmp_path / "evil.so"
     evil.write_bytes(lib.read_bytes() + b"\0")  # another library under the expected name (a new file: the loaded
-    evil.replace(lib)                            # one stays mapped in this process)
+    evil.replace(lib)  # one stays mapped in this process)
     with caplog.at_level(logging.WARNING, logger="gpmpc.ocp.build_cache"):
         again = _lib(tmp_path)[1]
     assert not again.cached and "not verified" in caplog.text  # rebuilt, not loaded
@@ -144,13 +144,20 @@ def test_default_cache_is_per_user_not_the_working_directory(tmp_path, monkeypat
     assert oct(cache_dir(None).stat().st_mode & 0o777) == "0o700"
 
 
-@pytest.mark.parametrize("compiler, flags", [("gcc", ["-wrapper", "/bin/sh"]), ("gcc", ["-fplugin=/tmp/x.so"]),
-                                             ("gcc", ["-B/tmp"]), ("gcc", ["@/tmp/flags"]),
-                                             ("gcc", ["-specs=/tmp/s"]), ("/tmp/evil.sh", ["-O2"])])
+@pytest.mark.parametrize(
+    "compiler, flags",
+    [
+        ("gcc", ["-wrapper", "/bin/sh"]),
+        ("gcc", ["-fplugin=/tmp/x.so"]),
+        ("gcc", ["-B/tmp"]),
+        ("gcc", ["@/tmp/flags"]),
+        ("gcc", ["-specs=/tmp/s"]),
+        ("/tmp/evil.sh", ["-O2"]),
+    ],
+)
 def test_compilers_and_flags_that_run_other_programs_are_refused(tmp_path, compiler, flags):
     with pytest.raises(ConfigError, match="codegen"):
-        compile_function(ca.Function("g", [ca.SX.sym("x")], [ca.SX(1)]), _cg(tmp_path, compiler=compiler,
-                                                                            flags=flags))
+        compile_function(ca.Function("g", [ca.SX.sym("x")], [ca.SX(1)]), _cg(tmp_path, compiler=compiler, flags=flags))
 
 
 def test_a_build_left_by_a_killed_stage_is_cleaned_by_the_next(tmp_path):

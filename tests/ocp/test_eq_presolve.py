@@ -19,8 +19,20 @@ N = 12
 def _ocp(**over) -> OCP:
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     F = ca.Function("di", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u) + np.array([0.0, 0.01])])
-    kw = dict(N=N, nx=2, nu=1, F=F, affine=True, Q=np.diag([10.0, 1.0]), R=np.eye(1) * 0.1, P=np.diag([20.0, 2.0]),
-              x_min=[-2.0, -0.8], x_max=[2.0, 0.8], u_min=[-1.5], u_max=[1.5])
+    kw = dict(
+        N=N,
+        nx=2,
+        nu=1,
+        F=F,
+        affine=True,
+        Q=np.diag([10.0, 1.0]),
+        R=np.eye(1) * 0.1,
+        P=np.diag([20.0, 2.0]),
+        x_min=[-2.0, -0.8],
+        x_max=[2.0, 0.8],
+        u_min=[-1.5],
+        u_max=[1.5],
+    )
     kw.update(over)
     return OCP(**kw)
 

@@ -17,8 +17,11 @@ from gpmpc.ocp.rti import RTISolver
 from gpmpc.robots.limits import JointLimits
 from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp
 
-HP = {"backend": "hpipm", "inf": 1e4, "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10,
-                                                "res_d_max": 1e-10, "res_m_max": 1e-10}}
+HP = {
+    "backend": "hpipm",
+    "inf": 1e4,
+    "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10},
+}
 NO_GCC = shutil.which("gcc") is None  # without a compiler "hpipm" falls back to "hpipm_casadi"
 BACKENDS = [pytest.param("hpipm", marks=pytest.mark.skipif(NO_GCC, reason="no C compiler")), "hpipm_casadi"]
 
@@ -56,8 +59,7 @@ def test_sqp_matches_osqp_and_ipopt(backend):
 
 def test_linear_mpc_closed_loop_plans_agree():
     lim = JointLimits.symmetric([2.0, 2.0], [1.0, 1.0], [5.0, 5.0])
-    kw = dict(limits=lim, ts=0.01, horizon=12, q_weight=[100.0, 100.0], qd_weight=[10.0, 10.0],
-              r_weight=[1.0, 1.0])
+    kw = dict(limits=lim, ts=0.01, horizon=12, q_weight=[100.0, 100.0], qd_weight=[10.0, 10.0], r_weight=[1.0, 1.0])
     osqp = LinearMPC(**kw, qp={"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 50000})
     hpipm = LinearMPC(**kw, qp_solver="hpipm", hpipm={"inf": 1e4})
     assert hpipm.solver.qp.name == "hpipm" and osqp.solver.qp.name == "osqp"
@@ -78,8 +80,15 @@ def test_linear_mpc_closed_loop_plans_agree():
 
 def test_bad_knobs_and_structure():
     with pytest.raises(ConfigError, match="qp_solver"):
-        LinearMPC(limits=JointLimits.symmetric([1.0], [1.0], [1.0]), ts=0.01, horizon=3,
-                  q_weight=[1.0], qd_weight=[1.0], r_weight=[1.0], qp_solver="qpoases")
+        LinearMPC(
+            limits=JointLimits.symmetric([1.0], [1.0], [1.0]),
+            ts=0.01,
+            horizon=3,
+            q_weight=[1.0],
+            qd_weight=[1.0],
+            r_weight=[1.0],
+            qp_solver="qpoases",
+        )
     with pytest.raises(ConfigError, match="eps_abs"):
         hpipm_settings({"eps_abs": 1e-3})
     with pytest.raises(ConfigError, match="structure"):
@@ -92,8 +101,9 @@ def test_bad_knobs_and_structure():
     with pytest.raises(ConfigError, match="hpipm.eps_abs"):
         make_qp_backend("hpipm", {**layout, "hpipm": {"eps_abs": 1e-3}})
     with pytest.raises(SolverError, match="layout"):  # a QP not of RTISolver's layout
-        make_qp_backend("hpipm", layout).setup(sp.csc_matrix(np.eye(2)), np.zeros(2), sp.csc_matrix(np.eye(2)),
-                                               -np.ones(2), np.ones(2))
+        make_qp_backend("hpipm", layout).setup(
+            sp.csc_matrix(np.eye(2)), np.zeros(2), sp.csc_matrix(np.eye(2)), -np.ones(2), np.ones(2)
+        )
     # a row coupling stages that is not a dynamics row is rejected with a typed error
     be = make_qp_backend("hpipm_casadi", {"N": 1, "nx": 1, "nu": 1})
     P = sp.csc_matrix(np.eye(3))
@@ -115,8 +125,14 @@ def test_infeasible_qp_falls_back(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize(("mode", "warm", "atol"), [("speed", 1, 1e-6), ("speed_abs", 1, 1e-4),  # speed_abs: looser
-                                                    ("speed", 2, 1e-6)])
+@pytest.mark.parametrize(
+    ("mode", "warm", "atol"),
+    [
+        ("speed", 1, 1e-6),
+        ("speed_abs", 1, 1e-4),  # speed_abs: looser
+        ("speed", 2, 1e-6),
+    ],
+)
 def test_warm_start_matches_the_default(mode, warm, atol, backend, caplog):
     """HPIPM warm_start 1 (primal guess mapped into its layout) and 2 (with the previous multipliers): same RTI
     iterates, fewer iterations."""
@@ -150,8 +166,10 @@ def test_dual_warm_start_restarts_when_its_try_fails():
 
     opts = {"mode": "speed", "warm_start": 1}
     a = RTISolver(make_ocp(residual=residual(), W=W), {"backend": "hpipm", "inf": 1e4, "hpipm": opts})
-    b = RTISolver(make_ocp(residual=residual(), W=W),
-                  {"backend": "hpipm", "inf": 1e4, "hpipm": {**opts, "warm_start": 2, "warm_iter_max": 1}})
+    b = RTISolver(
+        make_ocp(residual=residual(), W=W),
+        {"backend": "hpipm", "inf": 1e4, "hpipm": {**opts, "warm_start": 2, "warm_iter_max": 1}},
+    )
     xa = xb = X0
     for s in (a, b):
         s.reset(X0)

@@ -16,13 +16,7 @@ TIGHT = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polish": True, "max_iter": 20000}
 def _box_qp(center: np.ndarray, lo: float, hi: float):
     """min 0.5||z - c||^2 s.t. lo <= z <= hi: solution clip(c, lo, hi)."""
     n = center.size
-    return (
-        sp.identity(n, format="csc"),
-        -center,
-        sp.identity(n, format="csc"),
-        np.full(n, lo),
-        np.full(n, hi),
-    )
+    return (sp.identity(n, format="csc"), -center, sp.identity(n, format="csc"), np.full(n, lo), np.full(n, hi))
 
 
 def test_box_qp_solution_equals_projection():
@@ -41,13 +35,7 @@ def test_box_qp_solution_equals_projection():
 def test_infeasible_status_is_reported_not_raised():
     qp = make_qp_backend("osqp", {"max_iter": 4000})
     A = sp.csc_matrix(np.array([[1.0], [1.0]]))
-    qp.setup(
-        sp.identity(1, format="csc"),
-        np.zeros(1),
-        A,
-        np.array([1.0, -np.inf]),
-        np.array([np.inf, -1.0]),
-    )
+    qp.setup(sp.identity(1, format="csc"), np.zeros(1), A, np.array([1.0, -np.inf]), np.array([np.inf, -1.0]))
     res = qp.solve()
     assert res.status == PRIMAL_INFEASIBLE
     assert not res.solved and np.isnan(res.obj)

@@ -56,16 +56,23 @@ def test_linearisation_and_gauss_newton_match_finite_differences():
     C, MA = s._linbuf[:nc].reshape(N, 2), s._linbuf[nc : nc + N * 4].reshape(N, 2, 2)  # (i, col, row)
     for i in range(N):
         f0 = np.asarray(F(xb[i], ub[i], P[i])).ravel()
-        A = np.column_stack([(np.asarray(F(xb[i] + h * e, ub[i], P[i])).ravel()
-                              - np.asarray(F(xb[i] - h * e, ub[i], P[i])).ravel()) / (2 * h) for e in np.eye(2)])
+        A = np.column_stack(
+            [
+                (np.asarray(F(xb[i] + h * e, ub[i], P[i])).ravel() - np.asarray(F(xb[i] - h * e, ub[i], P[i])).ravel())
+                / (2 * h)
+                for e in np.eye(2)
+            ]
+        )
         np.testing.assert_allclose(-MA[i].T, A, atol=1e-7)
         np.testing.assert_allclose(C[i], f0 - A @ xb[i] - TS * ub[i] * np.array([0, 1]), atol=1e-7)
     nX = s._nX
 
     def cost(z):  # 0.5 (sum_i ||y(x_i, u_i, p_i)||_W^2 + ||y_N(x_N, p_N)||_WN^2), the QP scaling
         X, U = z[:nX].reshape(-1, 2), z[nX:].reshape(-1, 1)
-        c = sum(0.5 * float(np.asarray(y(X[i], U[i], P[i])).ravel() @ W @ np.asarray(y(X[i], U[i], P[i])).ravel())
-                for i in range(N))
+        c = sum(
+            0.5 * float(np.asarray(y(X[i], U[i], P[i])).ravel() @ W @ np.asarray(y(X[i], U[i], P[i])).ravel())
+            for i in range(N)
+        )
         return c + 0.5 * W_N[0, 0] * float(yN(X[N], P[N])) ** 2
 
     z = s._zb.copy()

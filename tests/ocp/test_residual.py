@@ -46,8 +46,10 @@ def test_gauss_newton_terms_match_finite_differences():
 
     def cost(z):  # 0.5 sum_i ||y(x_i, u_i)||_W^2 (the QP objective's scaling)
         X, U = z[:nX].reshape(-1, 2), z[nX:].reshape(-1, 1)
-        return sum(0.5 * float(np.asarray(y(X[i], U[i])).ravel() @ W @ np.asarray(y(X[i], U[i])).ravel())
-                   for i in range(U.shape[0]))
+        return sum(
+            0.5 * float(np.asarray(y(X[i], U[i])).ravel() @ W @ np.asarray(y(X[i], U[i])).ravel())
+            for i in range(U.shape[0])
+        )
 
     z = s._zb.copy()
     h = 1e-6

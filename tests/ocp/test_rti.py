@@ -19,18 +19,12 @@ TIGHT = {"eps_abs": 1e-12, "eps_rel": 1e-12, "polish": True, "max_iter": 50000}
 def pendulum(ts: float = TS) -> ca.Function:
     """Forward-Euler pendulum x = [theta, omega], u = torque."""
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    return ca.Function(
-        "pend", [x, u], [ca.vertcat(x[0] + ts * x[1], x[1] + ts * (-2.0 * ca.sin(x[0]) + u[0]))]
-    )
+    return ca.Function("pend", [x, u], [ca.vertcat(x[0] + ts * x[1], x[1] + ts * (-2.0 * ca.sin(x[0]) + u[0]))])
 
 
 def casadi_margins(N: int = N) -> ca.Function:
     X, U = ca.SX.sym("X", 2, N + 1), ca.SX.sym("U", 1, N)
-    return ca.Function(
-        "m",
-        [X, U],
-        [0.02 * ca.sqrt(1.0 + X**2) + 0.01 * ca.repmat(ca.horzcat(U, U[:, -1]) ** 2, 2, 1)],
-    )
+    return ca.Function("m", [X, U], [0.02 * ca.sqrt(1.0 + X**2) + 0.01 * ca.repmat(ca.horzcat(U, U[:, -1]) ** 2, 2, 1)])
 
 
 def numpy_margins(x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -100,11 +94,7 @@ def test_casadi_and_numpy_hooks_agree():
 def test_affine_offset_dynamics_are_exact():
     """x+ = A x + B u + d: the QP constraint offset c_i must reproduce the dynamics exactly."""
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    A, B, d = (
-        np.array([[1.0, 0.1], [0.0, 1.0]]),
-        np.array([[0.005], [0.1]]),
-        np.array([0.01, -0.02]),
-    )
+    A, B, d = (np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]]), np.array([0.01, -0.02]))
     F = ca.Function("aff", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u) + d])
     for affine in (True, False):
         s = RTISolver(make_ocp(F=F, affine=affine, x_min=[-np.inf] * 2, x_max=[np.inf] * 2), TIGHT)
@@ -132,9 +122,7 @@ def test_shift_duplicates_last_stage_and_times_are_reported():
 
 
 def test_qp_failure_keeps_shifted_plan():
-    s = RTISolver(
-        make_ocp(), {"max_iter": 1, "check_termination": 1, "eps_abs": 1e-12, "eps_rel": 1e-12}
-    )
+    s = RTISolver(make_ocp(), {"max_iter": 1, "check_termination": 1, "eps_abs": 1e-12, "eps_rel": 1e-12})
     s.reset(X0)
     s.prepare(REF)
     res = s.feedback(X0)
@@ -146,9 +134,7 @@ def test_qp_failure_keeps_shifted_plan():
 
 def test_non_finite_linearisation_falls_back():
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    F = ca.Function(
-        "sq", [x, u], [ca.vertcat(x[0] + TS * x[1], x[1] + TS * (ca.sqrt(x[0] + 1.0) + u[0]))]
-    )
+    F = ca.Function("sq", [x, u], [ca.vertcat(x[0] + TS * x[1], x[1] + TS * (ca.sqrt(x[0] + 1.0) + u[0]))])
     s = RTISolver(make_ocp(F=F), TIGHT)
     s.reset(np.array([-3.0, 0.0]))  # sqrt of a negative number on the linearisation trajectory
     s.prepare(REF)

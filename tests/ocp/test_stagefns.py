@@ -5,23 +5,27 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.control.nmpc import NMPC
-from gpmpc.ocp.stagefns import (
-    constraint_function,
-    fused_stage_function,
-    gauss_newton_function,
-    linearisation_function,
-)
-from gpmpc.robots.config_fields import repo_root
+from gpmpc.ocp.stagefns import constraint_function, fused_stage_function, gauss_newton_function, linearisation_function
+from gpmpc.resources import robots_dir
 from gpmpc.robots.limits import JointLimits
 from gpmpc.robots.rigid_body import RigidBodyModel
 
 
 def _nmpc():
-    model = RigidBodyModel(repo_root() / "data" / "robots" / "ur10e.urdf", sx_prune_tol=1e-9)
+    model = RigidBodyModel(robots_dir() / "ur10e.urdf", sx_prune_tol=1e-9)
     lim = JointLimits.symmetric([6.0] * 6, [2.0] * 6, [10.0] * 6)
-    return NMPC(limits=lim, ts=0.01, horizon=4, prior_model=model, q_weight=[1.0] * 6, qd_weight=[0.1] * 6,
-                r_qdd_weight=[1e-2] * 6, r_tau_weight=[1e-2] * 6, tau_max=[300.0] * 6,
-                soft_qdd={"l1": 1.0, "l2": 10.0})
+    return NMPC(
+        limits=lim,
+        ts=0.01,
+        horizon=4,
+        prior_model=model,
+        q_weight=[1.0] * 6,
+        qd_weight=[0.1] * 6,
+        r_qdd_weight=[1e-2] * 6,
+        r_tau_weight=[1e-2] * 6,
+        tau_max=[300.0] * 6,
+        soft_qdd={"l1": 1.0, "l2": 10.0},
+    )
 
 
 def test_fused_stage_function_equals_the_separate_functions():
@@ -29,8 +33,11 @@ def test_fused_stage_function_equals_the_separate_functions():
     ocp, N, nx, nu = ctrl.solver.ocp, 4, 12, 6
     assert ocp.F.is_a("MXFunction")  # the mapped (large-stage) case
     fused = fused_stage_function(ocp, nx, nu, N, with_lin=True, margin=None)
-    parts = [linearisation_function(ocp.F, nx, nu, N), gauss_newton_function(ocp, nx, nu, N),
-             constraint_function(ocp.path_constraint, nx, nu, N)]
+    parts = [
+        linearisation_function(ocp.F, nx, nu, N),
+        gauss_newton_function(ocp, nx, nu, N),
+        constraint_function(ocp.path_constraint, nx, nu, N),
+    ]
     rng = np.random.default_rng(0)
     X, U = rng.uniform(-1, 1, (nx, N + 1)), rng.uniform(-50, 50, (nu, N))
     got = [np.asarray(o) for o in fused(X, U)]
@@ -46,9 +53,14 @@ def test_fused_stage_shares_the_dynamics_jacobian():
     ctrl = _nmpc()
     ocp, nx, nu = ctrl.solver.ocp, 12, 6
     fused = fused_stage_function(ocp, nx, nu, 1, with_lin=True, margin=None).expand()
-    separate = sum(f.expand().n_instructions() for f in (
-        linearisation_function(ocp.F, nx, nu, 1), gauss_newton_function(ocp, nx, nu, 1),
-        constraint_function(ocp.path_constraint, nx, nu, 1)))
+    separate = sum(
+        f.expand().n_instructions()
+        for f in (
+            linearisation_function(ocp.F, nx, nu, 1),
+            gauss_newton_function(ocp, nx, nu, 1),
+            constraint_function(ocp.path_constraint, nx, nu, 1),
+        )
+    )
     assert fused.n_instructions() < 0.8 * separate
     assert isinstance(fused, ca.Function)
 
@@ -61,8 +73,15 @@ def test_fused_stage_function_with_stagewise_margins_equals_the_horizon_margins(
     from gpmpc.control.gp_mpc import GPMPC
     from tests.control import WEIGHTS, planar_limits, toy_gp
 
-    ctrl = GPMPC(limits=planar_limits(), ts=0.05, horizon=5, gp=toy_gp(seed=0), gp_noise_var=[1e-3, 2e-3],
-                 jerk_weight=[1e-3, 1e-3], **WEIGHTS)
+    ctrl = GPMPC(
+        limits=planar_limits(),
+        ts=0.05,
+        horizon=5,
+        gp=toy_gp(seed=0),
+        gp_noise_var=[1e-3, 2e-3],
+        jerk_weight=[1e-3, 1e-3],
+        **WEIGHTS,
+    )
     ocp, N, nx, nu = ctrl.solver.ocp, 5, 6, 2
     assert ocp.margin_stages is not None and ocp.nx == nx  # input-rate augmented: padded split
     split = fused_stage_function(ocp, nx, nu, N, with_lin=True, margin=ocp.margin_fn)

@@ -5,12 +5,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gpmpc.robots.config_fields import repo_root
+from gpmpc.resources import robots_dir
 from gpmpc.robots.fd_derivatives import forward_dynamics_jacobian, with_jacobian
 from gpmpc.robots.free_floating import FreeFloatingModel
 from gpmpc.robots.rigid_body import RigidBodyModel
 
-ROBOTS = repo_root() / "data" / "robots"
+ROBOTS = robots_dir()
 
 
 def _models():
@@ -51,7 +51,9 @@ def test_matches_finite_differences(model):
         dz = np.zeros(z.size)
         dz[k] = h
         zp, zm = z + dz, z - dz
-        col = (np.asarray(fd(zp[: 2 * nq], zp[2 * nq:])) - np.asarray(fd(zm[: 2 * nq], zm[2 * nq:]))).ravel() / (2 * h)
+        col = (np.asarray(fd(zp[: 2 * nq], zp[2 * nq :])) - np.asarray(fd(zm[: 2 * nq], zm[2 * nq :]))).ravel() / (
+            2 * h
+        )
         np.testing.assert_allclose(J[:, k], col, rtol=1e-5, atol=1e-5)
 
 

@@ -9,10 +9,10 @@ from hypothesis import strategies as st
 
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
 from gpmpc.geometry.rotations import quat_exp, quat_product, quat_to_rotation_matrix
-from gpmpc.robots.config_fields import repo_root
+from gpmpc.resources import robots_dir
 from gpmpc.robots.free_floating import FreeFloatingModel, integrate_base_pose, ldl_solve_sx
 
-URDF = repo_root() / "data" / "robots" / "space3.urdf"
+URDF = robots_dir() / "space3.urdf"
 FV = np.array([0.2, 0.1, 0.1])
 _MODEL = FreeFloatingModel(URDF)  # for the hypothesis test (no function-scoped fixtures there)
 
@@ -24,14 +24,20 @@ def model():
 
 @pytest.fixture(scope="module")
 def fns(model):
-    return {"fd": model.casadi_forward_dynamics(), "id": model.casadi_inverse_dynamics(),
-            "vb": model.casadi_base_twist(), "M": model.casadi_mass_matrix()}
+    return {
+        "fd": model.casadi_forward_dynamics(),
+        "id": model.casadi_inverse_dynamics(),
+        "vb": model.casadi_base_twist(),
+        "M": model.casadi_mass_matrix(),
+    }
 
 
 def states(n=6, seed=0):
     rng = np.random.default_rng(seed)
-    return [(rng.uniform(-np.pi, np.pi, 3), rng.uniform(-1.5, 1.5, 3), rng.uniform(-4, 4, 3), rng.uniform(-10, 10, 3))
-            for _ in range(n)]
+    return [
+        (rng.uniform(-np.pi, np.pi, 3), rng.uniform(-1.5, 1.5, 3), rng.uniform(-4, 4, 3), rng.uniform(-10, 10, 3))
+        for _ in range(n)
+    ]
 
 
 def random_base(rng):
@@ -68,8 +74,12 @@ def thesis_reduced_sx(model):
     Msm = ca.vertcat(Mvm, Mwm)  # (5.33)
     N = ca.mtimes(Msm.T, ca.solve(Ms, Msm))
     Mstar = Mm - N  # (5.40)
-    cstar = (ca.jacobian(ca.mtimes(Mm, qd), q) - 0.5 * ca.jacobian(ca.mtimes(qd.T, Mm), q).T  # (5.41)
-             + 0.5 * ca.jacobian(ca.mtimes(qd.T, N), q).T - ca.jacobian(ca.mtimes(N, qd), q))
+    cstar = (
+        ca.jacobian(ca.mtimes(Mm, qd), q)
+        - 0.5 * ca.jacobian(ca.mtimes(qd.T, Mm), q).T  # (5.41)
+        + 0.5 * ca.jacobian(ca.mtimes(qd.T, N), q).T
+        - ca.jacobian(ca.mtimes(N, qd), q)
+    )
     return ca.Function("thesis", [q, qd], [Mstar, ca.mtimes(cstar, qd), -ca.solve(Ms, ca.mtimes(Msm, qd))])
 
 
@@ -104,8 +114,9 @@ def test_numpy_and_casadi_dynamics_agree_and_invert(model, fns):
 def test_friction_enters_as_viscous_torque(model):
     prior = FreeFloatingModel(URDF)
     q, qd, qdd, _ = states(1, seed=5)[0]
-    np.testing.assert_allclose(model.inverse_dynamics(q, qd, qdd) - prior.inverse_dynamics(q, qd, qdd), FV * qd,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        model.inverse_dynamics(q, qd, qdd) - prior.inverse_dynamics(q, qd, qdd), FV * qd, atol=1e-12
+    )
     assert model.gravity == prior.gravity == 0.0
 
 
@@ -170,7 +181,6 @@ def test_reduced_mass_matrix_is_spd(q):
     assert np.linalg.eigvalsh(model.full_mass_matrix(np.array(q))[6:, 6:] - M).min() > -1e-12
 
 
-
 def test_ldl_solve_matches_numpy():
     rng = np.random.default_rng(4)
     A0 = rng.normal(size=(5, 5))
@@ -202,7 +212,11 @@ def test_bad_urdfs_raise(tmp_path):
     with pytest.raises(MissingInputError, match="write_space3_urdf"):
         FreeFloatingModel(tmp_path / "none.urdf")
     off = tmp_path / "off.urdf"
-    off.write_text(URDF.read_text().replace('<origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>\n      <mass value="25.0"/>',
-                                       '<origin xyz="0.0 0.0 0.1" rpy="0.0 0.0 0.0"/>\n      <mass value="25.0"/>'))
+    off.write_text(
+        URDF.read_text().replace(
+            '<origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>\n      <mass value="25.0"/>',
+            '<origin xyz="0.0 0.0 0.1" rpy="0.0 0.0 0.0"/>\n      <mass value="25.0"/>',
+        )
+    )
     with pytest.raises(ArtifactError, match="centre of mass"):
         FreeFloatingModel(off)

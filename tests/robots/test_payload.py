@@ -66,10 +66,15 @@ def test_copies_are_cached_by_content_and_mass_zero_is_the_original(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-@pytest.mark.parametrize("kw, field", [({"mass": -1.0}, "sim.adapter.mass"),
-                                       ({"offset": [0.0, 0.1]}, "sim.adapter.offset"),
-                                       ({"parent_link": "nope"}, "sim.adapter.parent_link"),
-                                       ({"radius": 0.0}, "sim.adapter.radius")])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"mass": -1.0}, "sim.adapter.mass"),
+        ({"offset": [0.0, 0.1]}, "sim.adapter.offset"),
+        ({"parent_link": "nope"}, "sim.adapter.parent_link"),
+        ({"radius": 0.0}, "sim.adapter.radius"),
+    ],
+)
 def test_config_errors_name_their_field(kw, field, tmp_path):
     with pytest.raises(ConfigError) as err:
         urdf_with_payload(UR10E, **{"mass": 0.5, **kw}, cache_dir=tmp_path)

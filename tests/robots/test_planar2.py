@@ -36,8 +36,9 @@ def test_ik_outside_workspace_names_point():
 def test_jacobian_matches_finite_differences(q1, q2):
     m = Planar2Model(TRUE)
     q, h = np.array([q1, q2]), 1e-6
-    fd = np.column_stack([(m.forward_kinematics(q + h * e) - m.forward_kinematics(q - h * e)) / (2 * h)
-                          for e in np.eye(2)])
+    fd = np.column_stack(
+        [(m.forward_kinematics(q + h * e) - m.forward_kinematics(q - h * e)) / (2 * h) for e in np.eye(2)]
+    )
     np.testing.assert_allclose(m.jacobian(q), fd, atol=1e-8)
 
 
@@ -69,12 +70,16 @@ def _urdf(p: Planar2Params) -> str:
     links, joints, parent = ['<link name="base"/>'], [], "base"
     for i in range(2):
         l, m, izz = p.link_length[i], p.mass[i], p.inertia[i]
-        links.append(f'<link name="link{i}"><inertial><origin xyz="{l / 2} 0 0"/><mass value="{m}"/>'
-                     f'<inertia ixx="1e-3" iyy="1e-3" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+        links.append(
+            f'<link name="link{i}"><inertial><origin xyz="{l / 2} 0 0"/><mass value="{m}"/>'
+            f'<inertia ixx="1e-3" iyy="1e-3" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        )
         x = 0.0 if i == 0 else p.link_length[i - 1]
-        joints.append(f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="link{i}"/>'
-                      f'<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/>'
-                      f'<limit lower="-10" upper="10" effort="1e3" velocity="1e3"/></joint>')
+        joints.append(
+            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="link{i}"/>'
+            f'<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/>'
+            f'<limit lower="-10" upper="10" effort="1e3" velocity="1e3"/></joint>'
+        )
         parent = f"link{i}"
     return '<robot name="planar2">' + "".join(links + joints) + "</robot>"
 

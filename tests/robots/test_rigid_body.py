@@ -10,10 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gpmpc.errors import ArtifactError, ConfigError, MissingInputError
-from gpmpc.robots.config_fields import repo_root
-from gpmpc.robots.rigid_body import RigidBodyModel, rotation_to_quaternion, rotation_to_quaternion_sx
+from gpmpc.geometry.rotations import ca_rotation_matrix_to_quat, rotation_matrix_to_quat
+from gpmpc.resources import robots_dir
+from gpmpc.robots.rigid_body import RigidBodyModel
 
-URDF = repo_root() / "data" / "robots" / "ur10e.urdf"
+URDF = robots_dir() / "ur10e.urdf"
 FV = np.array([8.0, 6.0, 0.5, 0.005, 0.01, 0.0])
 
 
@@ -24,15 +25,23 @@ def model():
 
 @pytest.fixture(scope="module")
 def fns(model):
-    return {"fd": model.casadi_forward_dynamics(), "id": model.casadi_inverse_dynamics(),
-            "fk": model.casadi_forward_kinematics(), "jac": model.casadi_jacobian()}
+    return {
+        "fd": model.casadi_forward_dynamics(),
+        "id": model.casadi_inverse_dynamics(),
+        "fk": model.casadi_forward_kinematics(),
+        "jac": model.casadi_jacobian(),
+    }
 
 
 def states(seed: int, n: int = 25):
     rng = np.random.default_rng(seed)
     for _ in range(n):
-        yield (rng.uniform(-2 * np.pi, 2 * np.pi, 6), rng.uniform(-3, 3, 6), rng.uniform(-10, 10, 6),
-               rng.uniform(-60, 60, 6))
+        yield (
+            rng.uniform(-2 * np.pi, 2 * np.pi, 6),
+            rng.uniform(-3, 3, 6),
+            rng.uniform(-10, 10, 6),
+            rng.uniform(-60, 60, 6),
+        )
 
 
 def close(a, b, tol=1e-9):
@@ -79,8 +88,9 @@ def test_gravity_zero_and_scaling():
     q = np.array([0.3, -1.2, 0.8, -0.5, 1.1, 0.2])
     zero = RigidBodyModel(URDF, gravity=0.0)
     np.testing.assert_allclose(np.asarray(zero.casadi_inverse_dynamics()(q, 0, 0)).ravel(), 0.0, atol=1e-14)
-    g4, g981 = (np.asarray(RigidBodyModel(URDF, gravity=g).casadi_inverse_dynamics()(q, 0, 0)).ravel()
-                for g in (4.0, 9.81))
+    g4, g981 = (
+        np.asarray(RigidBodyModel(URDF, gravity=g).casadi_inverse_dynamics()(q, 0, 0)).ravel() for g in (4.0, 9.81)
+    )
     assert np.abs(g981).max() > 10.0
     close(g981, g4 * 9.81 / 4.0)
     xdot = np.asarray(zero.casadi_forward_dynamics()(np.r_[q, np.zeros(6)], np.zeros(6))).ravel()
@@ -131,28 +141,38 @@ def axis_angle(axis, angle):
     return pin.exp3(np.asarray(axis, dtype=float) / np.linalg.norm(axis) * angle)
 
 
-BRANCH_CASES = [np.eye(3), axis_angle([1, 0, 0], np.pi), axis_angle([0, 1, 0], np.pi), axis_angle([0, 0, 1], np.pi),
-                axis_angle([1, 1, 0], np.pi), axis_angle([0, 1, 1], 3.1), axis_angle([1, -2, 3], -3.0),
-                axis_angle([1, 0, 0], 2.9), axis_angle([0, 0, 1], -2.9)]
+BRANCH_CASES = [
+    np.eye(3),
+    axis_angle([1, 0, 0], np.pi),
+    axis_angle([0, 1, 0], np.pi),
+    axis_angle([0, 0, 1], np.pi),
+    axis_angle([1, 1, 0], np.pi),
+    axis_angle([0, 1, 1], 3.1),
+    axis_angle([1, -2, 3], -3.0),
+    axis_angle([1, 0, 0], 2.9),
+    axis_angle([0, 0, 1], -2.9),
+]
 
 
 @pytest.mark.parametrize("R", BRANCH_CASES)
 def test_quaternion_every_branch(R):
     sx = ca.SX.sym("R", 3, 3)
-    fn = ca.Function("r2q", [sx], [rotation_to_quaternion_sx(sx)])
+    fn = ca.Function("r2q", [sx], [ca_rotation_matrix_to_quat(sx)])
     quat = np.asarray(fn(R)).ravel()
-    close(quat, rotation_to_quaternion(R), 1e-12)
+    close(quat, rotation_matrix_to_quat(R), 1e-12)
     close(pin.Quaternion(quat[0], *quat[1:]).toRotationMatrix(), R, 1e-12)
     assert abs(np.linalg.norm(quat) - 1) < 1e-12 and quat[0] >= 0
     assert np.all(np.isfinite(np.asarray(ca.Function("d", [sx], [ca.jacobian(fn(sx), sx)])(R))))
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3),
-       st.floats(-np.pi, np.pi))
+@given(
+    st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3),
+    st.floats(-np.pi, np.pi),
+)
 def test_quaternion_inverts_rotation_matrix(axis, angle):
     R = axis_angle(axis, angle)
-    quat = rotation_to_quaternion(R)
+    quat = rotation_matrix_to_quat(R)
     assert abs(np.linalg.norm(quat) - 1) < 1e-12 and quat[0] >= 0
     np.testing.assert_allclose(pin.Quaternion(quat[0], *quat[1:]).toRotationMatrix(), R, atol=1e-12)
 

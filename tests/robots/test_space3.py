@@ -8,15 +8,19 @@ import pytest
 
 from gpmpc.errors import ConfigError, MissingInputError
 from gpmpc.geometry.rotations import euler_zyx_to_quat, quat_to_rotation_matrix
-from gpmpc.robots.config_fields import repo_root
+from gpmpc.resources import robots_dir
 from gpmpc.robots.space3 import FloatingBaseKinematics, SpaceArm
 from tests.conftest import robot_cfg
 
-URDF = repo_root() / "data" / "robots" / "space3.urdf"
+URDF = robots_dir() / "space3.urdf"
 # Table 6.17 (link I_zz read as 1.6e-3 / 3.2e-3, see data/robots/README.md), Table 6.18.
 MASS = [25.0, 2.0, 4.0, 4.0]
-INERTIA_ALONG_LINK = [(2.604, 2.604, 1.042), (3.413e-2, 3.413e-2, 1.6e-3), (8.493e-2, 8.493e-2, 3.2e-3),
-                      (8.493e-2, 8.493e-2, 3.2e-3)]
+INERTIA_ALONG_LINK = [
+    (2.604, 2.604, 1.042),
+    (3.413e-2, 3.413e-2, 1.6e-3),
+    (8.493e-2, 8.493e-2, 3.2e-3),
+    (8.493e-2, 8.493e-2, 3.2e-3),
+]
 Q_MAX = [np.pi, 2 * np.pi, 2 * np.pi]
 
 
@@ -109,15 +113,18 @@ def test_inertial_kinematics_compose_base_pose(arm):
         FloatingBaseKinematics(arm.prior_model, [0, 0], [0, 0, 0])
 
 
-@pytest.mark.parametrize(("change", "field", "error"), [
-    ({"urdf": None}, "robot.urdf", ConfigError),
-    ({"urdf": "data/robots/nope.urdf"}, "nope.urdf", MissingInputError),
-    ({"limits.qd_max": [1.5, 1.5]}, "robot.limits.qd_max", ConfigError),
-    ({"limits.q_max": [3.0, -1.0, 1.0]}, "robot.limits.q_max", ConfigError),
-    ({"limits": None}, "robot.limits", ConfigError),
-    ({"viscous_friction": [0.2, 0.1]}, "robot.viscous_friction", ConfigError),
-    ({"tau_max": [10.0, 10.0, 10.0, 10.0]}, "robot.tau_max", ConfigError),
-])
+@pytest.mark.parametrize(
+    ("change", "field", "error"),
+    [
+        ({"urdf": None}, "robot.urdf", ConfigError),
+        ({"urdf": "data/robots/nope.urdf"}, "nope.urdf", MissingInputError),
+        ({"limits.qd_max": [1.5, 1.5]}, "robot.limits.qd_max", ConfigError),
+        ({"limits.q_max": [3.0, -1.0, 1.0]}, "robot.limits.q_max", ConfigError),
+        ({"limits": None}, "robot.limits", ConfigError),
+        ({"viscous_friction": [0.2, 0.1]}, "robot.viscous_friction", ConfigError),
+        ({"tau_max": [10.0, 10.0, 10.0, 10.0]}, "robot.tau_max", ConfigError),
+    ],
+)
 def test_from_config_errors_name_the_field(change, field, error):
     with pytest.raises(error, match=field.replace(".", r"\.")):
         SpaceArm.from_config(cfg(**change))
@@ -131,8 +138,14 @@ def test_pybullet_free_floating_matches_reduced_model(arm):
     try:
         p.setGravity(0, 0, 0, physicsClientId=cid)
         p.setTimeStep(dt, physicsClientId=cid)
-        b = p.loadURDF(str(URDF), [0, 0, 1], [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], useFixedBase=False,
-                       flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        b = p.loadURDF(
+            str(URDF),
+            [0, 0, 1],
+            [np.sqrt(0.5), 0, 0, np.sqrt(0.5)],
+            useFixedBase=False,
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=cid,
+        )
         for link in range(-1, 4):
             p.changeDynamics(b, link, linearDamping=0, angularDamping=0, jointDamping=0, physicsClientId=cid)
         for j in range(3):
@@ -140,8 +153,9 @@ def test_pybullet_free_floating_matches_reduced_model(arm):
         p.setJointMotorControlArray(b, [0, 1, 2], p.VELOCITY_CONTROL, forces=[0, 0, 0], physicsClientId=cid)
         for _ in range(steps):
             qd = np.array([s[1] for s in p.getJointStates(b, [0, 1, 2], physicsClientId=cid)])
-            p.setJointMotorControlArray(b, [0, 1, 2], p.TORQUE_CONTROL, forces=tau - model.viscous_friction * qd,
-                                        physicsClientId=cid)
+            p.setJointMotorControlArray(
+                b, [0, 1, 2], p.TORQUE_CONTROL, forces=tau - model.viscous_friction * qd, physicsClientId=cid
+            )
             p.stepSimulation(physicsClientId=cid)
         states = p.getJointStates(b, [0, 1, 2], physicsClientId=cid)
         q_pb, qd_pb = np.array([s[0] for s in states]), np.array([s[1] for s in states])

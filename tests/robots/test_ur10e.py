@@ -8,12 +8,12 @@ import pybullet as p
 import pytest
 
 from gpmpc.errors import ConfigError, MissingInputError
-from gpmpc.robots.config_fields import repo_root
+from gpmpc.resources import robots_dir
 from gpmpc.robots.rigid_body import RigidBodyModel
 from gpmpc.robots.ur10e import UR10eArm
 from tests.conftest import robot_cfg
 
-ROBOTS = repo_root() / "data" / "robots"
+ROBOTS = robots_dir()
 # Table 6.6 (standard DH) and Table 6.7.
 DH_D = [0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655]
 DH_A = [0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0]
@@ -60,8 +60,10 @@ def test_prior_differs_only_in_last_link(arm):
         assert same == (i < mt.njoints - 1), f"link {i}"
     assert [f.name for f in mt.frames] == [f.name for f in mp.frames]
     # Table 6.8 values of wrist_3_link itself (the merged body also carries the 1e-6 kg flange and tool0 frames)
-    for fname, mass, diag in (("ur10e.urdf", 0.202, (1.444e-4, 1.444e-4, 2.045e-4)),
-                              ("ur10e_prior.urdf", 0.4, (3.0e-4, 3.0e-4, 4.0e-4))):
+    for fname, mass, diag in (
+        ("ur10e.urdf", 0.202, (1.444e-4, 1.444e-4, 2.045e-4)),
+        ("ur10e_prior.urdf", 0.4, (3.0e-4, 3.0e-4, 4.0e-4)),
+    ):
         link = next(lk for lk in ET.parse(ROBOTS / fname).getroot().iter("link") if lk.get("name") == "wrist_3_link")
         assert float(link.find("inertial/mass").get("value")) == mass
         inertia = link.find("inertial/inertia")
@@ -80,8 +82,9 @@ def dh_tool_pose(q):
     T = np.diag([-1.0, -1.0, 1.0, 1.0])
     for qi, d, a, al in zip(q, DH_D, DH_A, DH_ALPHA, strict=True):
         ct, st, ca_, sa = np.cos(qi), np.sin(qi), np.cos(al), np.sin(al)
-        T = T @ np.array([[ct, -st * ca_, st * sa, a * ct], [st, ct * ca_, -ct * sa, a * st],
-                          [0, sa, ca_, d], [0, 0, 0, 1]])
+        T = T @ np.array(
+            [[ct, -st * ca_, st * sa, a * ct], [st, ct * ca_, -ct * sa, a * st], [0, sa, ca_, d], [0, 0, 0, 1]]
+        )
     return T
 
 
@@ -102,15 +105,17 @@ def test_matches_pybullet(fname, gravity):
     id_fn = ours.casadi_inverse_dynamics()
     cid = p.connect(p.DIRECT)
     try:
-        body = p.loadURDF(str(ROBOTS / fname), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
-                          physicsClientId=cid)
+        body = p.loadURDF(
+            str(ROBOTS / fname), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid
+        )
         p.setGravity(0, 0, -gravity, physicsClientId=cid)
         rng = np.random.default_rng(11)
         for _ in range(10):
             q, qd, qdd = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 6), rng.uniform(-8, 8, 6)
             M_pb = np.array(p.calculateMassMatrix(body, q.tolist(), physicsClientId=cid))
-            tau_pb = np.array(p.calculateInverseDynamics(body, q.tolist(), qd.tolist(), qdd.tolist(),
-                                                         physicsClientId=cid))
+            tau_pb = np.array(
+                p.calculateInverseDynamics(body, q.tolist(), qd.tolist(), qdd.tolist(), physicsClientId=cid)
+            )
             np.testing.assert_allclose(ours.mass_matrix(q), M_pb, atol=1e-6)
             np.testing.assert_allclose(np.asarray(id_fn(q, qd, qdd)).ravel(), tau_pb, atol=1e-6)
     finally:
@@ -129,8 +134,9 @@ def test_casadi_forward_dynamics_signature(arm):
     assert fd.name() == "ur_fd" and fd.name_in() == ["x", "tau"] and fd.name_out() == ["xdot"]
     assert fd.size_in(0) == (12, 1) and fd.size_in(1) == (6, 1) and fd.size_out(0) == (12, 1)
     x, tau = np.r_[0.3 * np.ones(6), 0.5 * np.ones(6)], np.ones(6)
-    np.testing.assert_allclose(np.asarray(fd(x, tau)).ravel()[6:], arm.true_model.forward_dynamics(x[:6], x[6:], tau),
-                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        np.asarray(fd(x, tau)).ravel()[6:], arm.true_model.forward_dynamics(x[:6], x[6:], tau), rtol=1e-9, atol=1e-9
+    )
 
 
 def test_config_errors(tmp_path):

@@ -24,8 +24,10 @@ I_AXIS_1 = 0.04 + 2.0 * 0.25**2  # single link about its y axis: I_yy + m r^2 [k
 
 
 def _urdf(n_links: int) -> str:
-    body = ['<link name="base"><inertial><mass value="1"/>'
-            '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>']
+    body = [
+        '<link name="base"><inertial><mass value="1"/>'
+        '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    ]
     parent = "base"
     for i, ln in enumerate(_LINKS[:n_links], start=1):
         ixx, iyy, izz = ln["inertia"]
@@ -35,7 +37,8 @@ def _urdf(n_links: int) -> str:
             f'<limit lower="-1000" upper="1000" effort="1000" velocity="1000"/>'
             f'<dynamics damping="{ln["damping"]}"/></joint>'
             f'<link name="l{i}"><inertial><origin xyz="{ln["com"]} 0 0" rpy="0 0 0"/><mass value="{ln["mass"]}"/>'
-            f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+            f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        )
         parent = f"l{i}"
     return '<?xml version="1.0"?>\n<robot name="chain">\n' + "\n".join(body) + "\n</robot>\n"
 
@@ -51,15 +54,23 @@ def urdf(tmp_path):
 
 
 def _sim(path, *, friction, gravity=0.0, dt=H, period=0.01, noise=0.0, seed=0, **kw) -> PyBulletSimulator:
-    return PyBulletSimulator(path, dt=dt, control_period=period, velocity_noise_std=noise, seed=seed,
-                             viscous_friction=friction, gravity=gravity, **kw)
+    return PyBulletSimulator(
+        path,
+        dt=dt,
+        control_period=period,
+        velocity_noise_std=noise,
+        seed=seed,
+        viscous_friction=friction,
+        gravity=gravity,
+        **kw,
+    )
 
 
 # ---------------------------------------------------------------- viscous friction applied explicitly
 def test_damping_torque_is_minus_fv_times_qd_at_the_substep(urdf):
     fv = np.array([1.5, 0.8])
-    one = _sim(urdf(2), friction=fv, period=H)           # one sub-step per period
-    two = _sim(urdf(2), friction=fv, period=2 * H)       # two sub-steps per period
+    one = _sim(urdf(2), friction=fv, period=H)  # one sub-step per period
+    two = _sim(urdf(2), friction=fv, period=2 * H)  # two sub-steps per period
     q0, qd0 = np.array([0.3, -0.7]), np.array([1.2, -0.9])
     one.reset(q0, qd0)
     two.reset(q0, qd0)
@@ -259,15 +270,18 @@ def test_free_floating_base_reacts_and_reset_restores_it(urdf):
 
 
 # ---------------------------------------------------------------- argument validation
-@pytest.mark.parametrize(("kwargs", "field"), [
-    (dict(dt=0.0), "sim.dt"),
-    (dict(period=0.012), "sim.control_period"),
-    (dict(noise=-1e-4), "sim.velocity_noise_std"),
-    (dict(friction=[1.0, 1.0, 1.0]), "sim.viscous_friction"),
-    (dict(friction=[1.0, -1.0]), "sim.viscous_friction"),
-    (dict(joint_names=["j1", "nope"]), "sim.joint_names"),
-    (dict(gravity=float("nan")), "sim.gravity"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        (dict(dt=0.0), "sim.dt"),
+        (dict(period=0.012), "sim.control_period"),
+        (dict(noise=-1e-4), "sim.velocity_noise_std"),
+        (dict(friction=[1.0, 1.0, 1.0]), "sim.viscous_friction"),
+        (dict(friction=[1.0, -1.0]), "sim.viscous_friction"),
+        (dict(joint_names=["j1", "nope"]), "sim.joint_names"),
+        (dict(gravity=float("nan")), "sim.gravity"),
+    ],
+)
 def test_bad_arguments_raise_config_error_naming_the_field(urdf, kwargs, field):
     kwargs = {"friction": [1.0, 1.0], **kwargs}
     with pytest.raises(ConfigError, match=field) as info:

@@ -20,8 +20,17 @@ OWN = RigidBodyModel(UR10E, gravity=9.81, viscous_friction=FV)  # the robot's ow
 
 
 def _sim(urdf=UR10E, period=0.002, **kw) -> PyBulletVelocitySimulator:
-    args = dict(own_model=OWN, dt=0.001, control_period=period, velocity_noise_std=0.0, seed=0,
-                viscous_friction=FV, gravity=9.81, tau_max=TAU_MAX, joint_names=OWN.joint_names)
+    args = dict(
+        own_model=OWN,
+        dt=0.001,
+        control_period=period,
+        velocity_noise_std=0.0,
+        seed=0,
+        viscous_friction=FV,
+        gravity=9.81,
+        tau_max=TAU_MAX,
+        joint_names=OWN.joint_names,
+    )
     return PyBulletVelocitySimulator(urdf, **{**args, **kw})
 
 
@@ -34,8 +43,8 @@ def test_tracks_a_constant_velocity_within_a_few_loop_periods():
         for _ in range(40):  # 40 loop periods = 80 ms
             sim.step(cmd)
             errs.append(np.abs(sim.true_state[6:] - cmd).max())
-    assert errs[0] > 0.05                     # it is a loop, not an ideal velocity source
-    assert max(errs[25:]) < 1e-3, errs[25:]   # |e| < 1e-3 rad/s after 25 loop periods (50 ms, 3.3 t_s)
+    assert errs[0] > 0.05  # it is a loop, not an ideal velocity source
+    assert max(errs[25:]) < 1e-3, errs[25:]  # |e| < 1e-3 rad/s after 25 loop periods (50 ms, 3.3 t_s)
 
 
 def test_gravity_compensation_holds_the_robot_without_adapter():
@@ -96,8 +105,15 @@ def test_torque_saturates_and_friction_still_applies():
         np.testing.assert_allclose(sim.last_damping_torque, -FV * sim.true_state[6:], rtol=0.2)
 
 
-@pytest.mark.parametrize("kw, field", [({"loop_period": 0.0025}, "sim.loop_period"), ({"kv": -1.0}, "sim.kv"),
-                                       ({"ki": [1.0, 2.0]}, "sim.ki"), ({"tau_max": TAU_MAX[:5]}, "robot.tau_max")])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"loop_period": 0.0025}, "sim.loop_period"),
+        ({"kv": -1.0}, "sim.kv"),
+        ({"ki": [1.0, 2.0]}, "sim.ki"),
+        ({"tau_max": TAU_MAX[:5]}, "robot.tau_max"),
+    ],
+)
 def test_config_errors_name_their_field(kw, field):
     with pytest.raises(ConfigError) as err:
         _sim(**kw)
@@ -107,8 +123,9 @@ def test_config_errors_name_their_field(kw, field):
 def test_build_simulator_wires_the_lab_config(tmp_path):
     from gpmpc.stages import common
 
-    cfg = compose_cfg(["experiment=ur10e_lab_joint", "sim.adapter.mass=0.7", f"sim.adapter.cache_dir={tmp_path}"],
-                      tmp_path)
+    cfg = compose_cfg(
+        ["experiment=ur10e_lab_joint", "sim.adapter.mass=0.7", f"sim.adapter.cache_dir={tmp_path}"], tmp_path
+    )
     robot = common.build_robot(cfg)
     assert robot.prior_model.gravity == 0.0 and robot.true_model.gravity == 9.81
     sim = common.build_simulator(cfg, robot)
@@ -210,8 +227,15 @@ def test_coulomb_friction_is_a_constant_drag_that_never_reverses_a_joint():
         assert np.all(stop[:4] > full[:4])  # the heavy joints feel the whole drag
 
 
-@pytest.mark.parametrize("bad", [{"command_latency": 0.0015}, {"measurement_latency": -0.001},
-                                 {"speedj_acceleration": 0.0}, {"coulomb_friction": [1.0, 2.0]}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"command_latency": 0.0015},
+        {"measurement_latency": -0.001},
+        {"speedj_acceleration": 0.0},
+        {"coulomb_friction": [1.0, 2.0]},
+    ],
+)
 def test_bad_lab_effect_knobs_name_the_field(bad):
     with pytest.raises(ConfigError) as err:
         _sim(**bad)

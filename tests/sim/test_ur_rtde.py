@@ -86,8 +86,9 @@ class FakeClock:
 
 
 def _robot(fake, clock, **kw):
-    return URRTDEInterface(fake, fake, control_period=0.015, speedj_acceleration=1.5, clock=clock,
-                           sleep=clock.sleep, **kw)
+    return URRTDEInterface(
+        fake, fake, control_period=0.015, speedj_acceleration=1.5, clock=clock, sleep=clock.sleep, **kw
+    )
 
 
 def test_reset_step_measure_map_to_movej_speedj_and_actual_q():

@@ -38,15 +38,18 @@ def sweep(tmp_path):
     folder = tmp_path / "results" / "multirun" / "s"
     a, b = _run(tmp_path, 0, 0.01), _run(tmp_path, 1, 0.02)
     ov = lambda s: ["experiment=planar2_train", "controller=linear_mpc", f"seed={s}"]  # noqa: E731
-    _index(folder, [
-        {"event": "start", "job": 0, "overrides": ov(0)},
-        {"event": "end", "job": 0, "overrides": ov(0), "status": "COMPLETED", "wall_s": 1.5, "output": str(a)},
-        {"event": "start", "job": 1, "overrides": ov(1)},
-        {"event": "end", "job": 1, "overrides": ov(1), "status": "COMPLETED", "wall_s": 1.2, "output": str(b)},
-        {"event": "start", "job": 2, "overrides": ov(2)},
-        {"event": "end", "job": 2, "overrides": ov(2), "status": "FAILED", "error": "config field 'x': bad"},
-        {"event": "start", "job": 3, "overrides": ov(3)},  # killed: no end record
-    ])
+    _index(
+        folder,
+        [
+            {"event": "start", "job": 0, "overrides": ov(0)},
+            {"event": "end", "job": 0, "overrides": ov(0), "status": "COMPLETED", "wall_s": 1.5, "output": str(a)},
+            {"event": "start", "job": 1, "overrides": ov(1)},
+            {"event": "end", "job": 1, "overrides": ov(1), "status": "COMPLETED", "wall_s": 1.2, "output": str(b)},
+            {"event": "start", "job": 2, "overrides": ov(2)},
+            {"event": "end", "job": 2, "overrides": ov(2), "status": "FAILED", "error": "config field 'x': bad"},
+            {"event": "start", "job": 3, "overrides": ov(3)},  # killed: no end record
+        ],
+    )
     return tmp_path, folder
 
 
@@ -59,8 +62,11 @@ def test_sweep_rows_metrics_and_failed_jobs(sweep):
     np.testing.assert_allclose(runs.loc[1, "rmse_q"], 0.02 * np.sqrt(2), rtol=1e-9)
     assert {f["job"]: f["status"] for f in out["failed"]} == {2: "FAILED", 3: "NOT_FINISHED"}
     agg = tmp / "results" / "aggregate"
-    pd.testing.assert_frame_equal(pd.read_parquet(agg / "runs.parquet")[["seed", "rmse_q"]],
-                                  pd.read_csv(agg / "runs.csv")[["seed", "rmse_q"]], rtol=1e-5)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(agg / "runs.parquet")[["seed", "rmse_q"]],
+        pd.read_csv(agg / "runs.csv")[["seed", "rmse_q"]],
+        rtol=1e-5,
+    )
     summary = pd.read_csv(agg / "summary.csv").set_index("seed")
     np.testing.assert_allclose(summary.loc[1, "rmse_q_median"], 0.02 * np.sqrt(2), rtol=1e-5)
     assert set(pd.read_csv(agg / "failed.csv")["job"]) == {2, 3}
@@ -68,8 +74,7 @@ def test_sweep_rows_metrics_and_failed_jobs(sweep):
 
 def test_glob_of_logs_takes_the_swept_settings_from_each_log(sweep):
     tmp, _ = sweep
-    out = aggregate.run(compose_cfg([f"aggregate.logs={tmp}/results/planar2_train/*.mcap", "aggregate.by=[seed]"],
-                                    tmp))
+    out = aggregate.run(compose_cfg([f"aggregate.logs={tmp}/results/planar2_train/*.mcap", "aggregate.by=[seed]"], tmp))
     seeds = out["runs"]["seed"]  # seed 0 is the default: its log records no config difference
     assert seeds.dropna().tolist() == [1] and seeds.isna().sum() == 1 and not out["failed"]
 

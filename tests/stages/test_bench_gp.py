@@ -11,12 +11,33 @@ from gpmpc.errors import ConfigError
 from gpmpc.stages import bench, bench_gp
 from tests.conftest import compose_cfg
 
-TINY = ["bench=gp", "bench.datasets=[ur10e_synthetic]", "bench.compare=[vfe,svgp]", "bench.synthetic.n=48",
-        "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=12", "bench.baseline_log_every=6",
-        "bench.methods.vfe.iterations=15", "bench.methods.svgp.iterations=15", "bench.methods.vfe.num_threads=1",
-        "bench.cv_seeds=1"]
-KEYS = ("dataset", "method", "optimizer", "n_train", "n_inputs", "n_outputs", "num_inducing", "train_s", "cv_rmse",
-        "baseline_train_s", "baseline_cv_rmse")
+TINY = [
+    "bench=gp",
+    "bench.datasets=[ur10e_synthetic]",
+    "bench.compare=[vfe,svgp]",
+    "bench.synthetic.n=48",
+    "bench.folds=2",
+    "bench.num_inducing=4",
+    "bench.baseline_iterations=12",
+    "bench.baseline_log_every=6",
+    "bench.methods.vfe.iterations=15",
+    "bench.methods.svgp.iterations=15",
+    "bench.methods.vfe.num_threads=1",
+    "bench.cv_seeds=1",
+]
+KEYS = (
+    "dataset",
+    "method",
+    "optimizer",
+    "n_train",
+    "n_inputs",
+    "n_outputs",
+    "num_inducing",
+    "train_s",
+    "cv_rmse",
+    "baseline_train_s",
+    "baseline_cv_rmse",
+)
 
 
 def _records(tmp):
@@ -37,8 +58,7 @@ def test_bench_gp_writes_records_with_baseline(tmp_path):
     assert recs[0]["optimizer"] == "lbfgs" and recs[0]["stop_reason"] in ("tolerance", "grad_tolerance", "iterations")
     for r in recs:  # the per-fold figures behind the means, and the per-output verdict derived from them
         np.testing.assert_allclose(np.mean(r["cv_rmse_folds"], axis=(0, 1)), r["cv_rmse"], rtol=1e-12)
-        np.testing.assert_allclose(np.mean(r["baseline_cv_rmse_folds"], axis=(0, 1)), r["baseline_cv_rmse"],
-                                   rtol=1e-12)
+        np.testing.assert_allclose(np.mean(r["baseline_cv_rmse_folds"], axis=(0, 1)), r["baseline_cv_rmse"], rtol=1e-12)
         ratio = np.asarray(r["cv_rmse"]) / np.asarray(r["baseline_cv_rmse"])
         np.testing.assert_allclose(r["cv_rmse_ratio"], ratio)
         assert r["cv_no_worse"] == (ratio <= 1).tolist()
@@ -60,8 +80,7 @@ def test_baseline_parts_split_over_invocations_merge_to_the_same_result(tmp_path
     assert first["baseline_parts_done"] == ["full", "0/1"]
     cache = two / "results" / "bench" / "gp_baseline_cache"
     assert len(list(cache.glob("ur10e_synthetic_vfe_*.json"))) == 2
-    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[0]", "bench.baseline_only=true"],
-                          two))
+    bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[0]", "bench.baseline_only=true"], two))
     merged = _records(two)[0]
     np.testing.assert_allclose(merged["baseline_cv_rmse"], whole["baseline_cv_rmse"], rtol=1e-9)
     assert merged["train_s"] == first["train_s"]  # main figures kept from the first invocation
@@ -90,8 +109,12 @@ def test_cv_over_several_seeds_averages_paired_fits(tmp_path):
 def test_verdict_strict_and_within_noise():
     """Two folds, one seed, two outputs. Output 1: ours worse by 0.1 on both folds (no spread: outside the noise);
     output 2: worse by 0.3 on one fold, better by 0.1 on the other (mean +0.1, standard error 0.2: within it)."""
-    rec = {"cv_rmse": [1.1, 1.1], "baseline_cv_rmse": [1.0, 1.0],
-           "cv_rmse_folds": [[[1.1, 1.3], [1.1, 0.9]]], "baseline_cv_rmse_folds": [[[1.0, 1.0], [1.0, 1.0]]]}
+    rec = {
+        "cv_rmse": [1.1, 1.1],
+        "baseline_cv_rmse": [1.0, 1.0],
+        "cv_rmse_folds": [[[1.1, 1.3], [1.1, 0.9]]],
+        "baseline_cv_rmse_folds": [[[1.0, 1.0], [1.0, 1.0]]],
+    }
     v = bench_gp._verdict(rec, noise_sems=2.0)
     assert v["cv_no_worse"] == [False, False]
     np.testing.assert_allclose(v["cv_diff_mean"], [0.1, 0.1])
@@ -104,8 +127,12 @@ def test_verdict_strict_and_within_noise():
 def test_verdict_reports_the_baselines_spread_over_seeds():
     """Three seeds, two folds, one output: baseline 1.0 / 1.2 / 0.8; seed 1 against the others' mean 0.9 is the
     worst."""
-    rec = {"cv_rmse": [1.0], "baseline_cv_rmse": [1.0], "cv_rmse_folds": [[[1.0], [1.0]]] * 3,
-           "baseline_cv_rmse_folds": [[[1.0], [1.0]], [[1.1], [1.3]], [[0.8], [0.8]]]}
+    rec = {
+        "cv_rmse": [1.0],
+        "baseline_cv_rmse": [1.0],
+        "cv_rmse_folds": [[[1.0], [1.0]]] * 3,
+        "baseline_cv_rmse_folds": [[[1.0], [1.0]], [[1.1], [1.3]], [[0.8], [0.8]]],
+    }
     np.testing.assert_allclose(bench_gp._verdict(rec, 2.0)["baseline_seed_ratio_max"], [1.2 / 0.9])
 
 

@@ -16,9 +16,16 @@ from tests.conftest import compose_cfg
 
 TINY = ["experiment.duration=0.4", "progress_every=0"]
 TINY_GP = ["gp.iterations=10", "gp.log_every=5"]
-TINY_CV = ["cv.folds=3", "cv.sweep_num_inducing=[3,6]", "cv.methods.fitc.iterations=10",
-           "cv.methods.vfe.iterations=10", "cv.methods.svgp.iterations=20", "cv.methods.fitc.num_inducing=5",
-           "cv.methods.vfe.num_inducing=5", "cv.methods.svgp.num_inducing=5"]
+TINY_CV = [
+    "cv.folds=3",
+    "cv.sweep_num_inducing=[3,6]",
+    "cv.methods.fitc.iterations=10",
+    "cv.methods.vfe.iterations=10",
+    "cv.methods.svgp.iterations=20",
+    "cv.methods.fitc.num_inducing=5",
+    "cv.methods.vfe.num_inducing=5",
+    "cv.methods.svgp.num_inducing=5",
+]
 
 
 def write_collect(path, cfg, steps: int, seed: int, ts: float = 0.01) -> None:
@@ -88,8 +95,9 @@ def test_cv_bad_config_and_missing_log(collected, tmp_path):
     with pytest.raises(ConfigError, match="cv.studies"):
         cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.studies=[nope]"], collected))
     with pytest.raises(ConfigError, match="cv.methods"):
-        cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.compare=[exactish]", "cv.studies=[methods]"],
-                           collected))
+        cv.run(
+            compose_cfg(["experiment=planar2_train", *TINY, "cv.compare=[exactish]", "cv.studies=[methods]"], collected)
+        )
     with pytest.raises(ConfigError, match="cv.folds"):
         cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.folds=1"], collected))
     with pytest.raises(MissingInputError, match="gpmpc collect"):
@@ -99,8 +107,9 @@ def test_cv_bad_config_and_missing_log(collected, tmp_path):
 @pytest.mark.parametrize("method", ["vfe", "fitc"])
 def test_train_eval_on_reports_heldout_rmse(collected, method):
     tmp = collected
-    cfg = compose_cfg(["experiment=planar2_train", f"gp={method}", "eval_on=planar2_test", *TINY, *TINY_GP,
-                       "gp.num_inducing=5"], tmp)
+    cfg = compose_cfg(
+        ["experiment=planar2_train", f"gp={method}", "eval_on=planar2_test", *TINY, *TINY_GP, "gp.num_inducing=5"], tmp
+    )
     res = train.run(cfg)
     csv = pd.read_csv(eval_csv_path(cfg, "planar2_test"))
     assert csv["output"].tolist() == ["d1", "d2"] and set(csv["n"]) == {40}
@@ -147,18 +156,45 @@ def test_default_train_has_no_heldout_evaluation(collected):
 def test_bench_gp_writes_records_with_the_issue_keys(collected):
     from gpmpc.stages import bench
 
-    cfg = compose_cfg(["experiment=planar2_train", "bench=gp", *TINY, "bench.datasets=[planar2_train,ur10e_synthetic]",
-                       "bench.synthetic.n=60", "bench.compare=[vfe,svgp]", "bench.num_inducing=4", "bench.folds=2",
-                       "bench.baseline_iterations=5", "bench.methods.vfe.iterations=5",
-                       "bench.methods.svgp.iterations=5"], collected)
+    cfg = compose_cfg(
+        [
+            "experiment=planar2_train",
+            "bench=gp",
+            *TINY,
+            "bench.datasets=[planar2_train,ur10e_synthetic]",
+            "bench.synthetic.n=60",
+            "bench.compare=[vfe,svgp]",
+            "bench.num_inducing=4",
+            "bench.folds=2",
+            "bench.baseline_iterations=5",
+            "bench.methods.vfe.iterations=5",
+            "bench.methods.svgp.iterations=5",
+        ],
+        collected,
+    )
     recs = bench.run(cfg)["records"]
     import json
 
     assert json.loads((collected / "results/bench/gp_training.json").read_text()) == recs
-    keys = {"dataset", "method", "optimizer", "n_train", "n_inputs", "n_outputs", "num_inducing", "train_s", "cv_rmse",
-            "baseline_train_s", "baseline_cv_rmse"}
-    assert [(r["dataset"], r["method"]) for r in recs] == [("planar2_train", "vfe"), ("planar2_train", "svgp"),
-                                                          ("ur10e_synthetic", "vfe"), ("ur10e_synthetic", "svgp")]
+    keys = {
+        "dataset",
+        "method",
+        "optimizer",
+        "n_train",
+        "n_inputs",
+        "n_outputs",
+        "num_inducing",
+        "train_s",
+        "cv_rmse",
+        "baseline_train_s",
+        "baseline_cv_rmse",
+    }
+    assert [(r["dataset"], r["method"]) for r in recs] == [
+        ("planar2_train", "vfe"),
+        ("planar2_train", "svgp"),
+        ("ur10e_synthetic", "vfe"),
+        ("ur10e_synthetic", "svgp"),
+    ]
     for r in recs:
         assert keys <= set(r) and r["num_inducing"] == 4 and r["baseline_iterations"] == 5
         assert len(r["cv_rmse"]) == r["n_outputs"] == len(r["baseline_cv_rmse"])

@@ -30,9 +30,18 @@ def _write_run(path, cfg, t, measured_q, measured_qd, reference, x_pred, failed,
             w.write(ch.T_REFERENCE, t[k], {name: rows[k] for name, rows in reference.items()})
             if k < T:
                 w.write(ch.T_PRED, t[k], {"x": x_pred[k]})
-                w.write(ch.T_SOLVER, t[k], {"t_prep_ms": 0.25, "t_feedback_ms": 0.5 + 0.001 * k,
-                                            "t_total_ms": 0.75 + 0.001 * k, "qp_iter": 3,
-                                            "status": "failed" if failed[k] else "solved", "failed": bool(failed[k])})
+                w.write(
+                    ch.T_SOLVER,
+                    t[k],
+                    {
+                        "t_prep_ms": 0.25,
+                        "t_feedback_ms": 0.5 + 0.001 * k,
+                        "t_total_ms": 0.75 + 0.001 * k,
+                        "qp_iter": 3,
+                        "status": "failed" if failed[k] else "solved",
+                        "failed": bool(failed[k]),
+                    },
+                )
 
 
 # controller -> (joint offset norm factor, prediction offset factor, failed steps)
@@ -59,8 +68,11 @@ def joint_tables(tmp_path_factory):
         failed = np.zeros(T, bool)
         failed[rng.choice(T, n_failed, replace=False)] = True
         _write_run(common.evaluation_log_path(cfg), cfg, t, q, qd, {"q": ref_q, "qd": ref_qd}, x[1:] + delta, failed)
-        answers[ctrl] = {"rmse_q": np.linalg.norm(c), "rmse_pred": np.linalg.norm(delta),
-                         "qp_failure_share": n_failed / T}
+        answers[ctrl] = {
+            "rmse_q": np.linalg.norm(c),
+            "rmse_pred": np.linalg.norm(delta),
+            "qp_failure_share": n_failed / T,
+        }
     out = tabulate.run(compose_cfg(tabulate_only("ur10e_joint"), tmp))
     return tmp, out, answers
 
@@ -74,8 +86,9 @@ def test_joint_space_metrics_equal_their_closed_form(joint_tables):
     for ctrl, ans in answers.items():
         for key, value in ans.items():
             assert ours.loc[ctrl, key] == pytest.approx(value, rel=1e-5, abs=1e-12), (ctrl, key)
-        assert ours.loc[ctrl, "rmse_q_ratio"] == pytest.approx(ours.loc[ctrl, "rmse_q"] / thesis.loc[ctrl, "rmse_q"],
-                                                               rel=1e-5)
+        assert ours.loc[ctrl, "rmse_q_ratio"] == pytest.approx(
+            ours.loc[ctrl, "rmse_q"] / thesis.loc[ctrl, "rmse_q"], rel=1e-5
+        )
         assert ours.loc[ctrl, "t_solver_median_ms"] == pytest.approx(0.75 + 0.001 * (T - 1) / 2, rel=1e-5)
     assert thesis["rmse_q_ratio"].isna().all()
 
@@ -94,9 +107,15 @@ def test_conclusions_line_reports_each_ordering(joint_tables):
 def test_conclusions_flag_a_different_ordering():
     from gpmpc.stages.report import conclusions
 
-    rows = pd.DataFrame({"experiment": ["e"] * 4, "controller": ["a", "b", "a", "b"],
-                         "source": ["gpmpc", "gpmpc", "thesis", "thesis"], "rmse_q": [1.0, 2.0, 2.0, 1.0],
-                         "rmse_pred": [1.0, 2.0, 1.0, 2.0]})
+    rows = pd.DataFrame(
+        {
+            "experiment": ["e"] * 4,
+            "controller": ["a", "b", "a", "b"],
+            "source": ["gpmpc", "gpmpc", "thesis", "thesis"],
+            "rmse_q": [1.0, 2.0, 2.0, 1.0],
+            "rmse_pred": [1.0, 2.0, 1.0, 2.0],
+        }
+    )
     line = conclusions(rows, ["e"], "rmse_q")
     assert "ordering by RMSE_q: ✗ (ours a 1 < b 2; thesis b 1 < a 2)" in line
     assert "ordering by RMSE_pred: ✔" in line
@@ -167,8 +186,16 @@ class _RecordingController:
     def feedback(self, x0):
         self.states.append(np.array(x0))
         plan = np.tile(x0, (self.horizon + 1, 1))
-        return StepResult(u=np.zeros(self.nu), x_plan=plan, u_plan=np.zeros((self.horizon, self.nu)),
-                          status="solved", failed=False, qp_iter=0, t_prep_ms=0.0, t_feedback_ms=0.0)
+        return StepResult(
+            u=np.zeros(self.nu),
+            x_plan=plan,
+            u_plan=np.zeros((self.horizon, self.nu)),
+            status="solved",
+            failed=False,
+            qp_iter=0,
+            t_prep_ms=0.0,
+            t_feedback_ms=0.0,
+        )
 
 
 class _CountingSim:
@@ -198,8 +225,16 @@ def test_closed_loop_hands_each_step_its_reference_window(reference_rows):
     N, steps, nq = 6, 20, 2
     ref = np.arange(reference_rows, dtype=float)[:, None] * np.ones((1, 2 * nq))  # row i holds i
     ctrl = _RecordingController(2 * nq, N)
-    ch.run_closed_loop(sim=_CountingSim(nq), controller=ctrl, prior_inverse_dynamics=lambda q, qd, u: u,
-                       reference=ref, q0=np.zeros(nq), qd0=np.zeros(nq), steps=steps, writer=None)
+    ch.run_closed_loop(
+        sim=_CountingSim(nq),
+        controller=ctrl,
+        prior_inverse_dynamics=lambda q, qd, u: u,
+        reference=ref,
+        q0=np.zeros(nq),
+        qd0=np.zeros(nq),
+        steps=steps,
+        writer=None,
+    )
     assert len(ctrl.windows) == steps
     for k, (window, state) in enumerate(zip(ctrl.windows, ctrl.states, strict=True)):
         want = np.minimum(np.arange(k, k + N + 1), reference_rows - 1)  # rows past the end repeat the last

@@ -15,16 +15,26 @@ from gpmpc.logs.reader import read_log
 from gpmpc.stages import bench, bench_gp, common, rollout, tabulate, train
 from tests.conftest import compose_cfg, run_overrides, tabulate_only
 
-TINY = ["experiment.duration=0.4", "gp.iterations=40", "gp.log_every=10", "progress_every=0",
-        "controller.mpc.codegen.enabled=false", "bench.controllers.gp_mpc.mpc.codegen.enabled=false"]  # no gcc
+TINY = [
+    "experiment.duration=0.4",
+    "gp.iterations=40",
+    "gp.log_every=10",
+    "progress_every=0",
+    "controller.mpc.codegen.enabled=false",
+    "bench.controllers.gp_mpc.mpc.codegen.enabled=false",
+]  # no gcc
 PLANAR_ONLY = tabulate_only("planar2_train", "planar2_test")
 
 
 def out_path(kind: str, tmp, exp: str, ctrl: str | None = None, extra: tuple[str, ...] = ()):
     """Where a stage run with TINY (+ extra) writes: the variant its overrides key (gpmpc.stages.variants)."""
     cfg = compose_cfg([f"experiment={exp}", *([f"controller={ctrl}"] if ctrl else []), *TINY, *extra], tmp)
-    fn = {"collect": common.collect_log_path, "gp": common.gp_artifact_path,
-          "train_log": common.gp_training_log_path, "eval": common.evaluation_log_path}[kind]
+    fn = {
+        "collect": common.collect_log_path,
+        "gp": common.gp_artifact_path,
+        "train_log": common.gp_training_log_path,
+        "eval": common.evaluation_log_path,
+    }[kind]
     return fn(cfg)
 
 
@@ -58,15 +68,26 @@ def test_pipeline_writes_every_output(pipeline_dir):
     assert len(ours) == 4 and set(table.source) == {"gpmpc", "thesis"}
     assert np.all(np.isfinite(ours[["rmse_q", "rmse_p", "rmse_pred", "t_solver_median_ms"]].to_numpy()))
     assert "| experiment | controller | source |" in (tmp / "results/tables.md").read_text()
-    assert {p.name for p in out["figures"]} >= {"tracking_error_planar2_train.png", "gp_disturbance_planar2_test.png",
-                                                "solver_time_planar2_test.png", "gp_training_planar2_train.png"}
+    assert {p.name for p in out["figures"]} >= {
+        "tracking_error_planar2_train.png",
+        "gp_disturbance_planar2_test.png",
+        "solver_time_planar2_test.png",
+        "gp_training_planar2_train.png",
+    }
 
 
 def test_collect_log_has_the_documented_channels_and_metadata(pipeline_dir):
     tmp, _ = pipeline_dir
     log = read_log(out_path("eval", tmp, "planar2_test", "gp_mpc"))
-    assert {"/state/measured", "/reference", "/control/u", "/control/tau", "/prediction/one_step",
-            "/gp/prediction", "/solver/stats"} <= set(log.topics)
+    assert {
+        "/state/measured",
+        "/reference",
+        "/control/u",
+        "/control/tau",
+        "/prediction/one_step",
+        "/gp/prediction",
+        "/solver/stats",
+    } <= set(log.topics)
     steps = 40
     assert len(log.topic("/control/u")) == steps and len(log.topic("/state/measured")) == steps + 1
     cfg = log.meta_json("run", "config")
@@ -142,9 +163,20 @@ def test_bench_writes_records_with_the_required_keys(pipeline_dir, tmp_path):
     out = bench.run(compose_cfg(["experiment=planar2_train", "bench.skip=[nmpc]", *TINY], tmp_path))
     recs = json.loads((tmp_path / "results/bench/solver.json").read_text())
     assert [r["controller"] for r in recs] == ["linear_mpc", "gp_mpc"] == [r["controller"] for r in out["records"]]
-    for key in ("system", "controller", "horizon", "qp_solver", "t_total_median_ms", "t_total_p99_ms",
-                "t_total_max_ms", "t_prep_median_ms", "t_feedback_median_ms", "qp_iter_median", "compile_s",
-                "failures"):
+    for key in (
+        "system",
+        "controller",
+        "horizon",
+        "qp_solver",
+        "t_total_median_ms",
+        "t_total_p99_ms",
+        "t_total_max_ms",
+        "t_prep_median_ms",
+        "t_feedback_median_ms",
+        "qp_iter_median",
+        "compile_s",
+        "failures",
+    ):
         assert key in recs[0]
 
 
@@ -153,9 +185,21 @@ def test_bench_gp_on_a_collect_log_takes_evenly_spaced_samples(pipeline_dir, tmp
     tmp, _ = pipeline_dir
     src = out_path("collect", tmp, "planar2_train")
     full = train.dataset_from_log(read_log(src), 0.01)
-    cfg = compose_cfg(["bench=gp", "bench.datasets=[planar2_train]", "bench.compare=[vfe]", "bench.max_samples=20",
-                       "bench.folds=2", "bench.num_inducing=4", "bench.baseline_iterations=0",
-                       "bench.methods.vfe.iterations=10", "sim.control_period=0.5", *TINY[:4]], tmp_path)
+    cfg = compose_cfg(
+        [
+            "bench=gp",
+            "bench.datasets=[planar2_train]",
+            "bench.compare=[vfe]",
+            "bench.max_samples=20",
+            "bench.folds=2",
+            "bench.num_inducing=4",
+            "bench.baseline_iterations=0",
+            "bench.methods.vfe.iterations=10",
+            "sim.control_period=0.5",
+            *TINY[:4],
+        ],
+        tmp_path,
+    )
     dst = common.collect_log_path(cfg, "planar2_train")  # this config's own variant of the data set
     dst.parent.mkdir(parents=True)
     shutil.copy(src, dst)
@@ -170,8 +214,14 @@ def test_bench_gp_on_a_collect_log_takes_evenly_spaced_samples(pipeline_dir, tmp
 
 
 def test_infeasible_qp_inside_a_run_is_logged_and_its_failure_share_sets_the_exit_status(tmp_path):
-    over = ["experiment=planar2_train", "experiment.duration=0.2", "experiment.qd0=[0.5,0.5]",
-            "robot.limits.qd_max=[0.1,0.1]", "robot.limits.qdd_max=[1.0,1.0]", "progress_every=0"]
+    over = [
+        "experiment=planar2_train",
+        "experiment.duration=0.2",
+        "experiment.qd0=[0.5,0.5]",
+        "robot.limits.qd_max=[0.1,0.1]",
+        "robot.limits.qdd_max=[1.0,1.0]",
+        "progress_every=0",
+    ]
     cfg = compose_cfg(over, tmp_path)
     with pytest.raises(RunFailedError) as err:  # more than max_qp_failure_share (5 %) of the steps failed
         rollout.run_evaluate(cfg)
@@ -189,7 +239,16 @@ def test_exact_gp_too_large_for_the_ocp_is_refused(pipeline_dir, tmp_path):
     tmp, _ = pipeline_dir
     shutil.copytree(tmp / "data", tmp_path / "data")
     train.run(compose_cfg(["experiment=planar2_train", "gp=exact", *TINY, "gp.iterations=2"], tmp_path))
-    cfg = compose_cfg(["experiment=planar2_test", "controller=gp_mpc", "gp=exact", "controller.max_gp_support=10",
-                       *TINY, "gp.iterations=2"], tmp_path)
+    cfg = compose_cfg(
+        [
+            "experiment=planar2_test",
+            "controller=gp_mpc",
+            "gp=exact",
+            "controller.max_gp_support=10",
+            *TINY,
+            "gp.iterations=2",
+        ],
+        tmp_path,
+    )
     with pytest.raises(ConfigError, match="controller.max_gp_support"):
         rollout.run_evaluate(cfg)

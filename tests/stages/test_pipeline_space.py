@@ -10,14 +10,20 @@ import pytest
 from gpmpc.logs.reader import read_log
 from tests.conftest import chain_path, run_chain
 
-TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.4", "gp.num_inducing=5", "gp.iterations=15",
-        "progress_every=0", "controller.mpc.codegen.enabled=false"]
+TINY = [
+    "experiment.duration=0.2",
+    "experiment.collect_duration=0.4",
+    "gp.num_inducing=5",
+    "gp.iterations=15",
+    "progress_every=0",
+    "controller.mpc.codegen.enabled=false",
+]
 
 
 @pytest.fixture(scope="module")
 def space_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("space")
-    return tmp, run_chain(tmp, ('space_joint', 'space_task'), TINY)
+    return tmp, run_chain(tmp, ("space_joint", "space_task"), TINY)
 
 
 def test_tables_6_21_and_d4_rows_and_figures(space_dir):

@@ -10,14 +10,20 @@ import pytest
 from gpmpc.logs.reader import read_log
 from tests.conftest import chain_path, run_chain
 
-TINY = ["experiment.duration=0.2", "experiment.collect_duration=0.5", "gp.num_inducing=5", "gp.iterations=15",
-        "progress_every=0", "controller.mpc.codegen.enabled=false"]  # no gcc in tests: the VM runs the few steps
+TINY = [
+    "experiment.duration=0.2",
+    "experiment.collect_duration=0.5",
+    "gp.num_inducing=5",
+    "gp.iterations=15",
+    "progress_every=0",
+    "controller.mpc.codegen.enabled=false",
+]  # no gcc in tests: the VM runs the few steps
 
 
 @pytest.fixture(scope="module")
 def ur10e_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ur10e")
-    return tmp, run_chain(tmp, ('ur10e_joint', 'ur10e_task'), TINY)
+    return tmp, run_chain(tmp, ("ur10e_joint", "ur10e_task"), TINY)
 
 
 def test_collect_uses_the_collect_duration(ur10e_dir):

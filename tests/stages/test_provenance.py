@@ -37,13 +37,16 @@ def test_the_collect_log_of_this_run_is_accepted(tmp_path):
     check_collect_log(cfg, read_log(path), "planar2_train")
 
 
-@pytest.mark.parametrize("source, stage, nq, why", [
-    (["experiment=planar2_test"], "collect", 2, "experiment 'planar2_test'"),   # another experiment's data
-    (["experiment=planar2_train"], "evaluate", 2, "gpmpc evaluate"),           # an evaluation log: no excitation
-    (["experiment=ur10e_joint"], "collect", 6, "robot is 'ur10e'"),             # another robot
-    (["experiment=planar2_train", "seed=4"], "collect", 2, "variant"),          # other settings
-    (None, None, 2, "no provenance"),                                           # not written by gpmpc
-])
+@pytest.mark.parametrize(
+    "source, stage, nq, why",
+    [
+        (["experiment=planar2_test"], "collect", 2, "experiment 'planar2_test'"),  # another experiment's data
+        (["experiment=planar2_train"], "evaluate", 2, "gpmpc evaluate"),  # an evaluation log: no excitation
+        (["experiment=ur10e_joint"], "collect", 6, "robot is 'ur10e'"),  # another robot
+        (["experiment=planar2_train", "seed=4"], "collect", 2, "variant"),  # other settings
+        (None, None, 2, "no provenance"),  # not written by gpmpc
+    ],
+)
 def test_train_refuses_a_foreign_log(tmp_path, source, stage, nq, why):
     cfg = train_cfg(tmp_path)
     path = common.collect_log_path(cfg)

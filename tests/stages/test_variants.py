@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError
+from gpmpc.resources import conf_dir
 from gpmpc.stages import common, report, rollout, tabulate
 from gpmpc.stages.variants import check_collect_controller, stage_diff
 from tests.conftest import EXPERIMENTS, compose_cfg, tabulate_only
@@ -35,13 +35,16 @@ def test_readme_example_does_not_overwrite_the_table_row():
     assert ev.name.startswith("gp_mpc_cfg") and ev.name != "gp_mpc.mcap"
 
 
-@pytest.mark.parametrize("override, keyed", [
-    ("seed=1", (True, True, True)),                       # everything depends on the seed
-    ("gp.num_inducing=7", (False, True, True)),           # the GP and what uses it
-    ("tuning.epsilon=0.01", (False, False, True)),        # a GP-MPC-only tuning value: not the collect log
-    ("tuning.horizon=10", (True, True, True)),            # the collecting linear MPC uses it too
-    ("sim.velocity_noise_std=0", (True, True, True)),
-])
+@pytest.mark.parametrize(
+    "override, keyed",
+    [
+        ("seed=1", (True, True, True)),  # everything depends on the seed
+        ("gp.num_inducing=7", (False, True, True)),  # the GP and what uses it
+        ("tuning.epsilon=0.01", (False, False, True)),  # a GP-MPC-only tuning value: not the collect log
+        ("tuning.horizon=10", (True, True, True)),  # the collecting linear MPC uses it too
+        ("sim.velocity_noise_std=0", (True, True, True)),
+    ],
+)
 def test_each_stage_is_keyed_by_what_it_depends_on(override, keyed):
     got = tuple(p.stem not in ("collect", "gp_svgp", "gp_mpc") for p in paths(override))
     assert got == keyed
@@ -55,8 +58,11 @@ def test_same_overrides_give_the_same_variant_in_every_stage():
 
 
 def test_explicit_variant_is_used_as_given():
-    assert [p.name for p in paths("paths.variant=_s1", "seed=1")] == ["collect_s1.mcap", "gp_svgp_s1.npz",
-                                                                       "gp_mpc_s1.mcap"]
+    assert [p.name for p in paths("paths.variant=_s1", "seed=1")] == [
+        "collect_s1.mcap",
+        "gp_svgp_s1.npz",
+        "gp_mpc_s1.mcap",
+    ]
 
 
 def test_collect_refuses_another_controller_without_a_variant():
@@ -79,8 +85,16 @@ def _hand_made(tmp, ctrl, *overrides):
     cfg = compose_cfg(["experiment=planar2_test", f"controller={ctrl}", *overrides], tmp)
     t = np.arange(T + 1) * 0.01
     x = np.zeros((T + 1, 4))
-    _write_run(common.evaluation_log_path(at), cfg, t, x[:, :2], x[:, 2:], {"q": x[:, :2], "qd": x[:, 2:]}, x[1:],
-               np.zeros(T, bool))
+    _write_run(
+        common.evaluation_log_path(at),
+        cfg,
+        t,
+        x[:, :2],
+        x[:, 2:],
+        {"q": x[:, :2], "qd": x[:, 2:]},
+        x[1:],
+        np.zeros(T, bool),
+    )
 
 
 def test_tabulate_refuses_a_log_recorded_with_another_config(tmp_path):
@@ -91,8 +105,9 @@ def test_tabulate_refuses_a_log_recorded_with_another_config(tmp_path):
     with pytest.raises(ConfigError, match="controller.mpc.epsilon"):
         tabulate.run(compose_cfg([*only, *plan], tmp_path))
     out = tabulate.run(compose_cfg([*only, *plan, "tabulate.allow_config_mismatch=true"], tmp_path))
-    assert out["mismatches"] == [{"experiment": "planar2_test", "controller": "gp_mpc",
-                                  "fields": ["controller.mpc.epsilon"]}]
+    assert out["mismatches"] == [
+        {"experiment": "planar2_test", "controller": "gp_mpc", "fields": ["controller.mpc.epsilon"]}
+    ]
     rows = out["table"].set_index(["controller", "source"])
     assert ("gp_mpc", "gpmpc (config differs)") in rows.index and ("linear_mpc", "gpmpc") in rows.index
 
@@ -110,7 +125,17 @@ def test_every_deviation_entry_names_a_field_and_the_file_that_sets_it(experimen
 
 
 def test_a_deviation_entry_with_an_unknown_field_is_refused():
-    cfg = {"experiment": {"name": "x", "deviations": [{"field": "robot.nope", "file": "f", "thesis": "t",
-                                                         "reason": "r"}]}}
+    cfg = {
+        "experiment": {"name": "x", "deviations": [{"field": "robot.nope", "file": "f", "thesis": "t", "reason": "r"}]}
+    }
     with pytest.raises(ConfigError, match="robot.nope"):
         report.collect_deviations({"x": cfg})
+
+
+def test_a_knob_added_later_with_a_null_default_leaves_earlier_runs_valid():
+    from gpmpc.stages.variants import ABSENT, leaf_diff
+
+    assert leaf_diff({"a": 1}, {"a": 1, "new_knob": None}) == {}
+    assert leaf_diff({"a": 1, "new_knob": None}, {"a": 1}) == {}
+    assert leaf_diff({"a": 1}, {"a": 1, "new_knob": 0.5}) == {"new_knob": ABSENT}
+    assert leaf_diff({"a": [1, 2]}, {"a": [1, 3]}) == {"a": [1, 2]}

@@ -19,8 +19,14 @@ from gpmpc.trajectories.blending import (
     make_blend,
 )
 
-SHAPES = [LogisticShape(1.0), LogisticShape(10.0), LogisticShape(40.0), ExponentialShape(1.0), ExponentialShape(2.0),
-          ExponentialShape(4.0)]
+SHAPES = [
+    LogisticShape(1.0),
+    LogisticShape(10.0),
+    LogisticShape(40.0),
+    ExponentialShape(1.0),
+    ExponentialShape(2.0),
+    ExponentialShape(4.0),
+]
 
 
 @pytest.mark.parametrize("shape", SHAPES)
@@ -45,7 +51,7 @@ def test_closed_forms_of_5_19_and_5_21():
     a, b = 2 * (1 + np.exp(-k)) / (1 - np.exp(-k)), (1 + np.exp(-k)) / (1 - np.exp(-k))
     assert abs(logistic_beta(s, k) - (a / (1 + np.exp(-k * s)) - b)) < 1e-15
     al = 1.5
-    assert abs(exponential_beta(s, al) - (1 - np.exp(-(al * s) ** 3)) / (1 - np.exp(-al**3))) < 1e-15
+    assert abs(exponential_beta(s, al) - (1 - np.exp(-((al * s) ** 3))) / (1 - np.exp(-(al**3)))) < 1e-15
 
 
 @settings(max_examples=40, deadline=None)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError
+from gpmpc.resources import conf_dir
 from gpmpc.trajectories.blending import ExponentialShape
 from gpmpc.trajectories.fourier import FourierTrajectory
 
@@ -14,8 +14,9 @@ RNG = np.random.default_rng(0)
 
 
 def _random_traj(blend=None, nq=3, L=4):
-    return FourierTrajectory(RNG.normal(size=nq), 0.3 * RNG.normal(size=(nq, L)), 0.3 * RNG.normal(size=(nq, L)),
-                             0.4, blend)
+    return FourierTrajectory(
+        RNG.normal(size=nq), 0.3 * RNG.normal(size=(nq, L)), 0.3 * RNG.normal(size=(nq, L)), 0.4, blend
+    )
 
 
 def test_config_holds_the_thesis_values():
@@ -42,8 +43,7 @@ def test_velocity_and_acceleration_are_finite_difference_derivatives():
     traj = _random_traj()
     t, h = np.linspace(0.0, 40.0, 201), 1e-5
     np.testing.assert_allclose(traj.velocity(t), (traj.position(t + h) - traj.position(t - h)) / (2 * h), atol=1e-8)
-    np.testing.assert_allclose(traj.acceleration(t), (traj.velocity(t + h) - traj.velocity(t - h)) / (2 * h),
-                               atol=1e-8)
+    np.testing.assert_allclose(traj.acceleration(t), (traj.velocity(t + h) - traj.velocity(t - h)) / (2 * h), atol=1e-8)
 
 
 def test_blended_reference_starts_at_rest_and_equals_raw_after_T_b():

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from gpmpc.cli import conf_dir
 from gpmpc.errors import ConfigError
 from gpmpc.geometry.rotations import quat_error_vector, rotvec_to_quat
+from gpmpc.resources import conf_dir
 from gpmpc.trajectories.pose import PoseReference, Trefoil3D
 
 CFG = OmegaConf.load(conf_dir() / "trajectory" / "trefoil3d.yaml")
@@ -23,9 +23,12 @@ def test_trefoil_eq_6_6_and_velocity():
     c = Trefoil3D(0.1, 0.25, [0.2, 0.7, 1.3])
     np.testing.assert_allclose(c.position(np.zeros(1))[0], [0.2, 0.7 - 0.1, 1.3], atol=1e-15)
     w = 0.25 * 2.0
-    np.testing.assert_allclose(c.position(np.array([2.0]))[0],
-                               0.1 * np.array([np.sin(w) + 2 * np.sin(2 * w), np.cos(w) - 2 * np.cos(2 * w),
-                                               -3 * np.sin(3 * w)]) + [0.2, 0.7, 1.3], atol=1e-15)
+    np.testing.assert_allclose(
+        c.position(np.array([2.0]))[0],
+        0.1 * np.array([np.sin(w) + 2 * np.sin(2 * w), np.cos(w) - 2 * np.cos(2 * w), -3 * np.sin(3 * w)])
+        + [0.2, 0.7, 1.3],
+        atol=1e-15,
+    )
     t, h = np.linspace(0, 30, 301), 1e-6
     np.testing.assert_allclose(c.velocity(t), (c.position(t + h) - c.position(t - h)) / (2 * h), atol=1e-8)
 

@@ -64,9 +64,7 @@ class QPBackend(ABC):
     name: str = "abstract"
 
     @abstractmethod
-    def setup(
-        self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray
-    ) -> float:
+    def setup(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray) -> float:
         """Set the problem up. P must be the UPPER triangle of the Hessian (CSC). Returns elapsed
         ms."""
 

@@ -21,7 +21,6 @@ upper bound).
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Mapping
 
@@ -31,52 +30,10 @@ import scipy.sparse as sp
 
 from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp import qp as _qp
-from gpmpc.ocp.qp.hpipm_native import check_warm_start
+from gpmpc.ocp.qp.hpipm_options import DEFAULT_HPIPM_SETTINGS, STRUCTURE_KEYS, hpipm_settings, status_of
+from gpmpc.ocp.qp.hpipm_rows import classify_rows
 
-log = logging.getLogger(__name__)
-
-#: Adapter defaults (keys of CasADi's hpipm plugin: ``inf`` plus the ``hpipm`` dict of HPIPM
-#: options); ``N``, ``nx``, ``nu`` are the OCP structure and must be given (RTISolver does).
-DEFAULT_HPIPM_SETTINGS: dict = {
-    "inf": 1e8,  # the CasADi interface replaces infinite bounds by +-inf (keep it above finite ones)
-    "hpipm": {
-        "mode": "speed",  # HPIPM preset: speed_abs | speed | balance | robust (speed_abs: faster, less accurate)
-        "iter_max": 100,
-        "res_g_max": 1e-8,  # stationarity tolerance
-        "res_b_max": 1e-8,  # equality (dynamics) tolerance
-        "res_d_max": 1e-8,  # inequality tolerance
-        "res_m_max": 1e-8,  # complementarity tolerance
-        "warm_start": 0,  # interior point: a warm start can stop it early at the old point
-        "pred_corr": 1,
-    },
-}
-
-_STRUCTURE_KEYS = ("N", "nx", "nu")
-_OPTIONAL_KEYS = ("slack_stage",)  # stage (0..N) of every slack variable after the inputs (default none)
-
-
-def hpipm_settings(settings: Mapping | None, field: str = "qp") -> dict:
-    """Merge ``settings`` (keys N, nx, nu, inf, hpipm) into :data:`DEFAULT_HPIPM_SETTINGS`."""
-    out = {"inf": DEFAULT_HPIPM_SETTINGS["inf"], "hpipm": dict(DEFAULT_HPIPM_SETTINGS["hpipm"])}
-    for key, value in dict(settings or {}).items():
-        key = str(key)
-        if key == "hpipm":
-            out["hpipm"].update({str(k): v for k, v in dict(value).items()})
-        elif key in ("inf", *_STRUCTURE_KEYS, *_OPTIONAL_KEYS):
-            out[key] = value
-        else:
-            raise ConfigError(
-                f"{field}.{key}",
-                "not an HPIPM adapter setting",
-                "use N, nx, nu, slack_stage, inf or hpipm: {mode: speed, iter_max: 100, res_g_max: 1e-8, ...}",
-            )
-    check_warm_start(out["hpipm"])
-    if int(out["hpipm"].get("warm_start", 0)) == 2:  # CasADi's interface passes no multiplier guess
-        log.warning("hpipm_casadi: warm_start 2 needs the previous multipliers, which CasADi's interface does not "
-                    "pass; using warm_start 1 (primal guess) -- the hpipm back end (C API) supports 2")
-        out["hpipm"]["warm_start"] = 1
-    out["hpipm"].pop("warm_iter_max", None)  # of the C-API back end's warm_start 2 only
-    return out
+__all__ = ["DEFAULT_HPIPM_SETTINGS", "HPIPMBackend", "hpipm_settings"]  # options re-exported from hpipm_options
 
 
 def _data_map(M: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray, shape) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -103,13 +60,14 @@ class HPIPMBackend(_qp.QPBackend):
 
     def __init__(self, settings: Mapping | None = None) -> None:
         self.settings = hpipm_settings(settings)
-        for k in _STRUCTURE_KEYS:
+        for k in STRUCTURE_KEYS:
             if k not in self.settings:
                 raise ConfigError(
-                    f"qp.{k}", "the HPIPM back end needs the OCP structure",
+                    f"qp.{k}",
+                    "the HPIPM back end needs the OCP structure",
                     "create it through RTISolver (which passes N, nx, nu)",
                 )
-        self.N, self.nx, self.nu = (int(self.settings[k]) for k in _STRUCTURE_KEYS)
+        self.N, self.nx, self.nu = (int(self.settings[k]) for k in STRUCTURE_KEYS)
         self.slack_stage = np.asarray(self.settings.get("slack_stage", []), dtype=np.int64).reshape(-1)
         if self.slack_stage.size and (self.slack_stage.min() < 0 or self.slack_stage.max() > self.N):
             raise ConfigError("qp.slack_stage", "stages must lie in 0..N", "pass the stage of every slack")
@@ -127,7 +85,8 @@ class HPIPMBackend(_qp.QPBackend):
         A.sort_indices()
         if P.shape != (n, n) or A.shape[1] != n:
             raise SolverError(
-                "hpipm", f"QP has {A.shape[1]} variables, the structure needs {n}",
+                "hpipm",
+                f"QP has {A.shape[1]} variables, the structure needs {n}",
                 "pass N, nx, nu (and slack_stage) matching the stage-stacked variables",
             )
         # HPIPM stage sizes: slacks of stages < N extend the inputs; those of stage N become extra
@@ -147,9 +106,13 @@ class HPIPMBackend(_qp.QPBackend):
             sel = np.flatnonzero(slack_stage == k)
             rank[sel] = np.arange(sel.size)
         s_off = np.where(slack_stage < N, nx + nu, nx)  # inputs: [u, s]; terminal states: [x, sigma]
-        pos = np.concatenate([start[stage_x] + np.tile(np.arange(nx), N + 1),
-                              start[stage_u] + nx + np.tile(np.arange(nu), N),
-                              start[slack_stage] + s_off + rank]).astype(np.int64)
+        pos = np.concatenate(
+            [
+                start[stage_x] + np.tile(np.arange(nx), N + 1),
+                start[stage_u] + nx + np.tile(np.arange(nu), N),
+                start[slack_stage] + s_off + rank,
+            ]
+        ).astype(np.int64)
         v_pos = start[N - 1] + nx + nu + ns[N - 1] + np.arange(n_sig)  # internal inputs v
         sig_pos = start[N] + nx + np.arange(n_sig)
         is_x = np.arange(n) < (N + 1) * nx
@@ -157,44 +120,7 @@ class HPIPMBackend(_qp.QPBackend):
 
         Ar = sp.csr_matrix(A)
         m = A.shape[0]
-        counts = np.diff(Ar.indptr)
-        bound_rows = np.flatnonzero(counts == 1)
-        multi = np.flatnonzero(counts > 1)
-        row_stages = [stage[Ar.indices[Ar.indptr[r] : Ar.indptr[r + 1]]] for r in multi]
-        row_stage_min = np.array([st.min() for st in row_stages], dtype=np.int64)
-        row_stage_max = np.array([st.max() for st in row_stages], dtype=np.int64)
-        local = row_stage_min == row_stage_max
-        gen_rows, gen_stage = multi[local], row_stage_min[local]  # general constraints of one stage
-        gap_rows = multi[~local]
-        if np.any(counts == 0):
-            raise SolverError("hpipm", "empty constraint rows", "drop rows without entries")
-        bvar = Ar.indices[Ar.indptr[bound_rows]]
-        if np.unique(bvar).size != bvar.size:
-            raise SolverError(
-                "hpipm", "several bound rows on one variable", "merge them into one box row"
-            )
-        # dynamics rows: the variable of the highest stage must be one x_{i+1} component
-        gap_key = np.empty(gap_rows.size, dtype=np.int64)  # (stage, component) key
-        gap_next = np.empty(gap_rows.size, dtype=np.int64)  # column of the x_{i+1} entry
-        for k, r in enumerate(gap_rows):
-            cols = Ar.indices[Ar.indptr[r] : Ar.indptr[r + 1]]
-            st = stage[cols]
-            top = st.max()
-            nxt = cols[(st == top) & is_x[cols]]
-            if top < 1 or nxt.size != 1 or np.any(st[st != top] != top - 1) or np.any(
-                (st == top) & ~is_x[cols] | ((st == top) & (cols != nxt[0]))
-            ):
-                raise SolverError(
-                    "hpipm", f"constraint row {r} is neither a box, a one-stage nor a dynamics row",
-                    "HPIPM needs rows x_{i+1} - A_i x_i - B_i u_i = c_i, box rows and rows of one stage",
-                )
-            gap_next[k] = nxt[0]
-            gap_key[k] = (top - 1) * nx + comp[nxt[0]]
-        if np.unique(gap_key).size != N * nx or gap_rows.size != N * nx:
-            raise SolverError(
-                "hpipm", "dynamics rows do not define every next state exactly once",
-                "give nx dynamics rows per stage",
-            )
+        bound_rows, bvar, gen_rows, gen_stage, gap_rows, gap_key, gap_next = classify_rows(Ar, stage, is_x, comp, N, nx)
         # HPIPM row order: per stage k the nx_h[k+1] gap rows, then the ng[k] general rows
         ng = np.bincount(gen_stage, minlength=N + 1).astype(np.int64)
         first = np.concatenate([[0], np.cumsum([nx_h[k + 1] + ng[k] for k in range(N)])])
@@ -202,8 +128,11 @@ class HPIPMBackend(_qp.QPBackend):
         gen_order = np.argsort(gen_stage, kind="stable")
         gen_hp = np.empty(gen_rows.size, dtype=np.int64)
         gs = gen_stage[gen_order]
-        gen_hp[gen_order] = first[gs] + np.where(gs < N, np.take(nx_h, np.minimum(gs + 1, N)), 0) + (
-            np.arange(gen_rows.size) - np.concatenate([[0], np.cumsum(ng)])[gs])
+        gen_hp[gen_order] = (
+            first[gs]
+            + np.where(gs < N, np.take(nx_h, np.minimum(gs + 1, N)), 0)
+            + (np.arange(gen_rows.size) - np.concatenate([[0], np.cumsum(ng)])[gs])
+        )
         na = int(first[N] + ng[N])
         sig_rows = first[N - 1] + nx + np.arange(n_sig)  # internal rows v - sigma = 0
         self._arow = np.concatenate([gap_rows, gen_rows])  # generic rows sent to HPIPM ...
@@ -252,14 +181,16 @@ class HPIPMBackend(_qp.QPBackend):
         self._Ax = np.concatenate([np.asarray(A.data, float), np.ones(n_sig), -np.ones(n_sig)])
         self._Ax_gen = self._Ax[:nnz]
         opts = {
-            "N": N, "nx": nx_h, "nu": nu_h + [0], "ng": [int(k) for k in ng],
-            "inf": float(self.settings["inf"]), "hpipm": dict(self.settings["hpipm"]),
+            "N": N,
+            "nx": nx_h,
+            "nu": nu_h + [0],
+            "ng": [int(k) for k in ng],
+            "inf": float(self.settings["inf"]),
+            "hpipm": dict(self.settings["hpipm"]),
             "error_on_fail": False,
         }
         try:
-            self._fn = ca.conic(
-                "gpmpc_hpipm", "hpipm", {"h": _casadi_sparsity(Hh), "a": _casadi_sparsity(Ah)}, opts
-            )
+            self._fn = ca.conic("gpmpc_hpipm", "hpipm", {"h": _casadi_sparsity(Hh), "a": _casadi_sparsity(Ah)}, opts)
         except RuntimeError as exc:
             raise SolverError("hpipm", f"setup failed: {exc}", "check the OCP structure") from exc
         # ---- numeric buffers (interleaved order) and gather maps: every per-step data move is one
@@ -317,9 +248,18 @@ class HPIPMBackend(_qp.QPBackend):
         self._s_lam0[self._ahp] = self._row_sign
         self._lo[:] = np.asarray(l, float)
         self._hi[:] = np.asarray(u, float)
-        args = {"h": self._h, "g": self._g, "a": self._a_data, "lba": self._lba, "uba": self._uba,
-                "lbx": self._lbx, "ubx": self._ubx, "x0": self._x0, "lam_x0": self._lam0[na:],
-                "lam_a0": self._lam0[:na]}
+        args = {
+            "h": self._h,
+            "g": self._g,
+            "a": self._a_data,
+            "lba": self._lba,
+            "uba": self._uba,
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "x0": self._x0,
+            "lam_x0": self._lam0[na:],
+            "lam_a0": self._lam0[:na],
+        }
         res = {"x": self._xs, "cost": self._cost, "lam_a": self._lam[:na], "lam_x": self._lam[na:]}
         # zero-copy calls on the fixed arrays above (the arrays must outlive the buffer)
         self._buf, self._trigger = self._fn.buffer()
@@ -343,8 +283,9 @@ class HPIPMBackend(_qp.QPBackend):
         if getattr(self, "_bcoef", None) is not None and np.array_equal(b, self._bcoef):
             return  # bound-row coefficients unchanged (the usual case): scalings still valid
         if (b * self._b_sign).min(initial=np.inf) <= 0.0:
-            raise SolverError("hpipm", "a bound-row coefficient is zero or changed sign",
-                              "keep box rows non-zero with a fixed sign")
+            raise SolverError(
+                "hpipm", "a bound-row coefficient is zero or changed sign", "keep box rows non-zero with a fixed sign"
+            )
         self._bcoef = b
         inv = 1.0 / b
         self._scale_x[self._bvar_pos] = np.abs(inv)
@@ -414,31 +355,25 @@ class HPIPMBackend(_qp.QPBackend):
         y = self._lam.take(self._i_y, mode="clip")
         y *= self._s_y
         ok = bool(stats.get("success", False))
-        raw = int(stats.get("return_status", -1)) if isinstance(
-            stats.get("return_status"), int | np.integer) else (0 if ok else -1)
+        raw = (
+            int(stats.get("return_status", -1))
+            if isinstance(stats.get("return_status"), int | np.integer)
+            else (0 if ok else -1)
+        )
         iters = int(stats.get("iter_count", stats.get("iter", -1)))
-        status = _qp.SOLVED if ok and np.isfinite(x).all() else _status_of(stats)
+        status = _qp.SOLVED if ok and np.isfinite(x).all() else status_of(stats)
         return _qp.QPResult(
-            x=x, y=y, status=status, status_raw=raw, iterations=iters,
-            solve_ms=wall, setup_ms=0.0, update_ms=0.0, wall_ms=wall,
+            x=x,
+            y=y,
+            status=status,
+            status_raw=raw,
+            iterations=iters,
+            solve_ms=wall,
+            setup_ms=0.0,
+            update_ms=0.0,
+            wall_ms=wall,
             obj=float(self._cost[0]) if status == _qp.SOLVED else float("nan"),
         )
-
-
-#: HPIPM's integer return codes (hpipm_common.h) -> canonical status
-_HPIPM_STATUS = {1: _qp.MAX_ITER_REACHED, 2: _qp.UNSOLVED, 3: _qp.UNSOLVED, 4: _qp.PRIMAL_INFEASIBLE}
-
-
-def _status_of(stats: dict) -> str:
-    raw = stats.get("return_status")
-    if isinstance(raw, int | np.integer):
-        return _HPIPM_STATUS.get(int(raw), _qp.UNSOLVED)
-    text = str(raw or stats.get("unified_return_status", "")).lower()
-    if "max" in text and "iter" in text:
-        return _qp.MAX_ITER_REACHED
-    if "infeas" in text:
-        return _qp.PRIMAL_INFEASIBLE
-    return _qp.UNSOLVED
 
 
 def _casadi_sparsity(M: sp.csc_matrix) -> ca.Sparsity:

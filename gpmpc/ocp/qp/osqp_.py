@@ -52,11 +52,7 @@ def osqp_settings(settings: Mapping | None, field: str = "qp") -> dict:
     for key, value in dict(settings or {}).items():
         key = _RENAMED.get(str(key), str(key))
         if key not in known:
-            raise ConfigError(
-                f"{field}.{key}",
-                "not an OSQP setting",
-                f"use one of {sorted(known | set(_RENAMED))}",
-            )
+            raise ConfigError(f"{field}.{key}", "not an OSQP setting", f"use one of {sorted(known | set(_RENAMED))}")
         out[key] = value
     return out
 
@@ -83,9 +79,7 @@ class OSQPBackend(_qp.QPBackend):
         self._l = np.empty(0)
         self._u = np.empty(0)
 
-    def setup(
-        self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray
-    ) -> float:
+    def setup(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray, u: np.ndarray) -> float:
         t0 = time.perf_counter()
         self._solver = osqp.OSQP()
         try:
@@ -98,9 +92,7 @@ class OSQPBackend(_qp.QPBackend):
                 **self.settings,
             )
         except (ValueError, osqp.OSQPException) as exc:  # pragma: no cover - malformed data only
-            raise SolverError(
-                "osqp", f"setup failed: {exc}", "check the QP dimensions and that P is PSD"
-            ) from exc
+            raise SolverError("osqp", f"setup failed: {exc}", "check the QP dimensions and that P is PSD") from exc
         ext = getattr(self._solver, "_solver", None)
         needed = ("update_data_vec", "update_data_mat", "warm_start", "solve", "solution", "info")
         self._ext = ext if ext is not None and all(hasattr(ext, a) for a in needed) else None
@@ -112,11 +104,7 @@ class OSQPBackend(_qp.QPBackend):
     def update(self, *, q=None, l=None, u=None, Px=None, Ax=None) -> float:
         t0 = time.perf_counter()
         if self._ext is None:
-            kwargs = {
-                k: v
-                for k, v in (("q", q), ("l", l), ("u", u), ("Px", Px), ("Ax", Ax))
-                if v is not None
-            }
+            kwargs = {k: v for k, v in (("q", q), ("l", l), ("u", u), ("Px", Px), ("Ax", Ax)) if v is not None}
             self._solver.update(**kwargs)
             return (time.perf_counter() - t0) * 1e3
         if l is not None:
@@ -126,15 +114,11 @@ class OSQPBackend(_qp.QPBackend):
         if q is not None or l is not None or u is not None:
             code = self._ext.update_data_vec(q, l, u)
             if code:
-                raise SolverError(
-                    "osqp", f"vector update failed (code {code})", "check that l <= u"
-                )
+                raise SolverError("osqp", f"vector update failed (code {code})", "check that l <= u")
         if Px is not None or Ax is not None:
             code = self._ext.update_data_mat(Px, None, Ax, None)
             if code:
-                raise SolverError(
-                    "osqp", f"matrix update failed (code {code})", "keep the sparsity of setup()"
-                )
+                raise SolverError("osqp", f"matrix update failed (code {code})", "keep the sparsity of setup()")
         return (time.perf_counter() - t0) * 1e3
 
     def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
@@ -164,7 +148,5 @@ class OSQPBackend(_qp.QPBackend):
             setup_ms=float(info.setup_time) * 1e3,
             update_ms=float(info.update_time) * 1e3,
             wall_ms=wall,
-            obj=float(info.obj_val)
-            if status in (_qp.SOLVED, _qp.SOLVED_INACCURATE)
-            else float("nan"),
+            obj=float(info.obj_val) if status in (_qp.SOLVED, _qp.SOLVED_INACCURATE) else float("nan"),
         )

@@ -1,0 +1,23 @@
+# `gpmpc study` (issue 21): how often GP-MPC beats linear MPC on random held-out references (gpmpc/stages/study.py).
+# It reads the evaluation log of every (system, controller, variant, reference seed) below, written by `make study`
+# (`gpmpc evaluate -m experiment=study_* controller=... trajectory.seed=range(K) 'paths.variant=_r${trajectory.seed}'`),
+# and writes <out>/runs.csv (one row per expected run, status ok | missing | unreadable | mismatch), missing.csv,
+# summary.csv (one row per system, controller and variant) and the figures study_ratio_box.png, study_ratio_cdf.png.
+# System label -> its study experiment (conf/experiment/study_*.yaml); add one with +study.systems.<label>=<experiment>.
+systems:
+  planar2: study_planar2
+  ur10e_joint: study_ur10e_joint
+  ur10e_task: study_ur10e_task
+  space_joint: study_space_joint
+include: null          # the system labels to read (e.g. [planar2]); null: every system above
+controllers: [linear_mpc, gp_mpc, nmpc]  # controllers read for every system (their logs <controller><suffix>.mcap)
+baseline: linear_mpc   # every ratio is per reference against this controller on the same reference (one of controllers)
+n_references: 20       # K: the reference seeds first_seed .. first_seed + K - 1 (`make study STUDY_K=...`)
+first_seed: 0          # first reference seed (trajectory.seed)
+# Variant label -> the file-stem suffix of its runs, `{seed}` standing for the reference seed: the suffix the sweep
+# gave through paths.variant. `thesis`: GP-MPC with the GP trained on the training experiment's single trajectory.
+variants:
+  thesis: _r{seed}
+# The variant whose baseline runs the ratios are taken against; null: the baseline of the same variant.
+baseline_variant: null
+out: ${paths.results_dir}/study   # writes <out>/runs.csv, summary.csv, missing.csv and the figures

@@ -1,0 +1,108 @@
+"""Options and return codes of the two HPIPM adapters: :data:`DEFAULT_NATIVE_SETTINGS` of the C-API back end
+(:mod:`gpmpc.ocp.qp.hpipm_native`), :data:`DEFAULT_HPIPM_SETTINGS` and :func:`hpipm_settings` of CasADi's conic
+interface (:mod:`gpmpc.ocp.qp.hpipm_`), the warm-start check both apply and HPIPM's return codes."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+
+import numpy as np
+
+from gpmpc.errors import ConfigError
+from gpmpc.ocp import qp
+
+log = logging.getLogger("gpmpc.ocp.qp.hpipm_")
+
+#: HPIPM options (same keys as the ``hpipm`` mapping of :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`):
+#: mode speed_abs | speed | balance | robust; res_*_max: stationarity, equality, inequality, complementarity
+#: tolerances; warm_start 1: primal guess = the warm_start() point (the shifted plan); warm_start 2: that primal
+#: guess with the previous solve's multipliers and slacks (primal-dual; not with speed_abs, see check_warm_start).
+DEFAULT_NATIVE_SETTINGS: dict = {
+    "mode": "speed",
+    "iter_max": 100,
+    "res_g_max": 1e-8,
+    "res_b_max": 1e-8,
+    "res_d_max": 1e-8,
+    "res_m_max": 1e-8,
+    "warm_start": 0,
+    "pred_corr": 1,
+    "ric_alg": -1,  # Riccati recursion: 0 classical, 1 square-root, -1 the mode's default
+    "warm_iter_max": 20,  # warm_start 2: iterations before a failing solve restarts from the primal guess alone
+}
+MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+
+
+def check_warm_start(options: Mapping) -> None:
+    """Refuse warm_start 2 with mode speed_abs: speed_abs stops on the complementarity measure alone, which the
+    previous solve's multipliers already satisfy, so HPIPM returns the guess unchanged (0 iterations)."""
+    if int(options.get("warm_start", 0)) == 2 and str(options.get("mode")) == "speed_abs":
+        raise ConfigError(
+            "hpipm.warm_start",
+            "warm_start 2 (primal-dual) with mode speed_abs returns the initial "
+            "guess unchanged (speed_abs checks no residuals)",
+            "use mode speed with warm_start 2, or warm_start 1 with speed_abs",
+        )
+
+
+#: Adapter defaults (keys of CasADi's hpipm plugin: ``inf`` plus the ``hpipm`` dict of HPIPM
+#: options); ``N``, ``nx``, ``nu`` are the OCP structure and must be given (RTISolver does).
+DEFAULT_HPIPM_SETTINGS: dict = {
+    "inf": 1e8,  # the CasADi interface replaces infinite bounds by +-inf (keep it above finite ones)
+    "hpipm": {
+        "mode": "speed",  # HPIPM preset: speed_abs | speed | balance | robust (speed_abs: faster, less accurate)
+        "iter_max": 100,
+        "res_g_max": 1e-8,  # stationarity tolerance
+        "res_b_max": 1e-8,  # equality (dynamics) tolerance
+        "res_d_max": 1e-8,  # inequality tolerance
+        "res_m_max": 1e-8,  # complementarity tolerance
+        "warm_start": 0,  # interior point: a warm start can stop it early at the old point
+        "pred_corr": 1,
+    },
+}
+
+STRUCTURE_KEYS = ("N", "nx", "nu")
+_OPTIONAL_KEYS = ("slack_stage",)  # stage (0..N) of every slack variable after the inputs (default none)
+
+
+def hpipm_settings(settings: Mapping | None, field: str = "qp") -> dict:
+    """Merge ``settings`` (keys N, nx, nu, inf, hpipm) into :data:`DEFAULT_HPIPM_SETTINGS`."""
+    out = {"inf": DEFAULT_HPIPM_SETTINGS["inf"], "hpipm": dict(DEFAULT_HPIPM_SETTINGS["hpipm"])}
+    for key, value in dict(settings or {}).items():
+        key = str(key)
+        if key == "hpipm":
+            out["hpipm"].update({str(k): v for k, v in dict(value).items()})
+        elif key in ("inf", *STRUCTURE_KEYS, *_OPTIONAL_KEYS):
+            out[key] = value
+        else:
+            raise ConfigError(
+                f"{field}.{key}",
+                "not an HPIPM adapter setting",
+                "use N, nx, nu, slack_stage, inf or hpipm: {mode: speed, iter_max: 100, res_g_max: 1e-8, ...}",
+            )
+    check_warm_start(out["hpipm"])
+    if int(out["hpipm"].get("warm_start", 0)) == 2:  # CasADi's interface passes no multiplier guess
+        log.warning(
+            "hpipm_casadi: warm_start 2 needs the previous multipliers, which CasADi's interface does not "
+            "pass; using warm_start 1 (primal guess) -- the hpipm back end (C API) supports 2"
+        )
+        out["hpipm"]["warm_start"] = 1
+    out["hpipm"].pop("warm_iter_max", None)  # of the C-API back end's warm_start 2 only
+    return out
+
+
+#: HPIPM's integer return codes (hpipm_common.h) -> canonical status
+_HPIPM_STATUS = {1: qp.MAX_ITER_REACHED, 2: qp.UNSOLVED, 3: qp.UNSOLVED, 4: qp.PRIMAL_INFEASIBLE}
+
+
+def status_of(stats: dict) -> str:
+    """Canonical status of a failed solve from the stats of CasADi's hpipm plugin."""
+    raw = stats.get("return_status")
+    if isinstance(raw, int | np.integer):
+        return _HPIPM_STATUS.get(int(raw), qp.UNSOLVED)
+    text = str(raw or stats.get("unified_return_status", "")).lower()
+    if "max" in text and "iter" in text:
+        return qp.MAX_ITER_REACHED
+    if "infeas" in text:
+        return qp.PRIMAL_INFEASIBLE
+    return qp.UNSOLVED

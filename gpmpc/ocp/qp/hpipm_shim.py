@@ -1,0 +1,123 @@
+"""The C layer of the HPIPM back end (``hpipm_shim.c``): built once into the codegen cache against the libhpipm that
+ships with CasADi, loaded with ctypes (:func:`load_shim`), and the owner of its solver object (:class:`Handle`)."""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import time
+from collections.abc import Mapping
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from gpmpc.errors import SolverError
+from gpmpc.ocp.build_cache import build_library, cache_dir, check_toolchain, verified
+
+BUILD_KEYS = ("cache_dir", "compiler", "flags")  # shim build (from RTISolver's codegen settings)
+_SHIM = Path(__file__).with_name("hpipm_shim.c")
+
+
+def native_available(build: Mapping | None = None) -> bool:
+    """True when the C layer can be built (a compiler is found) or is cached and verified."""
+    cfg = _build_settings(build)
+    return bool(check_toolchain(str(cfg["compiler"]), cfg["flags"])) or verified(_library_path(cfg))
+
+
+def _build_settings(build: Mapping | None) -> dict:
+    out = {"cache_dir": None, "compiler": "gcc", "flags": ["-O2"]}
+    out.update({k: v for k, v in dict(build or {}).items() if k in BUILD_KEYS})
+    out["flags"] = [str(f) for f in out["flags"]]
+    return out
+
+
+def _casadi_lib_dir() -> Path:
+    return Path(ca.__file__).parent
+
+
+def _library_path(cfg: dict) -> Path:
+    h = hashlib.sha256()
+    for part in (
+        _SHIM.read_text(),
+        ca.__version__,
+        str(cfg["compiler"]),
+        " ".join(cfg["flags"]),
+        str(_casadi_lib_dir()),
+    ):
+        h.update(part.encode())
+        h.update(b"\0")
+    return cache_dir(cfg["cache_dir"]) / f"hpipm_shim_{h.hexdigest()[:24]}.so"
+
+
+def load_shim(build: Mapping | None = None) -> tuple[ctypes.CDLL, float]:
+    """The compiled C layer (built into the codegen cache on first use) and the build time [s] (0 when cached)."""
+    cfg = _build_settings(build)
+    lib = _library_path(cfg)
+    t0 = time.perf_counter()
+    built = 0.0
+    if not verified(lib):
+        compiler = check_toolchain(str(cfg["compiler"]), cfg["flags"])
+        if not compiler:
+            raise SolverError(
+                "hpipm",
+                f"compiler {cfg['compiler']!r} not found for the HPIPM C layer",
+                "install gcc or use qp_solver: hpipm_casadi",
+            )
+        libdir = _casadi_lib_dir()
+
+        def command(tmp: Path) -> list[str]:
+            return [
+                compiler,
+                *cfg["flags"],
+                "-fPIC",
+                "-shared",
+                str(_SHIM),
+                "-o",
+                str(tmp / "out.so"),
+                f"-L{libdir}",
+                "-lhpipm",
+                "-lblasfeo",
+                f"-Wl,-rpath,{libdir}",
+                "-lm",
+            ]
+
+        build_library(
+            lib,
+            command,
+            timeout_s=120.0,
+            what="the HPIPM C layer",
+            fix="check codegen.compiler/flags or use qp_solver: hpipm_casadi",
+        )
+        built = time.perf_counter() - t0
+    so = ctypes.CDLL(str(lib))
+    vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+    so.gp_hpipm_create.restype = vp
+    so.gp_hpipm_create.argtypes = [ctypes.c_int, ip, ip, ip, ip, ip, ip, ip, ip, dp]
+    so.gp_hpipm_bind.argtypes = [vp, ctypes.POINTER(dp), ctypes.POINTER(ip), ctypes.POINTER(dp)]
+    so.gp_hpipm_solve.restype = ctypes.c_int
+    so.gp_hpipm_solve.argtypes = [vp, ctypes.c_uint, ip, dp]
+    so.gp_hpipm_free.argtypes = [vp]
+    return so, built
+
+
+def iptr(a: np.ndarray) -> ctypes._Pointer:
+    """``int *`` to the data of an int32 array (the array must outlive the pointer)."""
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
+
+
+def dptr(a: np.ndarray) -> ctypes._Pointer:
+    """``double *`` to the data of a float64 array (the array must outlive the pointer)."""
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+class Handle:
+    """Owns the C solver object (freed with the adapter)."""
+
+    def __init__(self, so: ctypes.CDLL, ptr: int) -> None:
+        self.so, self.ptr = so, ptr
+
+    def __del__(self) -> None:
+        if self.ptr:
+            self.so.gp_hpipm_free(self.ptr)
+            self.ptr = None

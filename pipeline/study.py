@@ -1,0 +1,17 @@
+"""`gpmpc study`: Hydra entry point around `gpmpc.stages.study.run` (imported after the config is composed and checked,
+so that a bad value fails at once)."""
+
+import hydra
+from omegaconf import DictConfig
+
+from gpmpc.resources import conf_dir
+from pipeline._entry import run_stage
+
+
+@hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> object:
+    return run_stage("study", "gpmpc.stages.study:run", cfg)
+
+
+if __name__ == "__main__":
+    main()

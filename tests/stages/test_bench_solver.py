@@ -1,0 +1,51 @@
+"""`gpmpc bench solver`: the per-step breakdown of the RTI phases (QP solver vs Python overhead) in its records."""
+
+from __future__ import annotations
+
+import json
+
+from gpmpc.stages import bench
+from tests.conftest import compose_cfg
+
+TINY = [
+    "experiment=planar2_train",
+    "experiment.duration=0.2",
+    "progress_every=0",
+    "bench.skip=[gp_mpc,nmpc]",
+    "bench.systems.linear_mpc_eq_off=[planar2]",
+    "controller.mpc.codegen.enabled=false",
+]
+BREAKDOWN = (
+    "t_qp_median_ms",
+    "t_qp_core_median_ms",
+    "t_qp_data_median_ms",
+    "t_python_overhead_median_ms",
+    "t_prep_qp_median_ms",
+    "t_prep_python_overhead_median_ms",
+    "qp_iterations_median",
+    "qp_calls_mean",
+    "share_steps_presolved",
+    "share_steps_bounds_active",
+)
+
+
+def test_records_carry_a_consistent_breakdown(tmp_path):
+    bench.run(compose_cfg([*TINY, "bench.reference_scale.linear_mpc_eq_off=3.0"], tmp_path))
+    recs = {r["controller"]: r for r in json.loads((tmp_path / "results/bench/solver.json").read_text())}
+    assert set(recs) == {"linear_mpc", "linear_mpc_eq_off"}
+    for r in recs.values():
+        for key in BREAKDOWN:
+            assert key in r and r[key] >= 0.0, key
+        assert r["t_qp_core_median_ms"] <= r["t_qp_median_ms"] <= r["t_feedback_median_ms"]
+        assert r["t_python_overhead_median_ms"] <= r["t_feedback_median_ms"]
+        assert r["t_prep_qp_median_ms"] <= r["t_prep_median_ms"]
+        assert r["qp_iterations_median"] == r["qp_iter_median"]
+    off = recs["linear_mpc_eq_off"]
+    assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
+    assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
+    assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0
+
+
+def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
+    out = bench.run(compose_cfg([*TINY[:-2], "controller.mpc.codegen.enabled=false"], tmp_path))
+    assert [r["controller"] for r in out["records"]] == ["linear_mpc"]
