@@ -140,7 +140,7 @@ def test_sigterm_and_ctrl_c_leave_earlier_results_intact(tmp_path, sig, code):
     folder = tmp_path / "data" / "planar2_train"
     folder.mkdir(parents=True)
     (folder / "collect.mcap").write_bytes(b"earlier result")
-    proc = gpmpc("collect", "experiment=planar2_train", "experiment.duration=60", tmp=tmp_path, wait=False)
+    proc = gpmpc("collect", "experiment=planar2_train", "experiment.duration=600", tmp=tmp_path, wait=False)
     _wait_for_temp(folder, proc)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
@@ -152,7 +152,7 @@ def test_sigterm_and_ctrl_c_leave_earlier_results_intact(tmp_path, sig, code):
 def test_after_kill_9_the_next_run_removes_the_litter(tmp_path):
     folder = tmp_path / "data" / "planar2_train"
     proc = gpmpc(
-        "collect", "experiment=planar2_train", "experiment.duration=60", "paths.variant=_k", tmp=tmp_path, wait=False
+        "collect", "experiment=planar2_train", "experiment.duration=600", "paths.variant=_k", tmp=tmp_path, wait=False
     )
     _wait_for_temp(folder, proc)
     proc.kill()
