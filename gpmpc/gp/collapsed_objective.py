@@ -16,7 +16,7 @@ import torch
 from gpmpc.errors import ConfigError
 from gpmpc.gp.kernels import se_ard, se_ard_cross
 from gpmpc.gp.linalg import robust_cholesky
-from gpmpc.gp.svgp import KUU_NAME
+from gpmpc.gp.svgp_objective import KUU_NAME
 
 B_NAME = "I + A Lambda^-1 A^T of output {index}"
 COLLAPSED_METHODS = ("fitc", "vfe")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -13,11 +12,28 @@ import torch
 from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel
 from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
+from gpmpc.gp.collapsed_train import best_per_output
 from gpmpc.gp.dataset import GPDataset
 from gpmpc.gp.exact import ExactGP, train_exact
-from gpmpc.gp.hyperprior import LengthscalePrior, lengthscale_prior
+from gpmpc.gp.hyperprior import lengthscale_prior
 from gpmpc.gp.kernels import resolve_threads, torch_threads
 from gpmpc.gp.svgp import SVGP, train_svgp
+from gpmpc.gp.training_checks import _positive, resolve_device
+from gpmpc.gp.training_history import TrainingHistory, _Recorder
+
+__all__ = [
+    "ADAM_DEFAULTS",
+    "DEFAULTS",
+    "METHODS",
+    "OBJECTIVE_REVISIONS",
+    "TrainingHistory",
+    "_Recorder",
+    "_positive",
+    "best_per_output",
+    "fit_gp",
+    "resolve_device",
+    "with_exact_ml_hyperparameters",
+]
 
 log = logging.getLogger(__name__)
 
@@ -30,127 +46,6 @@ OBJECTIVE_REVISIONS = {"exact": 1, "fitc": 1, "vfe": 2, "svgp": 1}
 DEFAULTS = {"exact": (200, 1.0, 1), "fitc": (300, 1.0, 1), "vfe": (300, 1.0, 1), "svgp": (2000, 0.05, 50)}
 # fitc / vfe with optimizer="adam": (iterations, learning_rate, log_every) when the argument is None
 ADAM_DEFAULTS = (2000, 0.05, 50)
-
-
-@dataclass
-class TrainingHistory:
-    """Logged training trajectory (K logged steps; original units throughout).
-
-    iteration (K,), objective (K,) = ELBO (svgp) / log marginal likelihood (exact, fitc) / collapsed bound
-    (vfe) summed over outputs (plus the log lengthscale prior density for fitc / vfe with a prior),
-    objective_per_output (K, P), rmse (K, P) of the mean on the full training set, noise_var (K, P),
-    signal_var (K, P), lengthscales (K, P, D), wall_s (K,) seconds since training start.
-    """
-
-    iteration: np.ndarray
-    objective: np.ndarray
-    objective_per_output: np.ndarray
-    rmse: np.ndarray
-    noise_var: np.ndarray
-    signal_var: np.ndarray
-    lengthscales: np.ndarray
-    wall_s: np.ndarray
-
-    def records(self) -> list[dict]:
-        """One flat dict per logged step (floats; lists for per-output values, lengthscales as P lists
-        of D floats) -- ready to log as JSON messages."""
-        return [
-            {
-                "iteration": float(self.iteration[k]),
-                "objective": float(self.objective[k]),
-                "objective_per_output": self.objective_per_output[k].tolist(),
-                "rmse": self.rmse[k].tolist(),
-                "noise_var": self.noise_var[k].tolist(),
-                "signal_var": self.signal_var[k].tolist(),
-                "lengthscales": self.lengthscales[k].tolist(),
-                "wall_s": float(self.wall_s[k]),
-            }
-            for k in range(self.iteration.shape[0])
-        ]
-
-    def __len__(self) -> int:
-        return int(self.iteration.shape[0])
-
-
-class _Recorder:
-    def __init__(self, total: int, progress: Callable[[int, int, float], None] | None) -> None:
-        self.rows: list[tuple] = []
-        self.total = total
-        self.progress = progress
-        self.t0 = time.perf_counter()
-
-    def __call__(
-        self, it: int, obj: np.ndarray, rmse: np.ndarray, ls: np.ndarray, sf2: np.ndarray, nv: np.ndarray
-    ) -> None:
-        self.rows.append((it, obj.copy(), rmse.copy(), nv.copy(), sf2.copy(), ls.copy(), time.perf_counter() - self.t0))
-        if self.progress is not None:
-            self.progress(it, self.total, float(obj.sum()))
-
-    def history(self) -> TrainingHistory:
-        cols = list(zip(*self.rows, strict=True))
-        obj = np.array(cols[1])
-        return TrainingHistory(
-            iteration=np.array(cols[0], dtype=np.int64),
-            objective=obj.sum(1),
-            objective_per_output=obj,
-            rmse=np.array(cols[2]),
-            noise_var=np.array(cols[3]),
-            signal_var=np.array(cols[4]),
-            lengthscales=np.array(cols[5]),
-            wall_s=np.array(cols[6]),
-        )
-
-
-def resolve_device(device: str) -> torch.device:
-    """torch device for ``device`` ("cpu" or "cuda[:i]"); ConfigError if unknown/unavailable."""
-    if not isinstance(device, str) or not (device == "cpu" or device.startswith("cuda")):
-        raise ConfigError("gp.device", f"unknown device {device!r}", "use 'cpu' or 'cuda'")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(
-            "gp.device",
-            "CUDA requested but torch.cuda.is_available() is False",
-            "use gp.device=cpu (training M=20 SVGPs on the CPU is fast) or install a CUDA torch",
-        )
-    try:
-        return torch.device(device)
-    except RuntimeError as exc:
-        raise ConfigError("gp.device", f"invalid device {device!r}: {exc}", "use 'cpu' or 'cuda'") from exc
-
-
-def _positive(field: str, value, integer: bool = False, allow_zero: bool = False) -> None:
-    ok = isinstance(value, int | np.integer) if integer else isinstance(value, int | float | np.number)
-    if not ok or isinstance(value, bool) or not (value >= 0 if allow_zero else value > 0):
-        kind = "integer" if integer else "number"
-        raise ConfigError(
-            field,
-            f"must be a {'non-negative' if allow_zero else 'positive'} {kind}, got {value!r}",
-            "fix the value in the gp config",
-        )
-
-
-def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPModel:
-    """One collapsed model taking, for each output, the parameters of the fit in ``fits`` with the highest
-    objective (plus the log prior density of its lengthscales when ``prior`` is set; outputs are independent GPs).
-    The choice and every fit's score go into the metadata."""
-    if len(fits) == 1:
-        return fits[0]
-    obj = np.stack([f.objective() for f in fits])  # (R, P)
-    if prior is not None:
-        obj = obj + np.stack([prior.log_density(torch.as_tensor(f.raw_lengthscale)).numpy() for f in fits])
-    pick = np.argmax(obj, axis=0)
-    rows = np.arange(obj.shape[1])
-
-    def take(name: str) -> np.ndarray:
-        return np.stack([getattr(f, name) for f in fits])[pick, rows]
-
-    best = fits[0].replace(
-        inducing=take("inducing"),
-        raw_lengthscale=take("raw_lengthscale"),
-        raw_signal_var=take("raw_signal_var"),
-        raw_noise_std=take("raw_noise_std"),
-        metadata={**fits[0].metadata, "restart_objectives": obj.tolist(), "restart_chosen": pick.tolist()},
-    )
-    return best
 
 
 def fit_gp(

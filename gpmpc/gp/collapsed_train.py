@@ -1,0 +1,284 @@
+"""Training of the collapsed sparse GPs (see :mod:`gpmpc.gp.collapsed`): hyperparameters and inducing inputs by
+L-BFGS (summed or one per output) or Adam, and the per-output choice among restarts."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from gpmpc.errors import ConfigError, NumericalError
+from gpmpc.gp.base import GPModel
+from gpmpc.gp.collapsed_objective import MeanFn, collapsed_objective
+from gpmpc.gp.hyperprior import LengthscalePrior
+from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, with_torch_threads
+from gpmpc.gp.lbfgs_batched import minimise_batched
+from gpmpc.gp.optimise import maximise_full_batch
+
+if TYPE_CHECKING:
+    from gpmpc.gp.collapsed import CollapsedSparseGP
+
+log = logging.getLogger("gpmpc.gp.collapsed")  # the logger these messages had before the module split
+
+LBFGS_OUTPUTS = ("summed", "separate")
+LogFn = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+@with_torch_threads
+def train_collapsed(
+    model: CollapsedSparseGP,
+    *,
+    iterations: int = 1000,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 1.0,
+    tolerance: float = 1e-9,
+    grad_tolerance: float = 0.0,
+    tolerance_window: int = 1,
+    train_inducing: bool = True,
+    history_size: int = 20,
+    max_line_search: int = 25,
+    cache_size: int = 8,
+    log_every: int = 1,
+    device: str | torch.device = "cpu",
+    num_threads: int | None = None,
+    on_log: LogFn | None = None,
+    warm_start_steps: int = 0,
+    warm_start_learning_rate: float = 0.05,
+    lbfgs_outputs: str = "separate",
+    lengthscale_prior: LengthscalePrior | None = None,
+) -> CollapsedSparseGP:
+    """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
+    inputs if ``train_inducing``).
+
+    With optimizer "lbfgs" and ``warm_start_steps`` > 0, that many full-batch Adam steps of size
+    ``warm_start_learning_rate`` run first and L-BFGS continues from where they end (iterations are counted on
+    across both; ``iterations`` caps the L-BFGS part).
+
+    optimizer "lbfgs" (``learning_rate`` = initial step; stops when the relative
+    change of the objective per iteration over the last ``tolerance_window`` iterations is <= ``tolerance``,
+    when the largest gradient entry of the
+    per-sample loss is <= ``grad_tolerance`` (0: off), or at the ``iterations`` cap; see
+    :mod:`gpmpc.gp.optimise`) or "adam" (exactly ``iterations`` steps of size ``learning_rate``).
+    ``lbfgs_outputs``: "summed" (one L-BFGS on the sum of the P objectives, torch's strong-Wolfe line search) or
+    "separate" (one L-BFGS per output, each with its own memory, line search and stopping rule, all evaluated in
+    one batched call: :mod:`gpmpc.gp.lbfgs_batched`; its relative tolerance is per output, on the per-sample
+    objective). ``lengthscale_prior`` (:mod:`gpmpc.gp.hyperprior`; None: maximum likelihood): maximise
+    objective + log prior instead (the logged objective is that sum; ``objective()`` of the result is not).
+    ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
+    iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
+    while training (None: all available cores; restored afterwards).
+    """
+    if optimizer not in ("lbfgs", "adam"):
+        raise ConfigError(
+            "gp.optimizer", f"unknown optimizer {optimizer!r} for {model.method}", "use 'lbfgs' or 'adam'"
+        )
+    if lbfgs_outputs not in LBFGS_OUTPUTS:
+        raise ConfigError("gp.lbfgs_outputs", f"unknown choice {lbfgs_outputs!r}", f"use one of {LBFGS_OUTPUTS}")
+    xs, ys = model.standardised_data(device)
+    N = xs.shape[0]
+    s = model.standardisation
+    y_std = torch.as_tensor(s.y_std, dtype=DTYPE, device=device)
+    log_y_std = np.log(s.y_std)
+    hyp = [
+        torch.tensor(a, dtype=DTYPE, device=device, requires_grad=True)
+        for a in (model.raw_lengthscale, model.raw_signal_var, model.raw_noise_std)
+    ]
+    zu = torch.tensor(model.inducing, dtype=DTYPE, device=device, requires_grad=train_inducing)
+    params = [*hyp, zu] if train_inducing else hyp
+
+    def current() -> CollapsedSparseGP:
+        raws = [p.detach().cpu().numpy() for p in hyp]
+        return model.replace(
+            raw_lengthscale=raws[0],
+            raw_signal_var=raws[1],
+            raw_noise_std=raws[2],
+            inducing=zu.detach().cpu().numpy().copy(),
+        )
+
+    def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
+        with torch.set_grad_enabled(grad):
+            return _objective_of_raw(model, xs, ys, y_std, *hyp, zu, lengthscale_prior)
+
+    def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+        obj = obj_s.detach().cpu().numpy() - N * log_y_std
+        if on_log is not None:
+            err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
+            cur = current()
+            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance, cur.noise_variance)
+        return float(obj.sum())
+
+    shared = dict(
+        n_samples=N,
+        log_y_std=log_y_std,
+        log_every=log_every,
+        history_size=history_size,
+        max_line_search=max_line_search,
+        what=model.method,
+        grad_tolerance=grad_tolerance,
+        tolerance_window=tolerance_window,
+        tolerance=tolerance,
+    )
+    offset = 0
+    if optimizer == "lbfgs" and warm_start_steps > 0:
+        offset, _, _ = maximise_full_batch(
+            params,
+            evaluate,
+            emit,
+            optimizer="adam",
+            learning_rate=warm_start_learning_rate,
+            iterations=warm_start_steps,
+            cache_size=cache_size,
+            **shared,
+        )
+
+    def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+        if offset and it == 0:  # the point the Adam steps ended at: already recorded as their last step
+            return float("nan")
+        return emit(it + offset, obj_s, mean_fn)
+
+    extra: dict = {}
+    if optimizer == "lbfgs" and lbfgs_outputs == "separate":
+        it, f, reason, per_output = _separate_lbfgs(
+            model,
+            params,
+            xs,
+            ys,
+            y_std,
+            emit_after,
+            learning_rate=learning_rate,
+            iterations=iterations,
+            prior=lengthscale_prior,
+            **shared,
+        )
+        extra["iterations_per_output"] = [i + offset for i in per_output]
+    else:
+        it, f, reason = maximise_full_batch(
+            params,
+            evaluate,
+            emit_after,
+            optimizer=optimizer,
+            learning_rate=learning_rate,
+            iterations=iterations,
+            cache_size=cache_size,
+            **shared,
+        )
+    it += offset
+    log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
+    out = current()
+    out.metadata = {**out.metadata, "stop_reason": reason, **extra}
+    return out
+
+
+def _objective_of_raw(
+    model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu, prior: LengthscalePrior | None
+) -> tuple[torch.Tensor, MeanFn]:
+    """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters, plus the log prior density
+    of the lengthscales when ``prior`` is set; ys / y_std may be a subset of the outputs (columns / entries matching
+    the leading dimension of the raw parameters and zu)."""
+    ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std)
+    obj, mean = collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
+    return (obj if prior is None else obj + prior.log_density(raw_ls)), mean
+
+
+def _separate_lbfgs(
+    model,
+    params,
+    xs,
+    ys,
+    y_std,
+    emit,
+    *,
+    learning_rate,
+    iterations,
+    n_samples,
+    log_y_std,
+    log_every,
+    history_size,
+    max_line_search,
+    tolerance,
+    tolerance_window,
+    grad_tolerance,
+    what,
+    prior,
+) -> tuple[int, float, str, list[int]]:
+    """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
+
+    ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
+    flattened per output into x (P, n) and written back at the end. Returns (iterations of the longest run,
+    summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
+    by commas, the iterations of each output)."""
+    P = ys.shape[1]
+    sizes = [p[0].numel() for p in params]
+    fixed_zu = None if len(params) == 4 else torch.as_tensor(model.inducing, dtype=xs.dtype, device=xs.device)
+
+    def unpack(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        parts = torch.split(x, sizes, dim=1)
+        out = [part.reshape(rows.numel(), *p.shape[1:]) for part, p in zip(parts, params, strict=True)]
+        return (*out, fixed_zu[rows]) if fixed_zu is not None else tuple(out)
+
+    def evaluate(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = x.detach().requires_grad_(True)
+        with torch.enable_grad():
+            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows], y_std[rows], *unpack(x, rows), prior)
+            (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
+        return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
+
+    def write_back(x: torch.Tensor) -> None:  # into params: emit (the training log) and the caller read them
+        with torch.no_grad():
+            for p, part in zip(params, unpack(x, torch.arange(P, device=xs.device)), strict=False):
+                p.copy_(part)
+
+    def on_step(it: int, x: torch.Tensor, loss: torch.Tensor, mean: torch.Tensor, last: bool) -> None:
+        if it % log_every == 0 or last:
+            write_back(x)
+            emit(it, -n_samples * loss, lambda: mean)
+
+    x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
+    try:
+        res = minimise_batched(
+            evaluate,
+            x0,
+            iterations=iterations,
+            tolerance=tolerance,
+            tolerance_window=tolerance_window,
+            grad_tolerance=grad_tolerance,
+            history_size=history_size,
+            learning_rate=learning_rate,
+            max_line_search=max_line_search,
+            offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device),
+            on_step=on_step,
+        )
+    except ValueError as exc:
+        raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc
+    write_back(res.x)
+    f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
+    reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
+    return max(res.iterations), f, reason, res.iterations
+
+
+def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPModel:
+    """One collapsed model taking, for each output, the parameters of the fit in ``fits`` with the highest
+    objective (plus the log prior density of its lengthscales when ``prior`` is set; outputs are independent GPs).
+    The choice and every fit's score go into the metadata."""
+    if len(fits) == 1:
+        return fits[0]
+    obj = np.stack([f.objective() for f in fits])  # (R, P)
+    if prior is not None:
+        obj = obj + np.stack([prior.log_density(torch.as_tensor(f.raw_lengthscale)).numpy() for f in fits])
+    pick = np.argmax(obj, axis=0)
+    rows = np.arange(obj.shape[1])
+
+    def take(name: str) -> np.ndarray:
+        return np.stack([getattr(f, name) for f in fits])[pick, rows]
+
+    best = fits[0].replace(
+        inducing=take("inducing"),
+        raw_lengthscale=take("raw_lengthscale"),
+        raw_signal_var=take("raw_signal_var"),
+        raw_noise_std=take("raw_noise_std"),
+        metadata={**fits[0].metadata, "restart_objectives": obj.tolist(), "restart_chosen": pick.tolist()},
+    )
+    return best
