@@ -70,9 +70,15 @@ def optional_gp_args(g: DictConfig) -> dict[str, Any]:
 
 def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel, float]:
     """Train the GP described by one gp/<method>.yaml config (as `gpmpc train` does); returns (model, seconds)."""
-    optional = optional_gp_args(g)
+    model, _, seconds = fit_with_history(data, g, seed)
+    return model, seconds
+
+
+def fit_with_history(data: GPDataset, g: DictConfig, seed: int, progress=None) -> tuple[GPModel, Any, float]:
+    """:func:`fit_from_config` with the training history and ``progress(iteration, total, objective)``; returns
+    (model, history, seconds), the exact-ML hyperparameter step of gp.hyperparameters included."""
     t0 = time.perf_counter()
-    model, _ = fit_gp(
+    model, history = fit_gp(
         data,
         str(g.method),
         num_inducing=int(g.num_inducing),
@@ -84,7 +90,8 @@ def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel,
         seed=seed,
         log_every=int(g.log_every),
         device=str(g.device),
-        **optional,
+        progress=progress,
+        **optional_gp_args(g),
     )
     hyper = str(g.get("hyperparameters", "elbo"))
     if hyper == "exact_ml" and g.method == "svgp":
@@ -93,7 +100,7 @@ def fit_from_config(data: GPDataset, g: DictConfig, seed: int) -> tuple[GPModel,
         )
     elif hyper not in ("elbo", "exact_ml"):
         raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
-    return model, time.perf_counter() - t0
+    return model, history, time.perf_counter() - t0
 
 
 def cross_validate_fold(data: GPDataset, g: DictConfig, test: np.ndarray, seed: int) -> dict[str, Any]:

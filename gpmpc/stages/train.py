@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig
 
 from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
-from gpmpc.errors import ConfigError
-from gpmpc.gp import GPDataset, fit_gp, residual_dataset
-from gpmpc.gp.training import with_exact_ml_hyperparameters
+from gpmpc.gp import GPDataset, residual_dataset
 from gpmpc.logs.reader import LogData, read_log
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
+from gpmpc.stages.cv import fit_with_history
 from gpmpc.stages.provenance import check_collect_log
 
 T_TRAINING = "/gp/training"
@@ -89,35 +87,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if it % every == 0 or it == total:
             common.progress(f"{label} {clock.line(it, total, 'iterations')}, objective {objective:.4g}")
 
-    t0 = time.perf_counter()
-    model, history = fit_gp(
-        data,
-        str(g.method),
-        num_inducing=int(g.num_inducing),
-        iterations=int(g.iterations),
-        learning_rate=float(g.learning_rate),
-        batch_size=int(g.batch_size),
-        noise_std_floor=float(g.noise_std_floor),
-        init_inducing=str(g.init_inducing),
-        seed=int(cfg.seed),
-        log_every=int(g.log_every),
-        device=str(g.device),
-        progress=report,
-        **_optional_gp_args(g),
-    )
-    hyper = str(g.get("hyperparameters", "elbo"))
-    if hyper == "exact_ml" and g.method == "svgp":
+    if str(g.get("hyperparameters", "elbo")) == "exact_ml" and g.method == "svgp":
         common.progress(f"{label} kernel hyperparameters by exact type-II ML (gp.hyperparameters=exact_ml)")
-        model = with_exact_ml_hyperparameters(
-            model,
-            data,
-            iterations=int(g.exact_ml_iterations),
-            seed=int(cfg.seed),
-            noise_std_floor=float(g.noise_std_floor),
-        )
-    elif hyper not in ("elbo", "exact_ml"):
-        raise ConfigError("gp.hyperparameters", f"unknown choice '{hyper}'", "use 'elbo' or 'exact_ml'")
-    train_s = time.perf_counter() - t0
+    model, history, train_s = fit_with_history(data, g, int(cfg.seed), progress=report)
     mean, _ = model.predict(data.Z)
     rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
     model.metadata.update(
@@ -154,10 +126,3 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if heldout is not None:
         result["heldout"] = heldout
     return result
-
-
-def _optional_gp_args(g: DictConfig) -> dict[str, Any]:
-    """Keys only some gp/*.yaml files set (e.g. optimizer, tolerance, num_threads); absent -> fit_gp defaults."""
-    from gpmpc.stages.cv import optional_gp_args
-
-    return optional_gp_args(g)
