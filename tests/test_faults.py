@@ -22,6 +22,10 @@ from tests.conftest import compose_cfg
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def gpmpc(*args: str, tmp: Path, wait: bool = True, **kw):
     cmd = [
         sys.executable,
@@ -32,8 +36,10 @@ def gpmpc(*args: str, tmp: Path, wait: bool = True, **kw):
         f"paths.results_dir={tmp / 'results'}",
         "progress_every=0",
     ]
-    if not wait:
-        return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    if not wait:  # Ctrl-C enabled in the child: a shell's background job (e.g. a CI runner's) inherits it ignored
+        return subprocess.Popen(
+            cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint, **kw
+        )
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, **kw)
 
 
