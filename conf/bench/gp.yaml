@@ -45,6 +45,12 @@ baseline_overrides:
 # [full, 0, 1] now and [2, 3, 4] in a second, possibly parallel, invocation with the same cache; fold parts run for
 # every CV seed). Every invocation writes the records with whatever is complete (baseline_cv_rmse stays null until
 # all seeds' K folds are cached).
+# Reference fit per method: overrides of its gp config, fitted once on the whole data set (first seed). Its
+# jitter-free bound is compared per output with ours (bound_at_least_reference, gpmpc/stages/bench_gp_numerics.py).
+# The default is issue 24's reference: the same VFE model trained to full convergence (no relative or gradient
+# tolerance, a 5000-iteration cap) with jitter 1e-10. null (or a method left out) = no reference fit.
+reference:
+  vfe: {jitter: 1.0e-10, tolerance: 0.0, grad_tolerance: 0.0, iterations: 5000}
 baseline_cache: ${paths.results_dir}/bench/gp_baseline_cache
 baseline_parts: null
 baseline_only: false        # true: skip the (fast) main fits and CV, only run/merge baseline parts

@@ -23,7 +23,15 @@ grad_tolerance: 1.0e-6
 history_size: 100       # L-BFGS curvature pairs (20 -> 100: ~25% fewer iterations to the same bound here)
 batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
-jitter: 1.0e-6          # added to K_uu, relative to the signal variance
+jitter: 1.0e-6          # added to K_uu's diagonal, relative to the signal variance, in training, predict() and the CasADi
+                        # export alike; where K_uu + jitter sf2 I still does not factorise, more is added (x10 steps from
+                        # 1e-10 of its mean diagonal, gpmpc/gp/linalg.py), deterministically, so all three use the same
+                        # matrix. The trained artifact records per output the jitter used, the effective rank of the
+                        # inducing set and the bound as optimised and jitter-free (metadata.conditioning;
+                        # gpmpc/gp/conditioning.py). This jitter is a regulariser: on ur10e_joint (`gpmpc bench gp`,
+                        # 2-core machine) 1e-6 gave a jitter-free bound of 20 997 nat, 1e-10 21 138 nat, a fit with
+                        # 1e-10 run to full convergence more on every output. 1e-6 stays the default until the thesis
+                        # tables are regenerated with a smaller value (issue 24)
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
                         # (see conf/gp/vfe.yaml for what it did on the UR10e data)

@@ -31,7 +31,15 @@ history_size: 50        # L-BFGS curvature pairs (per output with separate). sum
                         # pairs ended 7-44 nat lower, 10 pairs 349 nat lower (measured)
 batch_size: 128         # unused (full-batch objective)
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
-jitter: 1.0e-6          # added to K_uu, relative to the signal variance
+jitter: 1.0e-6          # added to K_uu's diagonal, relative to the signal variance, in training, predict() and the CasADi
+                        # export alike; where K_uu + jitter sf2 I still does not factorise, more is added (x10 steps from
+                        # 1e-10 of its mean diagonal, gpmpc/gp/linalg.py), deterministically, so all three use the same
+                        # matrix. The trained artifact records per output the jitter used, the effective rank of the
+                        # inducing set and the bound as optimised and jitter-free (metadata.conditioning;
+                        # gpmpc/gp/conditioning.py). This jitter is a regulariser: on ur10e_joint (`gpmpc bench gp`,
+                        # 2-core machine) 1e-6 gave a jitter-free bound of 20 997 nat, 1e-10 21 138 nat, a fit with
+                        # 1e-10 run to full convergence more on every output. 1e-6 stays the default until the thesis
+                        # tables are regenerated with a smaller value (issue 24)
 init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
 warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
                         # On ur10e_joint (measured): with summed L-BFGS, 300 steps raised the bound from 21 173 to

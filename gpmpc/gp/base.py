@@ -324,6 +324,7 @@ class InducingPointGP(GPModel):
     """Shared by the sparse methods: ``inducing`` holds (P, M, D) inducing inputs in STANDARDISED units."""
 
     inducing: np.ndarray
+    jitter: float  # relative jitter on K_uu's diagonal (gp.jitter)
 
     @property
     def num_inducing(self) -> int:
@@ -333,3 +334,10 @@ class InducingPointGP(GPModel):
         """(P, M, D) inducing inputs in ORIGINAL units."""
         s = self.standardisation
         return self.inducing * s.z_std + s.z_mean
+
+    def conditioning(self) -> dict:
+        """Per-output conditioning of the inducing set: :func:`gpmpc.gp.conditioning.conditioning_report`."""
+        from gpmpc.gp.conditioning import conditioning_report  # a leaf module; kept out of the base's imports
+
+        ls, sf2, _ = (t.numpy() for t in self.torch_hyperparameters())
+        return conditioning_report(self.inducing, ls, sf2, self.jitter)

@@ -8,12 +8,17 @@ All P outputs are stacked into one vectorised expression with the trained consta
     k_pm    = exp(log sf2_p - 0.5 max(d2_pm, 0))            SE-ARD (4.16)
     m_p     = alpha_p^T k_p                                  mean (4.35)/(4.52), standardised
     dm_p/dzs = -(a_p m_p - C_p^T (alpha_p * k_p)) / l_p      its gradient: sum_m alpha_pm dk_pm/dzs
-    var_p   = sf2_p - k_p^T B_p k_p,  B_p = L^-T (I - R^T R) L^-1   latent variance (R = 0: exact GP)
-            = sf2_p - |U_p k_p[piv]|^2                        B_p = P U^T U P^T (pivoted Cholesky) when B_p >= 0
+    var_p   = sf2_p - k_p^T B_p k_p,  B_p = L^-T (I - R^T R) L^-1        latent variance (R = 0: exact GP)
+            = sf2_p - |Lt_p^-1 k_p|^2,  Lt Lt^T = L (I - R^T R)^-1 L^T   (forward substitution with Lt)
 
-The Jacobian reuses k and m (about half the instructions of automatic differentiation of the mean), and the
-single triangular factor of B_p halves the variance's cost against the two triangular products
-|L^-1 k|^2 - |R L^-1 k|^2, which remain for an indefinite B_p (e.g. an SVGP whose q(u) is wider than the prior).
+The Jacobian reuses k and m (about half the instructions of automatic differentiation of the mean). The
+variance is one forward substitution with the lower-triangular Lt_p = L_p V_p^-T, where I - R^T R = V V^T with
+V upper triangular (so V^T L^-1 = Lt^-1 is lower triangular): M^2/2 multiply-adds, as many as one triangular
+matrix product, but backward stable. Near the data var_p / sf2_p is ~1e-5 and sf2_p - k^T B k cancels; an
+explicit B (entries ~ sf2 / lambda_min(K_uu)) or an explicit L^-1 amplifies the rounding of k by cond(K_uu),
+the substitution does not (it matches ``predict()``, which substitutes with L and adds |R L^-1 k|^2). Where
+I - R^T R is not positive definite (e.g. an SVGP whose q(u) is wider than the prior) the variance is
+sf2 - |a|^2 + |R a|^2 with a = L^-1 k by substitution, as in ``predict()`` (twice the multiply-adds).
 Constant matrices are stored sparse (triangular, block-diagonal), so the expression has O(P M (M + D)) nodes.
 """
 
@@ -23,7 +28,7 @@ import logging
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack, solve_triangular
+from scipy.linalg import solve_triangular
 
 from gpmpc.gp.dataset import Standardisation
 
@@ -32,8 +37,6 @@ log = logging.getLogger(__name__)
 #: warn when the triangular constant matrices exceed this many entries (an exact GP on N points
 #: gives ~P N^2 / 2 SX nodes: use a sparse GP for MPC with large data sets)
 LARGE_EXPRESSION_ENTRIES = 1_000_000
-#: relative reconstruction error up to which the pivoted Cholesky factor of B_p replaces the two-factor form
-FACTOR_RTOL = 1e-12
 
 
 def _sparse_dm(a: np.ndarray) -> ca.DM:
@@ -41,25 +44,34 @@ def _sparse_dm(a: np.ndarray) -> ca.DM:
     return ca.sparsify(ca.DM(np.ascontiguousarray(a, dtype=np.float64)))
 
 
-def variance_factor(linv: np.ndarray, r: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """(U (rank, M) upper trapezoidal, piv (M,)) with k^T B k = |U k[piv]|^2 for B = L^-T (I - R^T R) L^-1,
-    or None when B is not positive semidefinite to :data:`FACTOR_RTOL` (then the two-factor form is exact)."""
-    M = linv.shape[0]
-    inner = np.eye(M) if r is None else np.eye(M) - r.T @ r
-    B = linv.T @ inner @ linv
-    B = 0.5 * (B + B.T)
-    scale = float(np.abs(B).max())
-    if scale == 0.0:
-        return np.zeros((0, M)), np.arange(M)
-    u, piv, rank, info = lapack.dpstrf(B, lower=0, tol=-1.0)
-    if info < 0:  # pragma: no cover - invalid argument
+def variance_cholesky(chol: np.ndarray, r: np.ndarray | None) -> np.ndarray | None:
+    """Lower-triangular Lt with k^T L^-T (I - R^T R) L^-1 k = |Lt^-1 k|^2 (Lt Lt^T = L (I - R^T R)^-1 L^T);
+    Lt = L without R. None when I - R^T R is not positive definite in float64 (then the two-term form is used)."""
+    if r is None:
+        return chol
+    M = chol.shape[0]
+    inner = np.eye(M) - r.T @ r
+    flip = np.eye(M)[::-1]
+    try:  # I - R^T R = V V^T with V upper triangular: V = J chol(J (I - R^T R) J) J
+        v = flip @ np.linalg.cholesky(flip @ (0.5 * (inner + inner.T)) @ flip) @ flip
+    except np.linalg.LinAlgError:
         return None
-    piv = piv - 1
-    U = np.triu(u)[:rank]
-    Bp = B[np.ix_(piv, piv)]
-    if np.abs(U.T @ U - Bp).max() > FACTOR_RTOL * scale * M:
+    lt = np.tril(solve_triangular(v, chol.T, lower=False).T)  # L V^-T (lower triangular)
+    if not np.all(np.isfinite(lt)) or np.any(np.diagonal(lt) <= 0.0):
         return None
-    return U, piv
+    return lt
+
+
+def forward_substitution(lower: np.ndarray, b) -> list:
+    """SX entries of x = lower^-1 b (one multiply-add per structural nonzero, one multiply per row by the
+    precomputed reciprocal of the diagonal)."""
+    x: list = []
+    for i in range(lower.shape[0]):
+        acc = b[i]
+        for j in np.flatnonzero(lower[i, :i]):
+            acc = acc - float(lower[i, j]) * x[j]
+        x.append(acc * (1.0 / float(lower[i, i])))
+    return x
 
 
 def inducing_form_function(terms, std: Standardisation, name: str = "gp") -> ca.Function:
@@ -101,23 +113,17 @@ def inducing_form_function(terms, std: Standardisation, name: str = "gp") -> ca.
 
 
 def _quadratic_forms(terms, k, P: int, M: int):
-    """(P,) SX k_p^T B_p k_p: |U_p k_p[piv_p]|^2 where B_p >= 0, else |L^-1 k_p|^2 - |R L^-1 k_p|^2."""
+    """(P,) SX k_p^T B_p k_p: |Lt_p^-1 k_p|^2 (:func:`variance_cholesky`), else |a|^2 - |R a|^2, a = L^-1 k_p."""
     out = []
     for p in range(P):
         kp = k[p * M : (p + 1) * M]
-        linv = solve_triangular(terms.chol[p], np.eye(M), lower=True)
         rp = None if terms.r is None else terms.r[p]
-        fac = None if rp is None else variance_factor(linv, rp)  # without R, L^-1 is the single factor
-        if fac is not None:
-            U, piv = fac
-            uk = ca.mtimes(_sparse_dm(U), kp[[int(i) for i in piv]]) if U.shape[0] else ca.SX(0, 1)
-            out.append(ca.sumsqr(uk))
+        lt = variance_cholesky(terms.chol[p], rp)
+        if lt is not None:
+            out.append(ca.sumsqr(ca.vertcat(*forward_substitution(lt, kp))))
             continue
-        ap = ca.mtimes(_sparse_dm(linv), kp)
-        q = ca.sumsqr(ap)
-        if rp is not None:
-            q = q - ca.sumsqr(ca.mtimes(_sparse_dm(rp), ap))
-        out.append(q)
+        ap = ca.vertcat(*forward_substitution(terms.chol[p], kp))
+        out.append(ca.sumsqr(ap) - ca.sumsqr(ca.mtimes(_sparse_dm(rp), ap)))
     return ca.vertcat(*out)
 
 

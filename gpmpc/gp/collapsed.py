@@ -38,6 +38,7 @@ from gpmpc.gp.collapsed_objective import (
     collapsed_objective_std,
 )
 from gpmpc.gp.collapsed_train import LBFGS_OUTPUTS, LogFn, _objective_of_raw, _separate_lbfgs, train_collapsed
+from gpmpc.gp.conditioning import jitter_used
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.inducing import initial_inducing_inputs
 from gpmpc.gp.kernels import DTYPE, inv_positive_np
@@ -192,14 +193,14 @@ class CollapsedSparseGP(InducingPointGP):
             torch.as_tensor((self.train_Y - s.y_mean) / s.y_std, dtype=DTYPE, device=device),
         )
 
-    def objective(self) -> np.ndarray:
-        """(P,) FITC log marginal likelihood / VFE bound in ORIGINAL units (standardised value - N log y_std)."""
+    def objective(self, jitter: float | None = None) -> np.ndarray:
+        """(P,) FITC log marginal likelihood / VFE bound in ORIGINAL units (standardised value - N log y_std), with
+        the model's jitter or ``jitter`` (0.0: the jitter-free value, where K_uu factorises without)."""
         xs, ys = self.standardised_data()
         ls, sf2, nv = self.torch_hyperparameters()
+        j = self.jitter if jitter is None else checked_jitter(jitter)
         with torch.no_grad():
-            obj, _ = collapsed_objective_std(
-                self.method, xs, ys, torch.as_tensor(self.inducing), ls, sf2, nv, self.jitter
-            )
+            obj, _ = collapsed_objective_std(self.method, xs, ys, torch.as_tensor(self.inducing), ls, sf2, nv, j)
         return obj.numpy() - xs.shape[0] * np.log(self.standardisation.y_std)
 
     def posterior_q(self) -> tuple[np.ndarray, np.ndarray]:
@@ -231,6 +232,18 @@ class CollapsedSparseGP(InducingPointGP):
             chol=L.numpy(),
             r=r.numpy(),
         )
+
+    def conditioning(self) -> dict:
+        """Per-output conditioning of the inducing set (:func:`gpmpc.gp.conditioning.conditioning_report`) and
+        the objective both as optimised and jitter-free (``objective``, ``objective_jitter_free``; nats)."""
+        ls, sf2, _ = (t.numpy() for t in self.torch_hyperparameters())
+        return {
+            **super().conditioning(),
+            "objective": self.objective().tolist(),
+            "objective_jitter_free": self.objective(0.0).tolist(),
+            # the jitter the "jitter-free" value needed after all (0: none; K_uu did not factorise without)
+            "jitter_free_needed": jitter_used(self.inducing, ls, sf2, 0.0).tolist(),
+        }
 
     # ---- persistence --------------------------------------------------------------------------------
     def method_arrays(self) -> dict[str, np.ndarray]:

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError
-from gpmpc.gp.base import GPModel
+from gpmpc.gp.base import GPModel, InducingPointGP
 from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
 from gpmpc.gp.collapsed_train import best_per_output
 from gpmpc.gp.dataset import GPDataset
@@ -305,6 +305,15 @@ def fit_gp(
                 jitter=jitter,
                 init_inducing=init_inducing if isinstance(init_inducing, str) else "array",
             )
+    if isinstance(model, InducingPointGP):  # jitter used, effective rank, bound with and without jitter
+        settings["conditioning"] = model.conditioning()
+        log.info(
+            "%s inducing set: effective rank %s of %d, jitter used %s",
+            method,
+            settings["conditioning"]["effective_rank"],
+            model.num_inducing,
+            np.array2string(np.asarray(settings["conditioning"]["jitter_used"]), precision=2),
+        )
     hist = rec.history()
     model.metadata = {
         **settings,

@@ -26,6 +26,7 @@ from gpmpc.stages.bench_gp_data import LBFGS_ONLY_KEYS as LBFGS_ONLY_KEYS
 from gpmpc.stages.bench_gp_data import NEUTRAL_VALUES as NEUTRAL_VALUES
 from gpmpc.stages.bench_gp_data import PRIOR_KEYS as PRIOR_KEYS
 from gpmpc.stages.bench_gp_data import _baseline_config, _bench_dataset, _FitCache, _parts
+from gpmpc.stages.bench_gp_numerics import NUMERICS_KEYS, numerics_figures, reference_figures
 
 
 def _machine() -> str:
@@ -141,10 +142,16 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
 
     load0 = _loadavg()
     model, train_s = fit_from_config(data, g, seeds[0])
+    load1 = _loadavg()
+    numerics = numerics_figures(model, data)
+    ref = b.get("reference", {}).get(str(g.method)) if b.get("reference") is not None else None
+    numerics.update(reference_figures(data, g, ref, seeds[0], numerics))
     cv = [cross_validate(data, g, int(b.folds), s) for s in seeds]
     rmse = np.array([[f["rmse"] for f in folds] for folds in cv])  # (S, K, P)
     return {
         "train_s": train_s,
+        "loadavg_after_fit": load1,
+        **numerics,
         **_cv_summary(rmse, ""),
         "objective": _objective(model),
         "iterations_run": int(model.metadata.get("iterations_run", -1)),
@@ -191,6 +198,13 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
             }
             if not bool(b.get("baseline_only", False)):
                 rec.update(_main_figures(data, g, b, seeds))
+                if rec.get("objective_jitter_free") is not None:
+                    common.progress(
+                        f"[bench gp] {ds_name} {method}: bound {np.round(rec['objective'], 1).tolist()}, "
+                        f"jitter-free {np.round(rec['objective_jitter_free'], 1).tolist()}, reference "
+                        f"{np.round(rec.get('reference_objective_jitter_free') or [], 1).tolist()}; effective rank "
+                        f"{rec['effective_rank']}; export variance rel. error {rec['export_var_rel_err_max']:.1e}"
+                    )
                 common.progress(
                     f"[bench gp] {ds_name} {method}: {rec['train_s']:.2f} s "
                     f"({rec['iterations_run']} it, {rec['stop_reason']}), CV RMSE "
@@ -224,6 +238,8 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
 
 MAIN_KEYS = (
     "train_s",
+    "loadavg_after_fit",
+    *NUMERICS_KEYS,
     "cv_rmse",
     "cv_rmse_folds",
     "cv_rmse_seeds",

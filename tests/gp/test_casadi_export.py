@@ -27,7 +27,8 @@ def make_data(n, seed):
 def models():
     svgp, _ = fit_gp(make_data(300, 0), "svgp", num_inducing=20, iterations=100)
     exact, _ = fit_gp(make_data(40, 1), "exact", iterations=20)
-    return {"svgp": svgp, "exact": exact}
+    vfe, _ = fit_gp(make_data(400, 2), "vfe", num_inducing=15, iterations=60)
+    return {"svgp": svgp, "exact": exact, "vfe": vfe}
 
 
 def casadi_eval(f, Z):
@@ -47,7 +48,7 @@ def test_function_interface(models, method):
     assert f.is_a("SXFunction")
 
 
-@pytest.mark.parametrize("method", ["svgp", "exact"])
+@pytest.mark.parametrize("method", ["svgp", "exact", "vfe"])
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), spread=st.sampled_from([0.1, 1.0, 3.0, 10.0]))
 def test_casadi_equals_predict(models, method, seed, spread):
@@ -59,7 +60,7 @@ def test_casadi_equals_predict(models, method, seed, spread):
     np.testing.assert_allclose(cv, var, atol=1e-9, rtol=0)
 
 
-@pytest.mark.parametrize("method", ["svgp", "exact"])
+@pytest.mark.parametrize("method", ["svgp", "exact", "vfe"])
 def test_casadi_far_away_reverts_to_prior(models, method):
     model = models[method]
     cm, cv = casadi_eval(model.to_casadi(), np.full((1, D), 1e3))
@@ -100,22 +101,64 @@ def test_closed_form_mean_jacobian_equals_automatic_differentiation(models, meth
     np.testing.assert_allclose(closed, ad, atol=1e-10 * max(1.0, np.abs(ad).max()))
 
 
-def test_variance_factor_is_exact_or_refused():
-    """k^T B k = |U k[piv]|^2 for a PSD B = L^-T (I - R^T R) L^-1 (one triangular factor); an indefinite B
-    (|R| > 1) is refused, so the two-factor form stays in use."""
+def _variance_50_digits(model, z: np.ndarray) -> np.ndarray:
+    """Latent variance at one input z (D,) from the model's float64 constants, evaluated with 50 digits."""
+    import mpmath
+
+    mpmath.mp.dps = 50
+    t, s = model.predictive_terms(), model.standardisation
+    zs = [mpmath.mpf(float(v)) for v in (z - s.z_mean) / s.z_std]
+    out = []
+    for p in range(t.centres.shape[0]):
+        sf2 = mpmath.mpf(float(t.signal_var[p]))
+        ls = [mpmath.mpf(float(v)) for v in t.lengthscale[p]]
+        k = mpmath.matrix(
+            [
+                sf2 * mpmath.exp(-mpmath.fsum(((zs[d] - float(c[d])) / ls[d]) ** 2 for d in range(len(zs))) / 2)
+                for c in t.centres[p]
+            ]
+        )
+        a = mpmath.lu_solve(mpmath.matrix(t.chol[p].tolist()), k)
+        q = mpmath.fsum(x**2 for x in a)
+        if t.r is not None:
+            q -= mpmath.fsum(x**2 for x in mpmath.matrix(t.r[p].tolist()) * a)
+        out.append(float((sf2 - q) * mpmath.mpf(float(s.y_std[p])) ** 2))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("method", ["vfe", "svgp"])
+def test_export_variance_is_accurate_at_the_training_inputs(models, method):
+    """Where the variance is small and sf2 - k^T B k cancels, the export equals predict() and a 50-digit
+    evaluation of the same constants to 1e-9 relative."""
+    model = models[method]
+    Z = make_data(400 if method == "vfe" else 300, 2 if method == "vfe" else 0).Z
+    _, var = model.predict(Z)
+    _, cv = casadi_eval(model.to_casadi(), Z)
+    if method == "vfe":  # the regime where the subtraction cancels (400 points, 15 inducing points)
+        assert np.median(var / model.signal_variance) < 1e-2
+    np.testing.assert_allclose(cv, var, rtol=1e-9, atol=0)
+    for i in np.random.default_rng(0).choice(Z.shape[0], 3, replace=False):
+        np.testing.assert_allclose(cv[i], _variance_50_digits(model, Z[i]), rtol=1e-9, atol=0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), shrink=st.sampled_from([0.0, 0.3, 0.9, 0.999]))
+def test_variance_cholesky_is_exact_or_refused(seed, shrink):
+    """|Lt^-1 k|^2 = k^T L^-T (I - R^T R) L^-1 k for |R| < 1; |R| > 1 (I - R^T R indefinite) is refused."""
     from scipy.linalg import solve_triangular
 
-    from gpmpc.gp.casadi_export import variance_factor
+    from gpmpc.gp.casadi_export import variance_cholesky
 
-    rng = np.random.default_rng(3)
-    M = 12
+    rng = np.random.default_rng(seed)
+    M = 10
     A = rng.normal(size=(M, M))
     L = np.linalg.cholesky(A @ A.T + M * np.eye(M))
-    linv = solve_triangular(L, np.eye(M), lower=True)
     k = rng.normal(size=M)
-    for r in (None, 0.3 * np.linalg.qr(rng.normal(size=(M, M)))[0]):
-        U, piv = variance_factor(linv, r)
-        inner = np.eye(M) if r is None else np.eye(M) - r.T @ r
-        want = k @ linv.T @ inner @ linv @ k
-        np.testing.assert_allclose(np.sum((U @ k[piv]) ** 2), want, rtol=1e-12)
-    assert variance_factor(linv, 1.5 * np.eye(M)) is None
+    r = np.tril(shrink * np.linalg.qr(rng.normal(size=(M, M)))[0])
+    r = r / max(1.0, np.linalg.norm(r, 2) / max(shrink, 1e-300)) if shrink else None
+    lt = variance_cholesky(L, r)
+    assert np.allclose(lt, np.tril(lt))
+    a = solve_triangular(L, k, lower=True)
+    want = a @ a - (0.0 if r is None else np.sum((r @ a) ** 2))
+    np.testing.assert_allclose(np.sum(solve_triangular(lt, k, lower=True) ** 2), want, rtol=1e-9)
+    assert variance_cholesky(L, 1.5 * np.eye(M)) is None

@@ -24,6 +24,7 @@ TINY = [
     "bench.methods.svgp.iterations=15",
     "bench.methods.vfe.num_threads=1",
     "bench.cv_seeds=1",
+    "bench.reference.vfe.iterations=20",
 ]
 KEYS = (
     "dataset",
@@ -66,6 +67,15 @@ def test_bench_gp_writes_records_with_baseline(tmp_path):
         assert np.all(np.asarray(r["cv_diff_sem"]) >= 0)
     assert len(recs[0]["objective"]) == 6 and len(recs[0]["baseline_objective"]) == 6  # full-batch: the bound
     assert recs[1]["objective"] is None  # svgp: no deterministic final objective
+    for r in recs:  # the numerics of each sparse fit: jitter, effective rank, export accuracy
+        assert len(r["jitter_used"]) == 6 and all(j >= 1e-6 for j in r["jitter_used"])
+        assert all(1 <= k <= 4 for k in r["effective_rank"]) and r["export_instructions"] > 0
+        assert r["export_var_rel_err_max"] < 1e-8 and r["export_mean_abs_err_max"] < 1e-9
+    vfe, svgp = recs
+    assert len(vfe["objective_jitter_free"]) == 6 and len(vfe["reference_objective_jitter_free"]) == 6
+    want = (np.asarray(vfe["objective_jitter_free"]) >= vfe["reference_objective_jitter_free"]).tolist()
+    assert vfe["bound_at_least_reference"] == want and vfe["reference_train_s"] > 0
+    assert svgp["objective_jitter_free"] is None and svgp.get("reference_objective_jitter_free") is None
     assert (tmp_path / "results" / "bench" / "gp_training.csv").exists()
 
 
