@@ -53,6 +53,13 @@ allow_foreign_inputs: false
 # and to draw the predicted-vs-true disturbance figure (Fig. 6.13) to results/figures/. null: no held-out evaluation.
 eval_on: null
 
+# `gpmpc train` only: train on the collect logs of these path variants of the experiment, their samples appended in
+# this order, instead of on this run's own collect log (null). E.g. the GP of several random excitation
+# trajectories (issue 21): `gpmpc collect -m experiment=ur10e_joint trajectory=random_ur10e_fourier
+# trajectory.seed=100,101,102 'paths.variant=_x${trajectory.seed}'`, then `gpmpc train experiment=ur10e_joint
+# 'train_collect_variants=["",_x100,_x101,_x102]' paths.variant=_multi` ("" = the default collect run).
+train_collect_variants: null
+
 # A collect or evaluate run whose share of failed QP steps (the step kept the shifted previous plan) exceeds this is
 # still logged, but the stage exits with code 3 naming the share (`make` stops there); 1.0 accepts every run.
 max_qp_failure_share: 0.05

@@ -61,6 +61,7 @@ class RootSchema:
     deviations: list[DeviationSchema] = field(default_factory=list)
     allow_foreign_inputs: bool = MISSING
     eval_on: str | None = MISSING
+    train_collect_variants: list[str] | None = None
     max_qp_failure_share: float = MISSING
     progress_every: float = MISSING
 

@@ -53,11 +53,13 @@ def collect_log_problems(
     return problems
 
 
-def check_collect_log(cfg: DictConfig, log: LogData, experiment: str, *, same_settings: bool = True) -> None:
+def check_collect_log(
+    cfg: DictConfig, log: LogData, experiment: str, *, same_settings: bool = True, variant: str | None = None
+) -> None:
     """Refuse (LogError) a log that is not ``experiment``'s collect log for ``cfg``, unless ``allow_foreign_inputs``.
 
-    same_settings: also require this config's robot, sampling time and collect variant (False for a data set read
-    with its own settings, e.g. a benchmark's)."""
+    same_settings: also require this config's robot, sampling time and collect variant (``variant``, or this
+    config's; False for a data set read with its own settings, e.g. a benchmark's)."""
     robot = common.build_robot(cfg)
     problems = collect_log_problems(
         log,
@@ -65,7 +67,7 @@ def check_collect_log(cfg: DictConfig, log: LogData, experiment: str, *, same_se
         robot=str(cfg.robot.name) if same_settings else None,
         nq=robot.limits.nq if same_settings else None,
         control_period=float(cfg.sim.control_period) if same_settings else None,
-        variant=common.path_variant(cfg, "collect") if same_settings else None,
+        variant=(common.path_variant(cfg, "collect") if variant is None else variant) if same_settings else None,
     )
     if not problems:
         return

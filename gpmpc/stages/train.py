@@ -8,6 +8,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
+from gpmpc.errors import ConfigError
 from gpmpc.gp import GPDataset, residual_dataset
 from gpmpc.logs.reader import LogData, read_log
 from gpmpc.logs.writer import LogWriter
@@ -65,19 +66,49 @@ def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _collect_log(cfg: DictConfig, exp: str, variant: str | None) -> LogData:
+    """The experiment's collect log of this run (variant None) or of the given collect path variant, checked."""
+    if variant is None:
+        src, command = common.collect_log_path(cfg), common.producer(cfg, "collect", f"gpmpc collect experiment={exp}")
+    else:
+        src = common.collect_log_path(cfg).parent / f"collect{variant}.mcap"
+        command = f"gpmpc collect experiment={exp} with the settings of collect variant '{variant}'" + (
+            f" (paths.variant={variant})" if variant else ""
+        )
+    log = read_log(src, producer=command, require_topics=("/state/measured", "/control/u"))
+    check_collect_log(cfg, log, exp, variant=variant)
+    return log
+
+
+def training_data(cfg: DictConfig, exp: str) -> tuple[GPDataset, list[str]]:
+    """The residual data set (4.33) of this run's collect log, or of the collect logs of ``train_collect_variants``
+    appended in order (each log's residuals from its own consecutive samples); and the source paths."""
+    variants = cfg.get("train_collect_variants")
+    if variants is not None and len(variants) == 0:
+        raise ConfigError(
+            "train_collect_variants", "is an empty list", 'use null (this run\'s collect log) or e.g. ["", _x100]'
+        )
+    logs = [_collect_log(cfg, exp, None)] if variants is None else [_collect_log(cfg, exp, str(v)) for v in variants]
+    parts = [dataset_from_log(log, float(cfg.sim.control_period)) for log in logs]
+    first = parts[0]
+    data = GPDataset(
+        np.concatenate([d.Z for d in parts]),
+        np.concatenate([d.Y for d in parts]),
+        input_names=first.input_names,
+        output_names=first.output_names,
+    )
+    return data, [str(log.path) for log in logs]
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     exp = str(cfg.experiment.name)
-    src = common.collect_log_path(cfg)
-    log = read_log(
-        src,
-        producer=common.producer(cfg, "collect", f"gpmpc collect experiment={exp}"),
-        require_topics=("/state/measured", "/control/u"),
-    )
-    check_collect_log(cfg, log, exp)
-    data = dataset_from_log(log, float(cfg.sim.control_period))
+    data, sources = training_data(cfg, exp)
+    src = sources[0] if len(sources) == 1 else sources
     g = cfg.gp
     label = f"[train {exp} {g.method}]"
     common.announce_variant(cfg, "train", label)
+    if len(sources) > 1:
+        common.progress(f"{label} training on {len(sources)} collect logs: {', '.join(sources)}")
     common.progress(f"{label} N={data.Z.shape[0]} samples, D={data.Z.shape[1]} inputs, P={data.Y.shape[1]} outputs")
     every = max(1, int(g.iterations) // 10)
 
@@ -93,13 +124,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     mean, _ = model.predict(data.Z)
     rmse = np.sqrt(np.mean((mean - data.Y) ** 2, axis=0))
     model.metadata.update(
-        {
-            "experiment": exp,
-            "source_log": str(src),
-            "train_s": train_s,
-            "seed": int(cfg.seed),
-            "train_rmse": rmse.tolist(),
-        }
+        {"experiment": exp, "source_log": src, "train_s": train_s, "seed": int(cfg.seed), "train_rmse": rmse.tolist()}
     )
     other = cfg.get("eval_on")
     heldout = None
