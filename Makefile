@@ -106,10 +106,26 @@ STUDY_SYSTEMS := study_ur10e_task,study_ur10e_joint,study_space_joint,study_plan
 STUDY_GPS     := data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/ur10e_task/gp_svgp.npz \
 	data/space_joint/gp_svgp.npz
 
-study: $(STAMP) $(STUDY_GPS)
+# Variant `multi` (UR10e joint space): the GP trained on ur10e_joint's own trajectory plus STUDY_X random excitation
+# references (reference seeds 100.., disjoint from the study's 0..K-1; collected by the same linear MPC with the same
+# excitation), then GP-MPC with it on the study's references (paths.variant=_multi_r<seed>). The GP is made once: delete
+# data/ur10e_joint/gp_vfe_multi.npz to remake it (e.g. with another STUDY_X).
+STUDY_X       ?= 8
+STUDY_X_END    = $(shell expr 100 + $(STUDY_X))
+STUDY_X_LOGS   = $(shell seq -s, -f '_x%g' 100 $$((99 + $(STUDY_X))))
+
+data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
+	$(GPMPC) collect -m experiment=ur10e_joint trajectory=random_ur10e_fourier 'trajectory.seed=range(100,$(STUDY_X_END))' \
+		'paths.variant=_x$${trajectory.seed}' $(LAUNCHER) 'hydra.sweep.dir=$${paths.results_dir}/multirun/study_collect' $(ARGS)
+	$(GPMPC) train experiment=ur10e_joint 'train_collect_variants=["",$(STUDY_X_LOGS)]' paths.variant=_multi $(ARGS)
+
+study: $(STAMP) $(STUDY_GPS) data/ur10e_joint/gp_vfe_multi.npz
 	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
 		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
+	-$(GPMPC) evaluate -m experiment=study_ur10e_joint controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
+		experiment.gp_variant=_multi 'paths.variant=_multi_r$${trajectory.seed}' $(LAUNCHER) \
+		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi' $(ARGS)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 

@@ -15,7 +15,7 @@ variant; ``n_runs`` = the runs used) and the figures ``study_ratio_box.png`` and
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +54,8 @@ SUMMARY_COLUMNS = [
 @dataclass(frozen=True)
 class StudyPlan:
     """The runs a study reads: ``systems`` label -> experiment, ``controllers``, ``baseline`` (one of them),
-    ``seeds``, ``variants`` label -> file-stem suffix pattern with ``{seed}``, ``baseline_variant`` (None: same)."""
+    ``seeds``, ``variants`` label -> file-stem suffix pattern with ``{seed}``, ``baseline_variant`` (None: same),
+    ``scope`` variant label -> (systems, controllers) it is run for (a label not in it: every one)."""
 
     systems: dict[str, str]
     controllers: list[str]
@@ -62,6 +63,11 @@ class StudyPlan:
     seeds: list[int]
     variants: dict[str, str]
     baseline_variant: str | None
+    scope: dict[str, tuple[list[str], list[str]]] = field(default_factory=dict)
+
+    def in_scope(self, label: str, system: str, controller: str) -> bool:
+        systems, controllers = self.scope.get(label, (list(self.systems), self.controllers))
+        return system in systems and controller in controllers
 
     def expected(self, results_dir: Path) -> list[dict[str, Any]]:
         """One record per expected run: its keys, seed and log path."""
@@ -77,6 +83,7 @@ class StudyPlan:
             for system, exp in self.systems.items()
             for label, pattern in self.variants.items()
             for ctrl in self.controllers
+            if self.in_scope(label, system, ctrl)
             for seed in self.seeds
         ]
 
@@ -144,7 +151,43 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
     if bv is not None and str(bv) not in variants:
         raise ConfigError("study.baseline_variant", f"'{bv}' is not a label of study.variants", "null or e.g. thesis")
     seeds = list(range(first, first + n))
-    return StudyPlan(systems, controllers, baseline, seeds, variants, None if bv is None else str(bv))
+    scope = _variant_scope(s, variants, systems, controllers)
+    return StudyPlan(systems, controllers, baseline, seeds, variants, None if bv is None else str(bv), scope)
+
+
+def _variant_scope(
+    s: DictConfig, variants: dict[str, str], systems: dict[str, str], controllers: list[str]
+) -> dict[str, tuple[list[str], list[str]]]:
+    """study.variant_scope: variant label -> {systems: [...], controllers: [...]} (either key left out: all); the
+    systems left out by study.include drop out."""
+    node = s.get("variant_scope") or {}
+    out = {}
+    for label, entry in node.items():
+        field_ = f"study.variant_scope.{label}"
+        if str(label) not in variants:
+            raise ConfigError(field_, f"'{label}' is not a label of study.variants", f"one of {sorted(variants)}")
+        if not isinstance(entry, DictConfig) or set(entry.keys()) - {"systems", "controllers"}:
+            raise ConfigError(
+                field_,
+                f"expected {{systems: [...], controllers: [...]}}, got {entry!r}",
+                "e.g. {controllers: [gp_mpc]}",
+            )
+        sys_ = [str(x) for x in entry.get("systems", list(systems))]
+        every = _mapping(s, "systems", "{planar2: study_planar2}")
+        if [x for x in sys_ if x not in every]:
+            raise ConfigError(
+                f"{field_}.systems",
+                f"{[x for x in sys_ if x not in every]} not labels of study.systems {sorted(every)}",
+                "e.g. [ur10e_joint]",
+            )
+        ctrl = [str(x) for x in entry.get("controllers", controllers)]
+        unknown = [x for x in ctrl if x not in controllers]
+        if unknown:
+            raise ConfigError(
+                f"{field_}.controllers", f"{unknown} not in study.controllers {controllers}", "e.g. [gp_mpc]"
+            )
+        out[str(label)] = ([x for x in sys_ if x in systems], ctrl)
+    return out
 
 
 # ---- one run ------------------------------------------------------------------------------------------------------

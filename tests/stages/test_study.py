@@ -148,6 +148,9 @@ def test_add_ratios_against_another_variant():
         ("study.include=[mars]", "study.include"),
         ("study.baseline_variant=other", "study.baseline_variant"),
         ("study.systems.planar2=study_planar3", "study.systems.planar2"),
+        ("+study.variant_scope.other={controllers: [gp_mpc]}", "study.variant_scope.other"),
+        ("study.variant_scope.multi.controllers=[mpc]", "study.variant_scope.multi.controllers"),
+        ("study.variant_scope.multi.systems=[mars]", "study.variant_scope.multi.systems"),
     ],
 )
 def test_bad_study_settings_name_the_field(override, field, tmp_path):
@@ -155,6 +158,16 @@ def test_bad_study_settings_name_the_field(override, field, tmp_path):
     with pytest.raises(ConfigError) as err:
         study.plan_from_config(cfg.study)
     assert err.value.field == field
+
+
+def test_a_variant_scope_limits_the_expected_runs(tmp_path):
+    plan = study.plan_from_config(compose_cfg(["study.n_references=2"], tmp_path).study)
+    runs = plan.expected(tmp_path)
+    multi = {(r["system"], r["controller"]) for r in runs if r["variant"] == "multi"}
+    assert multi == {("ur10e_joint", "gp_mpc")}
+    thesis = {(r["system"], r["controller"]) for r in runs if r["variant"] == "thesis"}
+    assert len(thesis) == len(plan.systems) * len(plan.controllers)
+    assert all(r["log"].endswith(f"gp_mpc_multi_r{r['seed']}.mcap") for r in runs if r["variant"] == "multi")
 
 
 def test_bad_study_setting_exits_2_through_the_cli(tmp_path):
