@@ -60,3 +60,23 @@ def test_a_trained_sparse_gp_records_its_conditioning(method):
         np.testing.assert_allclose(rep["objective"], model.objective(), rtol=1e-12)
         np.testing.assert_allclose(rep["objective_jitter_free"], model.objective(0.0), rtol=1e-12)
         assert np.all(np.abs(np.subtract(rep["objective"], rep["objective_jitter_free"])) < 1.0)
+
+
+def test_the_recorded_jitter_is_the_one_predict_and_the_export_factorise_with():
+    """K_uu + jitter_used sf2 I reproduces predict()'s Cholesky factor (the export is built from it), also where
+    K_uu needed more than the configured jitter (two inducing inputs on top of each other, jitter 0)."""
+    from gpmpc.gp.collapsed import VFE
+
+    rng = np.random.default_rng(4)
+    Z = rng.normal(size=(60, 2))
+    data = GPDataset(Z, np.stack([np.sin(Z[:, 0]), Z[:, 1] ** 2], 1))
+    zu = Z[:6].copy()
+    zu[5] = zu[4]
+    model = VFE.from_hyperparameters(data, zu, [[1.0, 1.5], [0.8, 1.2]], [1.0, 2.0], [0.01, 0.02], jitter=0.0)
+    used = np.asarray(model.conditioning()["jitter_used"])
+    ls, sf2, _ = (t.numpy() for t in model.torch_hyperparameters())
+    kuu = kernel_of_inducing(model.inducing, ls) * sf2[:, None, None]
+    chol = model.predictive_terms().chol
+    for p in range(2):
+        want = np.linalg.cholesky(kuu[p] + used[p] * sf2[p] * np.eye(6))
+        np.testing.assert_allclose(chol[p], want, rtol=1e-9, atol=1e-10 * np.sqrt(sf2[p]))  # a tiny pivot: rounding

@@ -29,7 +29,7 @@ def test_training_on_two_collect_logs_appends_their_samples(two_logs):
     tmp = two_logs
     one, _ = train.training_data(compose_cfg([*TINY, "paths.variant=_a"], tmp), "planar2_train")
     other, _ = train.training_data(compose_cfg([*TINY, "paths.variant=_b"], tmp), "planar2_train")
-    cfg = compose_cfg([*TINY, 'train_collect_variants=[_a,_b]', "paths.variant=_both"], tmp)
+    cfg = compose_cfg([*TINY, "train_collect_variants=[_a,_b]", "paths.variant=_both"], tmp)
     both, sources = train.training_data(cfg, "planar2_train")
     np.testing.assert_array_equal(both.Z, np.concatenate([one.Z, other.Z]))
     np.testing.assert_array_equal(both.Y, np.concatenate([one.Y, other.Y]))
