@@ -106,24 +106,35 @@ STUDY_SYSTEMS := study_ur10e_task,study_ur10e_joint,study_space_joint,study_plan
 STUDY_GPS     := data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/ur10e_task/gp_svgp.npz \
 	data/space_joint/gp_svgp.npz
 
-# Variant `multi` (UR10e joint space): the GP trained on ur10e_joint's own trajectory plus STUDY_X random excitation
-# references (reference seeds 100.., disjoint from the study's 0..K-1; collected by the same linear MPC with the same
-# excitation), then GP-MPC with it on the study's references (paths.variant=_multi_r<seed>). The GP is made once: delete
-# data/ur10e_joint/gp_vfe_multi.npz to remake it (e.g. with another STUDY_X).
+# Variant `multi` (UR10e joint space and planar arm): the GP trained on the training experiment's own trajectory plus
+# STUDY_X random excitation references (reference seeds 100.., disjoint from the study's 0..K-1; collected by the same
+# linear MPC with the same excitation), then GP-MPC with it on the study's references (paths.variant=_multi_r<seed>).
+# The planar arm's multi GP takes the SVGP's own ELBO hyperparameters (the thesis' choice): its exact-ML step is
+# O(N^3) in the 9000 samples (8.5 GB and over 5 min before it was stopped). Each GP is made once: delete
+# data/<experiment>/gp_<method>_multi.npz to remake it (e.g. with another STUDY_X).
 STUDY_X       ?= 8
 STUDY_X_END    = $(shell expr 100 + $(STUDY_X))
 STUDY_X_LOGS   = $(shell seq -s, -f '_x%g' 100 $$((99 + $(STUDY_X))))
+STUDY_MULTI   := data/ur10e_joint/gp_vfe_multi.npz data/planar2_train/gp_svgp_multi.npz
+
+# $(call multi_gp,<training experiment>,<random reference family>,<extra train overrides>)
+define multi_gp
+	$(GPMPC) collect -m experiment=$(1) trajectory=$(2) 'trajectory.seed=range(100,$(STUDY_X_END))' \
+		'paths.variant=_x$${trajectory.seed}' $(LAUNCHER) 'hydra.sweep.dir=$${paths.results_dir}/multirun/study_collect_$(1)' $(ARGS)
+	$(GPMPC) train experiment=$(1) 'train_collect_variants=["",$(STUDY_X_LOGS)]' paths.variant=_multi $(3) $(ARGS)
+endef
 
 data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
-	$(GPMPC) collect -m experiment=ur10e_joint trajectory=random_ur10e_fourier 'trajectory.seed=range(100,$(STUDY_X_END))' \
-		'paths.variant=_x$${trajectory.seed}' $(LAUNCHER) 'hydra.sweep.dir=$${paths.results_dir}/multirun/study_collect' $(ARGS)
-	$(GPMPC) train experiment=ur10e_joint 'train_collect_variants=["",$(STUDY_X_LOGS)]' paths.variant=_multi $(ARGS)
+	$(call multi_gp,ur10e_joint,random_ur10e_fourier,)
 
-study: $(STAMP) $(STUDY_GPS) data/ur10e_joint/gp_vfe_multi.npz
+data/planar2_train/gp_svgp_multi.npz: | $(STAMP) data/planar2_train/gp_svgp.npz
+	$(call multi_gp,planar2_train,random_planar,gp.hyperparameters=elbo)
+
+study: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
 	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
 		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
-	-$(GPMPC) evaluate -m experiment=study_ur10e_joint controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
+	-$(GPMPC) evaluate -m experiment=study_ur10e_joint,study_planar2 controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
 		experiment.gp_variant=_multi 'paths.variant=_multi_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi' $(ARGS)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)

@@ -17,15 +17,15 @@ first_seed: 0          # first reference seed (trajectory.seed)
 # Variant label -> the file-stem suffix of its runs, `{seed}` standing for the reference seed: the suffix the sweep
 # gave through paths.variant. `thesis`: GP-MPC with the GP trained on the training experiment's single trajectory.
 # `multi`: GP-MPC with the GP trained on the training trajectory plus STUDY_X random excitation references
-# (`make study`: data/ur10e_joint/gp_vfe_multi.npz from `gpmpc train train_collect_variants=[...]`; UR10e joint
-# space only, see variant_scope).
+# (`make study`: data/<experiment>/gp_<method>_multi.npz from `gpmpc train train_collect_variants=[...]`; UR10e joint
+# space and planar arm, see variant_scope).
 variants:
   thesis: _r{seed}
   multi: _multi_r{seed}
 # Variant label -> the systems and controllers it is run for (a key left out: all of them; a label left out: every
-# system and controller). The multi variant only changes GP-MPC, and only ur10e_joint has its GP so far.
+# system and controller). The multi variant only changes GP-MPC, and only these systems have its GP so far.
 variant_scope:
-  multi: {systems: [ur10e_joint], controllers: [gp_mpc]}
+  multi: {systems: [ur10e_joint, planar2], controllers: [gp_mpc]}
 # The variant whose baseline runs the ratios are taken against (null: the baseline of the same variant): every
 # variant is compared with the same linear MPC runs of the thesis variant.
 baseline_variant: thesis

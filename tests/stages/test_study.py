@@ -164,7 +164,7 @@ def test_a_variant_scope_limits_the_expected_runs(tmp_path):
     plan = study.plan_from_config(compose_cfg(["study.n_references=2"], tmp_path).study)
     runs = plan.expected(tmp_path)
     multi = {(r["system"], r["controller"]) for r in runs if r["variant"] == "multi"}
-    assert multi == {("ur10e_joint", "gp_mpc")}
+    assert multi == {("ur10e_joint", "gp_mpc"), ("planar2", "gp_mpc")}
     thesis = {(r["system"], r["controller"]) for r in runs if r["variant"] == "thesis"}
     assert len(thesis) == len(plan.systems) * len(plan.controllers)
     assert all(r["log"].endswith(f"gp_mpc_multi_r{r['seed']}.mcap") for r in runs if r["variant"] == "multi")
