@@ -124,6 +124,14 @@ define multi_gp
 	$(GPMPC) train experiment=$(1) 'train_collect_variants=["",$(STUDY_X_LOGS)]' paths.variant=_multi $(3) $(ARGS)
 endef
 
+# $(call multi_eval,<study experiment>): GP-MPC with the multi GP on the study's references (one sweep per experiment:
+# Hydra composes a multirun's overrides with the default experiment first, which has no experiment.gp_variant)
+define multi_eval
+	-$(GPMPC) evaluate -m experiment=$(1) controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
+		experiment.gp_variant=_multi 'paths.variant=_multi_r$${trajectory.seed}' $(LAUNCHER) \
+		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi_$(1)' $(ARGS)
+endef
+
 data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
 	$(call multi_gp,ur10e_joint,random_ur10e_fourier,)
 
@@ -134,9 +142,8 @@ study: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
 	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
 		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
-	-$(GPMPC) evaluate -m experiment=study_ur10e_joint,study_planar2 controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
-		experiment.gp_variant=_multi 'paths.variant=_multi_r$${trajectory.seed}' $(LAUNCHER) \
-		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi' $(ARGS)
+	$(call multi_eval,study_ur10e_joint)
+	$(call multi_eval,study_planar2)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 
