@@ -64,7 +64,11 @@ def pivoted_conditional_variances(k: np.ndarray) -> np.ndarray:
 def effective_rank(zu: np.ndarray, ls: np.ndarray, tol: float = RANK_TOLERANCE) -> list[int]:
     """Per output, the number of inducing inputs whose conditional variance given the others (greedy order)
     exceeds ``tol`` sf2."""
-    kuu = kernel_of_inducing(zu, ls)
+    return _ranks(kernel_of_inducing(zu, ls), tol)
+
+
+def _ranks(kuu: np.ndarray, tol: float) -> list[int]:
+    """Effective rank of each K_uu / sf2 (P, M, M) at ``tol``."""
     return [int((pivoted_conditional_variances(kp) > tol).sum()) for kp in kuu]
 
 
@@ -85,7 +89,7 @@ def conditioning_report(zu: np.ndarray, ls: np.ndarray, sf2: np.ndarray, jitter:
     kuu = kernel_of_inducing(zu, ls)
     return {
         "jitter_used": jitter_used(zu, ls, sf2, jitter).tolist(),
-        "effective_rank": effective_rank(zu, ls),
+        "effective_rank": _ranks(kuu, RANK_TOLERANCE),  # the kernel matrix computed once for all three
         "effective_rank_tolerance": RANK_TOLERANCE,
         "kuu_min_eigenvalue": [float(np.linalg.eigvalsh(kp)[0]) for kp in kuu],
         "closest_inducing_pair": closest_pair(zu, ls),
