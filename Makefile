@@ -132,6 +132,15 @@ define multi_eval
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi_$(1)' $(ARGS)
 endef
 
+# $(call online_eval,<study experiment>,<GP override>,<run prefix>): GP-MPC with the online sliding dictionary
+# (variants online and multi_online, conf/study/default.yaml; STUDY_ONLINE: controller.mpc.online)
+STUDY_ONLINE ?= {size: 20, stride: 1}
+define online_eval
+	-$(GPMPC) evaluate -m experiment=$(1) controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
+		$(2) 'controller.mpc.online=$(STUDY_ONLINE)' 'paths.variant=$(3)_r$${trajectory.seed}' \
+		$(LAUNCHER) 'hydra.sweep.dir=$${paths.results_dir}/multirun/study$(3)_$(1)' $(ARGS)
+endef
+
 data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
 	$(call multi_gp,ur10e_joint,random_ur10e_fourier,)
 
@@ -144,6 +153,8 @@ study: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
 	$(call multi_eval,study_ur10e_joint)
 	$(call multi_eval,study_planar2)
+	$(call online_eval,study_ur10e_joint,,_online)
+	$(call online_eval,study_ur10e_joint,experiment.gp_variant=_multi,_multi_online)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 

@@ -30,6 +30,13 @@ mpc:
   # data (relative variance <= f), 0 where the GP extrapolates. The tightening keeps the GP's variance
   # (gpmpc/control/variance_gate.py). e.g. controller.mpc.variance_gate='{power: 2, floor: 0.05}'
   variance_gate: null
+  # Online update (issue 21): null = off. {size: W, stride: s} keeps the last W measured residuals of the planning
+  # GP (one every s control periods, y = pinv(B_d)(x_k+1 - A x_k - B u_k) - mu(z_k), 4.33) and adds their GP
+  # posterior mean, with the trained GP's own kernel and noise, to the OCP's mean dynamics; recomputed after every new
+  # point (inside the reported preparation time), the dictionary enters the OCP as stage parameters
+  # (gpmpc/control/online_gp.py). The tightening keeps the trained GP's variance. Joint space only.
+  # e.g. controller.mpc.online='{size: 20, stride: 1}'
+  online: null
   # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)
   # | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. hpipm vs osqp per step (gpmpc bench solver, 2 cores):
   # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms before warm_start 2 (OSQP refactorises its KKT matrix whenever the

@@ -7,6 +7,10 @@ kind: random           # a random reference family (gpmpc/trajectories/random.py
 family: planar_curve   # planar_curve (this file) | fourier | pose_curve
 seed: 0                # reference seed: each seed draws one reference (a study sweeps it, paths.variant=_r<seed>)
 safety: 0.8            # the reference keeps this fraction of robot.limits (|q|, |qd|, |qdd|) on the check grid [-]
+input_check_dt: 0.05   # also reject draws the simulated plant cannot follow within the input bounds: the acceleration
+                       # input u* = FD_prior(q, qd, ID_true(q, qd, qdd_ref)) the computed-torque controllers would need
+                       # keeps `safety` x the qdd limits, checked every this many seconds of the check window [s]
+                       # (gpmpc/trajectories/random.py; null: q, qd, qdd only, as before issue 21's input check)
 check_duration: 20.0   # window [s] of the limit/workspace check (covers experiment.duration + the MPC horizon)
 check_dt: 0.01         # step [s] of the dense check grid (qdd by finite differences of the reference qd)
 max_attempts: 500      # rejected draws are redrawn from the seed's stream at most this often (then a ConfigError)

@@ -8,6 +8,10 @@ kind: random           # a random reference family (gpmpc/trajectories/random.py
 family: pose_curve     # planar_curve | fourier | pose_curve (this file)
 seed: 0                # reference seed: each seed draws one reference (a study sweeps it, paths.variant=_r<seed>)
 safety: 0.8            # the IK joint path keeps this fraction of robot.limits (2 pi, 1 rad/s, 10 rad/s^2) [-]
+input_check_dt: 0.05   # also reject draws the simulated plant cannot follow within the input bounds: the acceleration
+                       # input u* = FD_prior(q, qd, ID_true(q, qd, qdd_ref)) the computed-torque controllers would need
+                       # keeps `safety` x the qdd limits, checked every this many seconds of the check window [s]
+                       # (gpmpc/trajectories/random.py; null: q, qd, qdd only, as before issue 21's input check)
 check_duration: 12.0   # window [s] of the IK/limit check (covers experiment.duration + the MPC horizon)
 check_dt: 0.05         # step [s] of the check grid (inverse kinematics at every point, qd, qdd by differences)
 max_attempts: 100      # rejected draws are redrawn from the seed's stream at most this often (then a ConfigError)

@@ -7,6 +7,10 @@ kind: random           # a random reference family (gpmpc/trajectories/random.py
 family: fourier        # planar_curve | fourier (this file) | pose_curve
 seed: 0                # reference seed: each seed draws one reference (a study sweeps it, paths.variant=_r<seed>)
 safety: 0.8            # q, qd, qdd keep this fraction of robot.limits (experiment: 2 pi, 1 rad/s, 10 rad/s^2) [-]
+input_check_dt: 0.05   # also reject draws the simulated plant cannot follow within the input bounds: the acceleration
+                       # input u* = FD_prior(q, qd, ID_true(q, qd, qdd_ref)) the computed-torque controllers would need
+                       # keeps `safety` x the qdd limits, checked every this many seconds of the check window [s]
+                       # (gpmpc/trajectories/random.py; null: q, qd, qdd only, as before issue 21's input check)
 check_duration: 40.0   # window [s] of the limit check: one period 2 pi / w_f of the series
 check_dt: 0.01         # step [s] of the dense check grid
 max_attempts: 200      # rejected draws are redrawn from the seed's stream at most this often (then a ConfigError)

@@ -8,11 +8,13 @@ dropped.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
+from time import perf_counter_ns
 
 import casadi as ca
 import numpy as np
 
-from gpmpc.control.base import RTIController
+from gpmpc.control.base import RTIController, StepResult
 from gpmpc.control.chance import (
     _check_gp,
     gp_mean_jacobian,
@@ -22,6 +24,7 @@ from gpmpc.control.chance import (
 )
 from gpmpc.control.double_integrator import disturbance_matrix
 from gpmpc.control.linear_mpc import _fld, backend_settings, feedback_linearised_weights, init_joint_space, tracking_ocp
+from gpmpc.control.online_gp import SEKernel, SlidingDictionary, correction_function, parse_online
 from gpmpc.control.variance_gate import gated_gp, parse_variance_gate
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.rti import RTISolver
@@ -42,7 +45,11 @@ class GPMPC(RTIController):
     :mod:`gpmpc.ocp.rti`). variance_gate: None (off: the GP's mean as it is) or {power, floor}: the OCP's
     dynamics (and the mean Jacobian of the covariance propagation) use the mean scaled by
     w = clip((1 - var/sigma_f^2)/(1 - floor), 0, 1)^power (:mod:`gpmpc.control.variance_gate`); the variance, hence
-    the tightening, is the GP's. :meth:`gp_eval` logs the GP itself, ungated.
+    the tightening, is the GP's. :meth:`gp_eval` logs the GP itself, ungated. online: None (off) or {size, stride}:
+    a sliding dictionary of the last measured residuals of the planning GP corrects its mean online
+    (:mod:`gpmpc.control.online_gp`; joint space only); it needs gp_hyperparameters {lengthscales (nq, 3 nq),
+    signal_var (nq,), noise_var (nq,)} in original units (the trained GP's). The time of its update is part of the
+    reported preparation time.
     """
 
     name = "gp_mpc"
@@ -63,6 +70,8 @@ class GPMPC(RTIController):
         include_process_noise: bool = True,
         margin_cap: float = 0.9,
         variance_gate: Mapping | None = None,
+        online: Mapping | None = None,
+        gp_hyperparameters: Mapping | None = None,
         terminal="riccati",
         qp: Mapping | None = None,
         qp_solver: str = "osqp",
@@ -116,6 +125,7 @@ class GPMPC(RTIController):
         self.tighten = bool(tighten)
         self.include_process_noise = bool(include_process_noise)
 
+        self.online = self._online_dictionary(online, gp_hyperparameters, task_space, field_prefix)
         sym = symbol_order(plan_gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
         x = sym.sym("x", self.nx)
         u = sym.sym("u", self.nu)
@@ -123,13 +133,20 @@ class GPMPC(RTIController):
         outs = plan_gp.call([z])
         mu = ca.reshape(outs[0], nq, 1)
         dmu = gp_mean_jacobian(plan_gp, z, outs)  # (nq, nx + nu)
+        ins, n_p = [x, u], 0
+        if self.online is not None:  # mu_off + c (online_gp), Z_W and alpha as stage parameters
+            corr = correction_function(self.online.kernel, self.online.W)
+            n_p = corr.size1_in(1)
+            p = sym.sym("p", n_p)
+            c, dc = corr.call([z, p])
+            mu, dmu, ins = mu + c, dmu + dc, [x, u, p]
         Bd = ca.DM(self.Bd)
         nominal = ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
         prior = ca.Function("prior", [x, u], [nominal])
         jx = ca.DM(self.A) + ca.mtimes(Bd, dmu[:, : self.nx])
         ju = ca.DM(self.B) + ca.mtimes(Bd, dmu[:, self.nx :])
         F = ca.Function(  # (4.41)/(5.9b) with its Jacobians (A_i, B_i) of the linearisation (3.13)
-            "gp_dynamics", [x, u], [nominal + ca.mtimes(Bd, mu), jx, ju]
+            "gp_dynamics", ins, [nominal + ca.mtimes(Bd, mu), jx, ju]
         )
         self.dynamics = F
         margins = stages = None
@@ -151,6 +168,7 @@ class GPMPC(RTIController):
             margin_stages=stages,
             margin_cap=margin_cap,
             field_prefix=field_prefix,
+            n_p=n_p,
         )
         self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 
@@ -161,6 +179,67 @@ class GPMPC(RTIController):
         self._gp_buf.set_arg(0, memoryview(self._gp_in))
         self._gp_buf.set_res(0, memoryview(self._gp_mean))
         self._gp_buf.set_res(1, memoryview(self._gp_var))
+        self._plan_in = np.zeros(self.nx + self.nu)
+        self._plan_mean = np.zeros(nq)
+        self._plan_buf, self._plan_trig = plan_gp.buffer()
+        self._plan_buf.set_arg(0, memoryview(self._plan_in))
+        self._plan_buf.set_res(0, memoryview(self._plan_mean))
+        self._pinv_bd = np.linalg.pinv(self.Bd)
+        self._online_ns = 0
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x_k, u_k) of the last feedback
+        self._sample: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (x_k, u_k, x_k+1), not yet taken
+
+    def _online_dictionary(self, online, hyperparameters, task_space, prefix: str) -> SlidingDictionary | None:
+        settings = parse_online(online, _fld(prefix, "online"))
+        if settings is None:
+            return None
+        if task_space is not None:
+            raise ConfigError(
+                _fld(prefix, "online"),
+                "the online dictionary is for joint-space GP-MPC (its stage parameters hold the dictionary)",
+                "set controller.mpc.online=null with a task-space cost",
+            )
+        if hyperparameters is None:
+            raise ConfigError(
+                _fld(prefix, "gp_hyperparameters"),
+                "the online dictionary needs the GP's kernel hyperparameters",
+                "pass gp_hyperparameters (gpmpc.stages.rollout passes the trained GP's)",
+            )
+        kernel = SEKernel.of(hyperparameters, self.nq, self.nx + self.nu, _fld(prefix, "gp_hyperparameters"))
+        return SlidingDictionary(kernel, settings)
+
+    def reset(self, x0: np.ndarray, u0: np.ndarray | None = None) -> None:
+        super().reset(x0, u0)
+        self._last = self._sample = None
+        if self.online is not None:
+            self.online.reset()
+            self.solver.set_params(self.online.params)
+
+    def prepare(self, ref: np.ndarray) -> float:
+        """As :meth:`RTIController.prepare`, after taking the newest residual sample into the online dictionary."""
+        if self.online is None:
+            return super().prepare(ref)
+        t0 = perf_counter_ns()
+        if self._sample is not None:
+            x, u, x_next = self._sample
+            self._sample = None
+            self._plan_in[: self.nx], self._plan_in[self.nx :] = x, u
+            self._plan_trig()
+            y = self._pinv_bd @ (x_next - self.A @ x - self.B @ u)  # (4.33)
+            if self.online.add(self._plan_in.copy(), y - self._plan_mean):
+                self.solver.set_params(self.online.params)
+        self._online_ns = perf_counter_ns() - t0
+        return super().prepare(ref) + self._online_ns * 1e-6
+
+    def feedback(self, x0: np.ndarray) -> StepResult:
+        res = super().feedback(x0)
+        if self.online is None:
+            return res
+        x = np.asarray(x0, dtype=float).reshape(-1)[: self.nx].copy()
+        if self._last is not None:
+            self._sample = (*self._last, x)
+        self._last = (x, np.asarray(res.u, dtype=float).copy())
+        return replace(res, t_prep_ms=res.t_prep_ms + self._online_ns * 1e-6)
 
     def gp_eval(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """GP disturbance mean (nq,) and latent variance (nq,) at x (nx,), u (nu,), for logging."""

@@ -281,10 +281,11 @@ def tracking_ocp(
     margin_stages=None,
     margin_cap: float = 0.9,
     field_prefix: str = "",
+    n_p: int = 0,
 ) -> OCP:
     """The joint-space tracking OCP (5.5 / 5.9) of a feedback-linearised controller with weights Q, R, P,
     state box from ``ctrl.limits`` (soft with ``ctrl.slack_l1/l2`` when set) and the acceleration input
-    bounded by qdd limits."""
+    bounded by qdd limits; n_p stage parameters taken by F as its 3rd input (0: none)."""
     lim = ctrl.limits
     ocp = OCP(
         N=ctrl.horizon,
@@ -306,6 +307,7 @@ def tracking_ocp(
         slack_l2=getattr(ctrl, "slack_l2", None),
         stage_scale=ctrl.stage_scale,
         margin_cap=margin_cap,
+        n_p=n_p,
     )
     return apply_cost_options(ctrl, ocp, field_prefix)
 

@@ -65,6 +65,12 @@ def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
             "expression inside the OCP would be too large to build and evaluate in real time",
             "train a sparse GP (gp=svgp, gp.num_inducing ~ 20) or raise controller.max_gp_support",
         )
+    if cfg.controller.mpc.get("online") is not None:  # the online dictionary's kernel is the GP's (online_gp)
+        model_kwargs["gp_hyperparameters"] = {
+            "lengthscales": gp.lengthscales,
+            "signal_var": gp.signal_variance,
+            "noise_var": gp.noise_variance,
+        }
     ctrl = make(**model_kwargs, gp=gp.to_casadi(), gp_noise_var=gp.noise_variance)
     return ctrl, gp
 

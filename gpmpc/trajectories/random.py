@@ -13,9 +13,16 @@ Families (``family`` of conf/trajectory/random_*.yaml):
 Every reference starts where the robot starts, at rest: the initial joint angles are the reference at t = 0 (the
 Fourier centre, the inverse kinematics of the curve's first point), and the exponential blend (5.21), whose rate is
 zero at t = 0, ramps the reference velocity up from zero. A draw is accepted only when the reference the existing
-builder makes from it keeps ``safety`` x the limits on a dense grid (``check_dt`` over ``check_duration``); a
-rejected draw is redrawn from the same seeded stream (at most ``max_attempts``), so a seed always gives the same
-reference.
+builder makes from it keeps ``safety`` x the limits on a dense grid (``check_dt`` over ``check_duration``) and
+(every ``input_check_dt``) when the simulated plant can follow it within the controllers' input bounds: the
+acceleration input u* that makes the TRUE model (friction included) move along the reference under the
+controllers' computed-torque law tau = ID_prior(q, qd, u) (5.2), u* = FD_prior(q, qd, ID_true(q, qd, qdd_ref)),
+keeps ``safety`` x the qdd limits too (:func:`within_input_limits`). Without it a reference can ask for more than
+any controller may command where the prior and the true model differ most. Measured on the 20 UR10e study seeds
+before the check existed: over the 40 s window 8 draws needed |u*| > 10 rad/s^2 on joint 5 (the prior's last link
+weighs about twice the true one, Table 6.8), and in the 5 s study runs of 3 of them linear MPC, NMPC and GP-MPC all
+held joint 5's input at its bound for 33-100 % of the steps, with 5-20x the other seeds' RMSE. A rejected draw is
+redrawn from the same seeded stream (at most ``max_attempts``), so a seed always gives the same reference.
 """
 
 from __future__ import annotations
@@ -99,6 +106,49 @@ def within_limits(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, limits: Any, s
     return bool(ok_q and ok_qd and ok_qdd and np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
 
 
+def required_input(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any) -> np.ndarray:
+    """u* (T, nq) [rad/s^2]: the acceleration input that makes ``robot.true_model`` follow (q, qd, qdd) (T, nq) under
+    the computed-torque law tau = ID_prior(q, qd, u) (5.2): u* = FD_prior(q, qd, ID_true(q, qd, qdd))."""
+    true, prior = robot.true_model, robot.prior_model
+    return np.array(
+        [prior.forward_dynamics(a, b, true.inverse_dynamics(a, b, c)) for a, b, c in zip(q, qd, qdd, strict=True)]
+    )
+
+
+def within_input_limits(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any, safety: float) -> bool:
+    """Whether the input the plant needs along the reference (:func:`required_input`) keeps ``safety`` x the qdd
+    limits (the controllers' input bounds)."""
+    lim = robot.limits
+    u = required_input(q, qd, qdd, robot)
+    return bool(np.all(np.isfinite(u)) and np.all(np.abs(u) <= safety * np.minimum(lim.qdd_max, -lim.qdd_min)))
+
+
+def input_check_stride(cfg: Any) -> int | None:
+    """Every how many points of the dense check grid the input check runs (``input_check_dt`` / ``check_dt``,
+    rounded; at least 1); None when ``input_check_dt`` is null (no input check)."""
+    if "input_check_dt" not in cfg:
+        _get(cfg, "input_check_dt")  # the missing-parameter ConfigError
+    step = cfg["input_check_dt"]
+    if step is None:
+        return None
+    try:
+        step = float(step)
+    except (TypeError, ValueError):
+        step = float("nan")
+    if not (np.isfinite(step) and step > 0):
+        raise ConfigError(f"{FIELD}.input_check_dt", f"must be a positive step [s] or null, got {step}", "e.g. 0.05")
+    return max(1, int(round(step / positive(cfg, "check_dt"))))
+
+
+def trackable(cfg: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any, safety: float) -> bool:
+    """The acceptance test of every family: :func:`within_limits` on the dense grid and, unless ``input_check_dt``
+    is null, :func:`within_input_limits` every ``input_check_dt`` (only where the cheaper limits hold)."""
+    if not within_limits(q, qd, qdd, robot.limits, safety):
+        return False
+    k = input_check_stride(cfg)
+    return k is None or within_input_limits(q[::k], qd[::k], qdd[::k], robot, safety)
+
+
 def derivative(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Time derivative (T, d) of samples x (T, d) on the grid t (second-order finite differences)."""
     return np.gradient(x, t, axis=0)
@@ -180,7 +230,7 @@ def _sample_planar(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np
         if x is None:
             continue
         q, qd = x[:, :2], x[:, 2:]
-        if within_limits(q, qd, derivative(qd, t), robot.limits, safety):
+        if trackable(cfg, q, qd, derivative(qd, t), robot, safety):
             return SampledReference(traj, q[0].copy(), attempt)
     raise _exhausted(attempts)
 
@@ -228,9 +278,12 @@ def _sample_fourier(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: n
             traj = {**raw, "a": a.tolist(), "b": b.tolist(), "blending": blend}
             x = fourier_joint_reference(traj, t)
             qd = x[:, nq:]
-            if within_limits(x[:, :nq], qd, derivative(qd, t), lim, safety):
+            if not within_limits(x[:, :nq], qd, derivative(qd, t), lim, safety):
+                a, b = 0.9 * a, 0.9 * b
+                continue
+            if trackable(cfg, x[:, :nq], qd, derivative(qd, t), robot, safety):
                 return SampledReference(traj, q0, attempt)
-            a, b = 0.9 * a, 0.9 * b
+            break  # the plant cannot follow this draw within the input bounds: a new draw
     raise _exhausted(attempts)
 
 

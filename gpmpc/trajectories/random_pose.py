@@ -28,7 +28,7 @@ from gpmpc.trajectories.random import (
     derivative,
     interval,
     positive,
-    within_limits,
+    trackable,
 )
 
 POSE_SHAPES = ("trefoil3d", "lissajous3d")
@@ -139,7 +139,7 @@ def sample_pose(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np.nd
         if q is None:
             continue
         qd = derivative(q, t)
-        if within_limits(q, qd, derivative(qd, t), robot.limits, safety):
+        if trackable(cfg, q, qd, derivative(qd, t), robot, safety):
             return SampledReference(traj, q[0].copy(), attempt)
     raise _exhausted(attempts)
 

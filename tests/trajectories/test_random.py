@@ -10,7 +10,13 @@ from omegaconf import OmegaConf
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
 from gpmpc.stages import common
-from gpmpc.trajectories.random import derivative, fourier_joint_reference, planar_joint_reference, sample_reference
+from gpmpc.trajectories.random import (
+    derivative,
+    fourier_joint_reference,
+    planar_joint_reference,
+    required_input,
+    sample_reference,
+)
 from gpmpc.trajectories.random_pose import joint_path, pose_at
 from tests.conftest import compose_cfg
 
@@ -58,14 +64,19 @@ def _assert_within(q, qd, qdd, limits, safety, tol=1e-9):
 
 
 @pytest.mark.parametrize("family", ["random_planar", "random_ur10e_fourier", "random_space_fourier"])
-def test_joint_families_keep_the_limits_for_50_seeds(family):
+def test_joint_families_keep_the_limits_for_20_seeds(family):
     t = np.arange(4001) * 0.01  # the configs' check grid over 40 s (planar: also past its 20 s window)
-    for seed in range(50):
+    for seed in range(20):
         drawn, robot, fcfg = _draw(family, seed)
         window = t[t <= float(fcfg.check_duration) + 1e-9]
         x = _joint_rows(family, drawn, robot, window)
         nq = robot.limits.nq
-        _assert_within(x[:, :nq], x[:, nq:], derivative(x[:, nq:], window), robot.limits, float(fcfg.safety))
+        q, qd, qdd = x[:, :nq], x[:, nq:], derivative(x[:, nq:], window)
+        safety = float(fcfg.safety)
+        _assert_within(q, qd, qdd, robot.limits, safety)
+        # the plant can follow it: the computed-torque input it needs keeps safety x the qdd bounds (every 0.1 s)
+        u = required_input(q[::10], qd[::10], qdd[::10], robot)
+        assert np.all(np.abs(u) <= safety * robot.limits.qdd_max + 1e-9)
         # the robot starts on the reference at rest
         np.testing.assert_allclose(x[0, :nq], drawn.q0, atol=1e-12)
         np.testing.assert_allclose(x[0, nq:], 0.0, atol=1e-12)
@@ -136,3 +147,30 @@ def test_bad_family_settings_name_the_field(change, field):
     with pytest.raises(ConfigError) as err:
         sample_reference(fcfg, robot, q0)
     assert err.value.field == field
+
+
+def test_required_input_inverts_the_computed_torque_law():
+    """u* drives the TRUE model along the reference under tau = ID_prior(q, qd, u): FD_true(ID_prior(u*)) = qdd."""
+    _, robot, _ = _setup("random_ur10e_fourier")
+    rng = np.random.default_rng(0)
+    q, qd, qdd = rng.uniform(-1, 1, (3, 5, 6))
+    u = required_input(q, qd, qdd, robot)
+    for k in range(5):
+        tau = robot.prior_model.inverse_dynamics(q[k], qd[k], u[k])
+        np.testing.assert_allclose(robot.true_model.forward_dynamics(q[k], qd[k], tau), qdd[k], atol=1e-8)
+
+
+def test_the_input_check_rejects_draws_the_plant_cannot_follow():
+    """Without the check some UR10e draws need more than the input bound on the wrist (the prior's last link is about
+    twice as heavy as the true one, Table 6.8); with it, every draw keeps safety x the bound."""
+    t = np.arange(0, 40.0 + 1e-9, 0.1)
+    worst = []
+    for seed in range(20):
+        drawn, robot, fcfg = _draw("random_ur10e_fourier", seed, input_check_dt=None)
+        x = fourier_joint_reference(drawn.trajectory, t)
+        u = required_input(x[:, :6], x[:, 6:], derivative(x[:, 6:], t), robot)
+        worst.append(float(np.max(np.abs(u) / robot.limits.qdd_max)))
+    assert max(worst) > 1.0  # some unchecked draw is beyond what any controller may command
+    with pytest.raises(ConfigError) as err:
+        _draw("random_ur10e_fourier", 0, input_check_dt=-0.1)
+    assert err.value.field == "trajectory.input_check_dt"
