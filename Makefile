@@ -16,7 +16,7 @@ LAUNCHER ?= hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
 TRAINED  := ur10e_lab_joint,ur10e_lab_task,ur10e_task,space_task,space_joint,ur10e_joint,planar2_train
 TORQUE3  := ur10e_lab_joint,ur10e_lab_task,ur10e_task,space_task,space_joint,ur10e_joint
 
-.PHONY: all venv test test-all test-distributed lint bench bench-gp cv study reproduce-tables clean-results
+.PHONY: all venv test test-all test-distributed lint bench bench-gp cv study study-variants reproduce-tables clean-results
 
 all: reproduce-tables
 
@@ -97,8 +97,10 @@ cv: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 
 # Generalisation study (issue 21): on STUDY_K seeded random held-out references per system (conf/experiment/study_*.yaml,
 # the robot starting on each at rest) GP-MPC with the GP trained on the system's single training trajectory (as the
-# thesis), linear MPC and NMPC; one sweep on LAUNCHER (runs keyed by the reference seed, paths.variant=_r<seed>), then
-# `gpmpc study` -> results/study/{runs,summary,missing}.csv and the ratio figures. A run above max_qp_failure_share
+# thesis), linear MPC and NMPC; one sweep on LAUNCHER (runs keyed by the reference seed, paths.variant=_r<seed>), GP-MPC
+# with the online dictionary (variant online, joint-space systems), then `gpmpc study` ->
+# results/study/{runs,summary,missing}.csv and the ratio figures (the runs of `make study-variants` are listed as
+# missing until it has run). A run above max_qp_failure_share
 # exits 3 but keeps its log ("-"): `gpmpc study` reports its qp_failure_share; a run without a log is listed as missing.
 # It needs the trained GPs of the four training experiments (made here when missing, as for `make bench`).
 STUDY_K       ?= 20
@@ -106,7 +108,7 @@ STUDY_SYSTEMS := study_ur10e_task,study_ur10e_joint,study_space_joint,study_plan
 STUDY_GPS     := data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz data/ur10e_task/gp_svgp.npz \
 	data/space_joint/gp_svgp.npz
 
-# Variant `multi` (UR10e joint space and planar arm): the GP trained on the training experiment's own trajectory plus
+# Variant `multi` (UR10e joint space and planar arm; `make study-variants`): the GP trained on the training experiment's own trajectory plus
 # STUDY_X random excitation references (reference seeds 100.., disjoint from the study's 0..K-1; collected by the same
 # linear MPC with the same excitation), then GP-MPC with it on the study's references (paths.variant=_multi_r<seed>).
 # The planar arm's multi GP takes the SVGP's own ELBO hyperparameters (the thesis' choice): its exact-ML step is
@@ -147,14 +149,23 @@ data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
 data/planar2_train/gp_svgp_multi.npz: | $(STAMP) data/planar2_train/gp_svgp.npz
 	$(call multi_gp,planar2_train,random_planar,gp.hyperparameters=elbo)
 
-study: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
+study: $(STAMP) $(STUDY_GPS)
 	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
 		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
+	$(call online_eval,study_ur10e_joint,,_online)
+	$(call online_eval,study_planar2,,_online)
+	$(call online_eval,study_space_joint,,_online)
+	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
+	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
+
+# The data variants, after `make study`: the multi GPs (collected and trained once), GP-MPC with them without
+# (multi) and with the online dictionary (multi_online), then the study table of every variant
+study-variants: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
 	$(call multi_eval,study_ur10e_joint)
 	$(call multi_eval,study_planar2)
-	$(call online_eval,study_ur10e_joint,,_online)
 	$(call online_eval,study_ur10e_joint,experiment.gp_variant=_multi,_multi_online)
+	$(call online_eval,study_planar2,experiment.gp_variant=_multi,_multi_online)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 

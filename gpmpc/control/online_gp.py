@@ -98,10 +98,11 @@ def correction_function(kernel: SEKernel, W: int) -> ca.Function:
     Zw = ca.reshape(p[: W * D], D, W).T  # (W, D): row i = dictionary point i
     alpha = ca.reshape(p[W * D :], W, P).T  # (P, W)
     diff = ca.repmat(z.T, W, 1) - Zw  # (W, D)
+    sq = diff * diff  # shared by the outputs
     c, dc = [], []
     for j in range(P):
         inv_l2 = ca.DM(1.0 / kernel.lengthscales[j] ** 2).T  # (1, D)
-        d2 = ca.mtimes(diff * diff, inv_l2.T)  # (W, 1)
+        d2 = ca.mtimes(sq, inv_l2.T)  # (W, 1)
         wk = alpha[j, :].T * (float(kernel.signal_var[j]) * ca.exp(-0.5 * d2))  # (W, 1): alpha_i k_i
         c.append(ca.sum1(wk))
         dc.append(-ca.mtimes(wk.T, diff) * inv_l2)  # (1, D)
@@ -109,25 +110,31 @@ def correction_function(kernel: SEKernel, W: int) -> ca.Function:
 
 
 class SlidingDictionary:
-    """The last W residual samples and the posterior weights alpha (P, W) of their GP (see the module docstring)."""
+    """The last W residual samples and the posterior weights alpha (P, W) of their GP (see the module docstring).
+
+    The points live in a ring of W slots (a new point overwrites the oldest); the kernel matrix K_p + sigma_n,p^2 I of
+    the slots is kept and only the new point's row and column are computed (P W D work), then one batched solve gives
+    alpha. Slot order does not change the posterior (permutation invariance); unfilled slots carry alpha = 0."""
 
     def __init__(self, kernel: SEKernel, settings: OnlineSettings) -> None:
         self.kernel, self.settings = kernel, settings
         P, D = kernel.lengthscales.shape
         self.P, self.D, self.W = P, D, settings.size
+        self.params = np.zeros(self.W * D + P * self.W)
+        self._zw = self.params[: self.W * D].reshape(self.W, D)  # views into params: the OCP's stage parameters
+        self.alpha = self.params[self.W * D :].reshape(P, self.W)
         self.reset()
 
     def reset(self) -> None:
         """Empty dictionary (c = 0)."""
-        self._z = np.zeros((0, self.D))
-        self._r = np.zeros((0, self.P))
-        self._seen = 0
-        self.alpha = np.zeros((self.P, self.W))
-        self.params = np.zeros(self.W * self.D + self.P * self.W)
+        self.params[:] = 0.0
+        self._r = np.zeros((self.W, self.P))
+        self._K = np.zeros((self.P, self.W, self.W))
+        self._n = self._seen = self._taken = 0
 
     @property
     def n_points(self) -> int:
-        return self._z.shape[0]
+        return self._n
 
     def add(self, z: np.ndarray, r: np.ndarray) -> bool:
         """Offer the sample (z (D,), residual r (P,)); taken every ``stride``-th offer (the oldest point leaves when
@@ -135,24 +142,21 @@ class SlidingDictionary:
         self._seen += 1
         if (self._seen - 1) % self.settings.stride or not (np.all(np.isfinite(z)) and np.all(np.isfinite(r))):
             return False
-        self._z = np.vstack([self._z, z[None]])[-self.W :]
-        self._r = np.vstack([self._r, r[None]])[-self.W :]
-        n = self.n_points
-        K = self.kernel.matrix(self._z, self._z) + self.kernel.noise_var[:, None, None] * np.eye(n)
-        L = np.linalg.cholesky(K)  # K_p + sigma_n^2 I is positive definite (sigma_n > 0)
-        rhs = self._r.T[:, :, None]  # (P, n, 1)
-        alpha = np.linalg.solve(L.transpose(0, 2, 1), np.linalg.solve(L, rhs))[:, :, 0]  # (4.35)
-        self.alpha[:] = 0.0
-        self.alpha[:, :n] = alpha
-        zw = np.zeros((self.W, self.D))
-        zw[:n] = self._z
-        self.params[: self.W * self.D] = zw.reshape(-1)
-        self.params[self.W * self.D :] = self.alpha.reshape(-1)
+        slot = self._taken % self.W
+        self._taken += 1
+        self._n = n = min(self._n + 1, self.W)
+        self._zw[slot], self._r[slot] = z, r
+        k = self.kernel.matrix(self._zw[slot : slot + 1], self._zw[:n])[:, 0, :]  # (P, n): the new row and column
+        self._K[:, slot, :n] = k
+        self._K[:, :n, slot] = k
+        self._K[:, slot, slot] += self.kernel.noise_var
+        # (4.35): K_p + sigma_n^2 I is positive definite (sigma_n > 0); one batched solve for all outputs
+        self.alpha[:, :n] = np.linalg.solve(self._K[:, :n, :n], self._r[:n].T[:, :, None])[:, :, 0]
         return True
 
     def correction(self, z: np.ndarray) -> np.ndarray:
         """c(z) (P,) of the current dictionary (numpy; the OCP uses :func:`correction_function`)."""
-        if self.n_points == 0:
+        if self._n == 0:
             return np.zeros(self.P)
-        k = self.kernel.matrix(np.asarray(z, float).reshape(1, self.D), self._z)[:, 0, :]  # (P, n)
-        return (k * self.alpha[:, : self.n_points]).sum(-1)
+        k = self.kernel.matrix(np.asarray(z, float).reshape(1, self.D), self._zw[: self._n])[:, 0, :]  # (P, n)
+        return (k * self.alpha[:, : self._n]).sum(-1)
