@@ -98,7 +98,7 @@ cv: $(STAMP) data/planar2_train/gp_svgp.npz data/ur10e_joint/gp_vfe.npz
 # Generalisation study (issue 21): on STUDY_K seeded random held-out references per system (conf/experiment/study_*.yaml,
 # the robot starting on each at rest) GP-MPC with the GP trained on the system's single training trajectory (as the
 # thesis), linear MPC and NMPC; one sweep on LAUNCHER (runs keyed by the reference seed, paths.variant=_r<seed>), GP-MPC
-# with the online dictionary (variant online, joint-space systems), then `gpmpc study` ->
+# with the online dictionary (variant online, every system), then `gpmpc study` ->
 # results/study/{runs,summary,missing}.csv and the ratio figures (the runs of `make study-variants` are listed as
 # missing until it has run). A run above max_qp_failure_share
 # exits 3 but keeps its log ("-"): `gpmpc study` reports its qp_failure_share; a run without a log is listed as missing.
@@ -156,6 +156,7 @@ study: $(STAMP) $(STUDY_GPS)
 	$(call online_eval,study_ur10e_joint,,_online)
 	$(call online_eval,study_planar2,,_online)
 	$(call online_eval,study_space_joint,,_online)
+	$(call online_eval,study_ur10e_task,,_online)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 

@@ -34,7 +34,7 @@ mpc:
   # GP (one every s control periods, y = pinv(B_d)(x_k+1 - A x_k - B u_k) - mu(z_k), 4.33) and adds their GP
   # posterior mean, with the trained GP's own kernel and noise, to the OCP's mean dynamics; recomputed after every new
   # point (inside the reported preparation time), the dictionary enters the OCP as stage parameters
-  # (gpmpc/control/online_gp.py). The tightening keeps the trained GP's variance. Joint space only.
+  # (gpmpc/control/online_gp.py). The tightening keeps the trained GP's variance. Task space: after the pose rows.
   # e.g. controller.mpc.online='{size: 20, stride: 1}'
   online: null
   # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)

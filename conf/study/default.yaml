@@ -20,7 +20,7 @@ first_seed: 0          # first reference seed (trajectory.seed)
 # (`make study`: data/<experiment>/gp_<method>_multi.npz from `gpmpc train train_collect_variants=[...]`; UR10e joint
 # space and planar arm, see variant_scope). `online`: the thesis GP plus the online sliding dictionary of the last
 # measured residuals (controller.mpc.online={size: 20, stride: 1}, gpmpc/control/online_gp.py); `multi_online`: the
-# multi GP plus the same dictionary (the joint-space systems; multi_online where the multi GP exists).
+# multi GP plus the same dictionary (online: every system; multi_online where the multi GP exists).
 variants:
   thesis: _r{seed}
   multi: _multi_r{seed}
@@ -30,7 +30,7 @@ variants:
 # system and controller). The GP variants only change GP-MPC, and only these systems have their runs so far.
 variant_scope:
   multi: {systems: [ur10e_joint, planar2], controllers: [gp_mpc]}
-  online: {systems: [ur10e_joint, planar2, space_joint], controllers: [gp_mpc]}
+  online: {controllers: [gp_mpc]}
   multi_online: {systems: [ur10e_joint, planar2], controllers: [gp_mpc]}
 # The variant whose baseline runs the ratios are taken against (null: the baseline of the same variant): every
 # variant is compared with the same linear MPC runs of the thesis variant.

@@ -72,6 +72,9 @@ class RTIController(Controller):
     solver = None  # set by subclasses to an RTISolver
     rate = None  # InputRateState when the OCP is input-rate augmented
     reference_kind: str = "joint"
+    #: (n_own,) stage parameters of the controller's own, the same for every stage (e.g. GP-MPC's online dictionary),
+    #: given to the solver in every prepare() after the pose rows of a task-space reference; None: none
+    own_params: np.ndarray | None = None
 
     def reset(self, x0: np.ndarray, u0: np.ndarray | None = None) -> None:
         if self.rate is None:
@@ -82,9 +85,11 @@ class RTIController(Controller):
 
     def prepare(self, ref: np.ndarray) -> float:
         ref = np.asarray(ref, dtype=float)
+        own = self.own_params
         if self.reference_kind == "pose":
-            return self.solver.prepare(np.zeros((ref.shape[0], self.solver.nx)), params=ref)
-        return self.solver.prepare(ref if self.rate is None else self.rate.augment_reference(ref))
+            params = ref if own is None else np.hstack([ref, np.broadcast_to(own, (ref.shape[0], own.size))])
+            return self.solver.prepare(np.zeros((ref.shape[0], self.solver.nx)), params=params)
+        return self.solver.prepare(ref if self.rate is None else self.rate.augment_reference(ref), params=own)
 
     def feedback(self, x0: np.ndarray) -> StepResult:
         if self.rate is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
@@ -59,9 +60,25 @@ def apply_cost_options(ctrl, ocp: OCP, field_prefix: str = "") -> OCP:
         err = pose_error_function(ctrl.kinematics)
         stage, terminal = task_space_residuals(err, ocp.nx, ocp.nu, extra=ocp.residual)
         W = ctrl.task.Q if ocp.residual is None else sla.block_diag(ctrl.task.Q, ocp.W)
-        ocp = replace(ocp, residual=stage, W=W, terminal_residual=terminal, W_N=ctrl.task.P, n_p=err.size1_in(1))
+        n_pose, F = err.size1_in(1), ocp.F
+        if ocp.n_p:  # the controller's own stage parameters (GP-MPC's online dictionary) follow the pose rows
+            stage, terminal, F = _pose_first(stage, terminal, F, n_pose, ocp.n_p, ocp.nx, ocp.nu)
+        ocp = replace(ocp, F=F, residual=stage, W=W, terminal_residual=terminal, W_N=ctrl.task.P, n_p=n_pose + ocp.n_p)
     ctrl.rate = None
     if getattr(ctrl, "jerk_weight", None) is not None:
         ocp = augment_input_rate(ocp, ctrl.jerk_weight, ctrl.ts, _fld(field_prefix, "jerk_weight"))
         ctrl.rate = InputRateState(ctrl.nx, ctrl.nu)
     return ocp
+
+
+def _pose_first(stage, terminal, F, n_pose: int, n_own: int, nx: int, nu: int):
+    """The task-space residuals and the dynamics on p = [pose reference (n_pose); the dynamics' own (n_own)]."""
+    mx = any(f.is_a("MXFunction") for f in (stage, terminal, F))
+    sym = ca.MX if mx else ca.SX
+    x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", n_pose + n_own)
+    pose, own = p[:n_pose], p[n_pose:]
+    return (
+        ca.Function(stage.name(), [x, u, p], [stage(x, u, pose)]),
+        ca.Function(terminal.name(), [x, p], [terminal(x, pose)]),
+        ca.Function(F.name(), [x, u, p], F.call([x, u, own])),
+    )

@@ -47,9 +47,9 @@ class GPMPC(RTIController):
     w = clip((1 - var/sigma_f^2)/(1 - floor), 0, 1)^power (:mod:`gpmpc.control.variance_gate`); the variance, hence
     the tightening, is the GP's. :meth:`gp_eval` logs the GP itself, ungated. online: None (off) or {size, stride}:
     a sliding dictionary of the last measured residuals of the planning GP corrects its mean online
-    (:mod:`gpmpc.control.online_gp`; joint space only); it needs gp_hyperparameters {lengthscales (nq, 3 nq),
-    signal_var (nq,), noise_var (nq,)} in original units (the trained GP's). The time of its update is part of the
-    reported preparation time.
+    (:mod:`gpmpc.control.online_gp`; its stage parameters follow the pose rows in task space); it needs
+    gp_hyperparameters {lengthscales (nq, 3 nq), signal_var (nq,), noise_var (nq,)} in original units (the trained
+    GP's). The time of its update is part of the reported preparation time.
     """
 
     name = "gp_mpc"
@@ -125,7 +125,7 @@ class GPMPC(RTIController):
         self.tighten = bool(tighten)
         self.include_process_noise = bool(include_process_noise)
 
-        self.online = self._online_dictionary(online, gp_hyperparameters, task_space, field_prefix)
+        self.online = self._online_dictionary(online, gp_hyperparameters, field_prefix)
         sym = symbol_order(plan_gp)[0]  # an MX GP (large, matrix operations) keeps MX dynamics: no inlining
         x = sym.sym("x", self.nx)
         u = sym.sym("u", self.nu)
@@ -191,16 +191,10 @@ class GPMPC(RTIController):
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x_k, u_k) of the last feedback
         self._sample: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (x_k, u_k, x_k+1), not yet taken
 
-    def _online_dictionary(self, online, hyperparameters, task_space, prefix: str) -> SlidingDictionary | None:
+    def _online_dictionary(self, online, hyperparameters, prefix: str) -> SlidingDictionary | None:
         settings = parse_online(online, _fld(prefix, "online"))
         if settings is None:
             return None
-        if task_space is not None:
-            raise ConfigError(
-                _fld(prefix, "online"),
-                "the online dictionary is for joint-space GP-MPC (its stage parameters hold the dictionary)",
-                "set controller.mpc.online=null with a task-space cost",
-            )
         if hyperparameters is None:
             raise ConfigError(
                 _fld(prefix, "gp_hyperparameters"),
@@ -208,14 +202,15 @@ class GPMPC(RTIController):
                 "pass gp_hyperparameters (gpmpc.stages.rollout passes the trained GP's)",
             )
         kernel = SEKernel.of(hyperparameters, self.nq, self.nx + self.nu, _fld(prefix, "gp_hyperparameters"))
-        return SlidingDictionary(kernel, settings)
+        dictionary = SlidingDictionary(kernel, settings)
+        self.own_params = dictionary.params  # updated in place by the dictionary, passed in every prepare()
+        return dictionary
 
     def reset(self, x0: np.ndarray, u0: np.ndarray | None = None) -> None:
         super().reset(x0, u0)
         self._last = self._sample = None
         if self.online is not None:
             self.online.reset()
-            self.solver.set_params(self.online.params)
 
     def prepare(self, ref: np.ndarray) -> float:
         """As :meth:`RTIController.prepare`, after taking the newest residual sample into the online dictionary."""
@@ -228,8 +223,7 @@ class GPMPC(RTIController):
             self._plan_in[: self.nx], self._plan_in[self.nx :] = x, u
             self._plan_trig()
             y = self._pinv_bd @ (x_next - self.A @ x - self.B @ u)  # (4.33)
-            if self.online.add(self._plan_in.copy(), y - self._plan_mean):
-                self.solver.set_params(self.online.params)
+            self.online.add(self._plan_in.copy(), y - self._plan_mean)
         self._online_ns = perf_counter_ns() - t0
         return super().prepare(ref) + self._online_ns * 1e-6
 

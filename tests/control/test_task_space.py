@@ -134,3 +134,39 @@ def test_task_space_with_joint_weights_is_refused(robot):
             field_prefix="controller.mpc",
         )
     assert err.value.field == "controller.mpc.q_weight"
+
+
+def test_task_space_gp_mpc_takes_the_online_dictionary_after_the_pose_rows(robot):
+    """Task-space GP-MPC with the online dictionary: stage parameters [pose (7); dictionary], the dynamics see the
+    dictionary part only (a residual sample shifts its prediction), and a reached pose is held as without it."""
+    kw = dict(
+        limits=robot.limits,
+        ts=0.015,
+        horizon=5,
+        q_weight=[0.0] * 6,
+        qd_weight=[0.0] * 6,
+        r_weight=[1.0] * 6,
+        task_space={"pose_weight": [1e4] * 6, "terminal_scale": 20.0},
+        kinematics=robot.kinematics,
+        qp_solver="hpipm",
+        gp=linear_gp(np.zeros((6, 18)), np.full(6, 1e-4)),
+        gp_noise_var=np.full(6, 1e-6),
+    )
+    hyp = {"lengthscales": np.ones((6, 18)), "signal_var": np.ones(6), "noise_var": np.full(6, 1e-4)}
+    g = GPMPC(**kw, online={"size": 4}, gp_hyperparameters=hyp)
+    n_own = g.online.params.size
+    assert g.solver.ocp.n_p == 7 + n_own
+    q0 = np.array([1.4, -2.1, -1.7, -1.0, 1.57, 0.0])
+    x0 = np.concatenate([q0, np.zeros(6)])
+    ref = np.tile(_pose(robot, q0), (g.horizon + 1, 1))
+    g.reset(x0)
+    for _ in range(3):
+        g.prepare(ref)
+        res = g.feedback(x0)
+    assert not res.failed and g.online.n_points == 1  # the first full (x, u, x_next) sample
+    p_plan = np.array([robot.kinematics.forward_kinematics(x[:6])[0] for x in res.x_plan])
+    np.testing.assert_allclose(p_plan, np.tile(ref[0, :3], (g.horizon + 1, 1)), atol=1e-4)
+    u = np.zeros(6)
+    on = np.asarray(g.solver.ocp.F(x0, u, np.concatenate([ref[0], g.online.params]))[0]).ravel()
+    off = np.asarray(g.solver.ocp.F(x0, u, np.concatenate([ref[0], np.zeros(n_own)]))[0]).ravel()
+    np.testing.assert_allclose(on - off, g.Bd @ g.online.correction(np.concatenate([x0, u])), rtol=1e-9, atol=1e-15)
