@@ -20,7 +20,8 @@ from tests.conftest import compose_cfg
 
 T = 50  # steps of a hand-made run
 SYSTEM = ["study.include=[planar2]", "study.n_references=4", "study.controllers=[linear_mpc,gp_mpc]"]
-SYSTEM += ["study.variant_scope.multi.systems=[ur10e_joint]"]  # the thesis variant only (multi: not in include)
+# the thesis variant only: every other variant scoped to a system outside include
+SYSTEM += [f"++study.variant_scope.{v}.systems=[ur10e_joint]" for v in ("multi", "online", "multi_online")]
 # seed -> (linear RMSE_q, GP-MPC / linear RMSE ratio, GP-MPC RMSE_pred [linear: 1e-3], GP-MPC torque amplitude
 # [linear: 1], GP-MPC failed steps, GP-MPC step time [ms; linear: 1]); GP-MPC's seed 3 is not run
 RUNS = {
