@@ -126,21 +126,17 @@ define multi_gp
 	$(GPMPC) train experiment=$(1) 'train_collect_variants=["",$(STUDY_X_LOGS)]' paths.variant=_multi $(3) $(ARGS)
 endef
 
-# $(call multi_eval,<study experiment>): GP-MPC with the multi GP on the study's references (one sweep per experiment:
-# Hydra composes a multirun's overrides with the default experiment first, which has no experiment.gp_variant)
-define multi_eval
-	-$(GPMPC) evaluate -m experiment=$(1) controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
-		experiment.gp_variant=_multi 'paths.variant=_multi_r$${trajectory.seed}' $(LAUNCHER) \
-		'hydra.sweep.dir=$${paths.results_dir}/multirun/study_multi_$(1)' $(ARGS)
-endef
-
-# $(call online_eval,<study experiment>,<GP override>,<run prefix>): GP-MPC with the online sliding dictionary
-# (variants online and multi_online, conf/study/default.yaml; STUDY_ONLINE: controller.mpc.online)
+# $(call variant_eval,<study experiment>,<overrides>,<run prefix>): GP-MPC of a study variant on the study's references,
+# runs paths.variant=<run prefix>_r<seed> (one sweep per experiment: Hydra composes a multirun's overrides with the
+# default experiment first, which has no experiment.gp_variant). Variants (conf/study/default.yaml): multi
+# (MULTI_GP), online (ONLINE: controller.mpc.online=STUDY_ONLINE), multi_online (both)
 STUDY_ONLINE ?= {size: 20, stride: 1}
-define online_eval
+MULTI_GP     := experiment.gp_variant=_multi
+ONLINE       := 'controller.mpc.online=$(STUDY_ONLINE)'
+define variant_eval
 	-$(GPMPC) evaluate -m experiment=$(1) controller=gp_mpc 'trajectory.seed=range(0,$(STUDY_K))' \
-		$(2) 'controller.mpc.online=$(STUDY_ONLINE)' 'paths.variant=$(3)_r$${trajectory.seed}' \
-		$(LAUNCHER) 'hydra.sweep.dir=$${paths.results_dir}/multirun/study$(3)_$(1)' $(ARGS)
+		$(2) 'paths.variant=$(3)_r$${trajectory.seed}' $(LAUNCHER) \
+		'hydra.sweep.dir=$${paths.results_dir}/multirun/study$(3)_$(1)' $(ARGS)
 endef
 
 data/ur10e_joint/gp_vfe_multi.npz: | $(STAMP) data/ur10e_joint/gp_vfe.npz
@@ -153,20 +149,20 @@ study: $(STAMP) $(STUDY_GPS)
 	-$(GPMPC) evaluate -m experiment=$(STUDY_SYSTEMS) controller=linear_mpc,gp_mpc,nmpc \
 		'trajectory.seed=range(0,$(STUDY_K))' 'paths.variant=_r$${trajectory.seed}' $(LAUNCHER) \
 		'hydra.sweep.dir=$${paths.results_dir}/multirun/study' $(ARGS)
-	$(call online_eval,study_ur10e_joint,,_online)
-	$(call online_eval,study_planar2,,_online)
-	$(call online_eval,study_space_joint,,_online)
-	$(call online_eval,study_ur10e_task,,_online)
+	$(call variant_eval,study_ur10e_joint,$(ONLINE),_online)
+	$(call variant_eval,study_planar2,$(ONLINE),_online)
+	$(call variant_eval,study_space_joint,$(ONLINE),_online)
+	$(call variant_eval,study_ur10e_task,$(ONLINE),_online)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 
 # The data variants, after `make study`: the multi GPs (collected and trained once), GP-MPC with them without
 # (multi) and with the online dictionary (multi_online), then the study table of every variant
 study-variants: $(STAMP) $(STUDY_GPS) $(STUDY_MULTI)
-	$(call multi_eval,study_ur10e_joint)
-	$(call multi_eval,study_planar2)
-	$(call online_eval,study_ur10e_joint,experiment.gp_variant=_multi,_multi_online)
-	$(call online_eval,study_planar2,experiment.gp_variant=_multi,_multi_online)
+	$(call variant_eval,study_ur10e_joint,$(MULTI_GP),_multi)
+	$(call variant_eval,study_planar2,$(MULTI_GP),_multi)
+	$(call variant_eval,study_ur10e_joint,$(MULTI_GP) $(ONLINE),_multi_online)
+	$(call variant_eval,study_planar2,$(MULTI_GP) $(ONLINE),_multi_online)
 	$(GPMPC) study study.n_references=$(STUDY_K) $(ARGS)
 	@echo "study: results/study/summary.csv (runs.csv, missing.csv, study_ratio_box.png, study_ratio_cdf.png)"
 

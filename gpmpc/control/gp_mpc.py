@@ -8,7 +8,6 @@ dropped.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import replace
 from time import perf_counter_ns
 
 import casadi as ca
@@ -172,24 +171,17 @@ class GPMPC(RTIController):
         )
         self.solver = RTISolver(ocp, backend_settings(self.qp_solver, qp, hpipm, field_prefix), codegen=codegen)
 
-        self._gp_in = np.zeros(self.nx + self.nu)
-        self._gp_mean = np.zeros(nq)
-        self._gp_var = np.zeros(nq)
-        self._gp_buf, self._gp_trig = gp.buffer()
-        self._gp_buf.set_arg(0, memoryview(self._gp_in))
-        self._gp_buf.set_res(0, memoryview(self._gp_mean))
-        self._gp_buf.set_res(1, memoryview(self._gp_var))
-        self._plan_in = np.zeros(self.nx + self.nu)
-        self._plan_mean = np.zeros(nq)
-        zm = symbol_order(plan_gp)[0].sym("z", self.nx + self.nu)  # the mean alone (the online residuals' prior)
-        self._plan_mean_fn = ca.Function("plan_mean", [zm], [plan_gp.call([zm])[0]])
-        self._plan_buf, self._plan_trig = self._plan_mean_fn.buffer()
-        self._plan_buf.set_arg(0, memoryview(self._plan_in))
-        self._plan_buf.set_res(0, memoryview(self._plan_mean))
-        self._pinv_bd = np.linalg.pinv(self.Bd)
+        self._gp_in, self._gp_mean, self._gp_var = np.zeros(self.nx + self.nu), np.zeros(nq), np.zeros(nq)
+        self._gp_buf, self._gp_trig = _bound_call(gp, self._gp_in, self._gp_mean, self._gp_var)
         self._online_ns = 0
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x_k, u_k) of the last feedback
         self._sample: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (x_k, u_k, x_k+1), not yet taken
+        if self.online is not None:  # the planning GP's mean alone: the prior of the online residuals
+            zm = sym.sym("z", self.nx + self.nu)
+            mean_fn = ca.Function("plan_mean", [zm], [plan_gp.call([zm])[0]])
+            self._plan_in, self._plan_mean = np.zeros(self.nx + self.nu), np.zeros(nq)
+            self._plan_buf, self._plan_trig = _bound_call(mean_fn, self._plan_in, self._plan_mean)
+            self._pinv_bd = np.linalg.pinv(self.Bd)
 
     def _online_dictionary(self, online, hyperparameters, prefix: str) -> SlidingDictionary | None:
         settings = parse_online(online, _fld(prefix, "online"))
@@ -223,7 +215,7 @@ class GPMPC(RTIController):
             self._plan_in[: self.nx], self._plan_in[self.nx :] = x, u
             self._plan_trig()
             y = self._pinv_bd @ (x_next - self.A @ x - self.B @ u)  # (4.33)
-            self.online.add(self._plan_in.copy(), y - self._plan_mean)
+            self.online.add(self._plan_in, y - self._plan_mean)  # add() copies z into its slot
         self._online_ns = perf_counter_ns() - t0
         return super().prepare(ref) + self._online_ns * 1e-6
 
@@ -234,8 +226,9 @@ class GPMPC(RTIController):
         x = np.asarray(x0, dtype=float).reshape(-1)[: self.nx].copy()
         if self._last is not None:
             self._sample = (*self._last, x)
-        self._last = (x, np.asarray(res.u, dtype=float).copy())
-        return replace(res, t_prep_ms=res.t_prep_ms + self._online_ns * 1e-6)
+        self._last = (x, res.u)  # res.u is the step's own copy
+        res.t_prep_ms += self._online_ns * 1e-6
+        return res
 
     def gp_eval(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """GP disturbance mean (nq,) and latent variance (nq,) at x (nx,), u (nu,), for logging."""
@@ -243,3 +236,13 @@ class GPMPC(RTIController):
         self._gp_in[self.nx :] = np.asarray(u, dtype=float).reshape(-1)
         self._gp_trig()
         return self._gp_mean.copy(), self._gp_var.copy()
+
+
+def _bound_call(fn: ca.Function, arg: np.ndarray, *results: np.ndarray):
+    """(buffer, trigger) of ``fn`` with input 0 and outputs 0, 1, .. bound to the given float64 arrays: each call of
+    the trigger evaluates fn in place, without allocating (keep the buffer alive with the trigger)."""
+    buf, trig = fn.buffer()
+    buf.set_arg(0, memoryview(arg))
+    for i, res in enumerate(results):
+        buf.set_res(i, memoryview(res))
+    return buf, trig

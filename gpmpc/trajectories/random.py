@@ -86,8 +86,9 @@ def positive(cfg: Any, key: str, field: str = FIELD) -> float:
     return out
 
 
-def check_settings(cfg: Any) -> tuple[float, np.ndarray, int]:
-    """(safety factor, dense check grid t (T,) [s], max attempts) of a family config."""
+def check_settings(cfg: Any) -> tuple[float, np.ndarray, int, int | None]:
+    """(safety factor, dense check grid t (T,) [s], max attempts, input-check stride (:func:`input_check_stride`))
+    of a family config, every knob checked before the first draw."""
     safety = positive(cfg, "safety")
     if safety > 1.0:
         raise ConfigError(f"{FIELD}.safety", f"must be in (0, 1], got {safety}", "e.g. 0.8 of the limits")
@@ -95,7 +96,7 @@ def check_settings(cfg: Any) -> tuple[float, np.ndarray, int]:
     attempts = int(_get(cfg, "max_attempts"))
     if attempts < 1:
         raise ConfigError(f"{FIELD}.max_attempts", f"must be >= 1, got {attempts}", "e.g. 200")
-    return safety, np.arange(int(np.floor(duration / dt)) + 1) * dt, attempts
+    return safety, np.arange(int(np.floor(duration / dt)) + 1) * dt, attempts, input_check_stride(cfg)
 
 
 def within_limits(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, limits: Any, safety: float) -> bool:
@@ -140,13 +141,17 @@ def input_check_stride(cfg: Any) -> int | None:
     return max(1, int(round(step / positive(cfg, "check_dt"))))
 
 
-def trackable(cfg: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any, safety: float) -> bool:
-    """The acceptance test of every family: :func:`within_limits` on the dense grid and, unless ``input_check_dt``
-    is null, :func:`within_input_limits` every ``input_check_dt`` (only where the cheaper limits hold)."""
-    if not within_limits(q, qd, qdd, robot.limits, safety):
-        return False
-    k = input_check_stride(cfg)
-    return k is None or within_input_limits(q[::k], qd[::k], qdd[::k], robot, safety)
+def within_input_check(
+    stride: int | None, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any, safety: float
+) -> bool:
+    """:func:`within_input_limits` on every ``stride``-th point of the grid (True when stride is None: no check)."""
+    return stride is None or within_input_limits(q[::stride], qd[::stride], qdd[::stride], robot, safety)
+
+
+def trackable(stride: int | None, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, robot: Any, safety: float) -> bool:
+    """The acceptance test of every family: :func:`within_limits` on the dense grid and, where they hold,
+    :func:`within_input_check` (``stride`` from :func:`check_settings`)."""
+    return within_limits(q, qd, qdd, robot.limits, safety) and within_input_check(stride, q, qd, qdd, robot, safety)
 
 
 def derivative(x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -216,7 +221,7 @@ def planar_joint_reference(traj: dict[str, Any], robot: Any, t: np.ndarray) -> n
 
 
 def _sample_planar(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np.ndarray) -> SampledReference:
-    safety, t, attempts = check_settings(cfg)
+    safety, t, attempts, stride = check_settings(cfg)
     blend = blending_config(cfg)
     r_lo, r_hi = interval(cfg, "radius")
     for attempt in range(1, attempts + 1):
@@ -230,7 +235,7 @@ def _sample_planar(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np
         if x is None:
             continue
         q, qd = x[:, :2], x[:, 2:]
-        if trackable(cfg, q, qd, derivative(qd, t), robot, safety):
+        if trackable(stride, q, qd, derivative(qd, t), robot, safety):
             return SampledReference(traj, q[0].copy(), attempt)
     raise _exhausted(attempts)
 
@@ -244,7 +249,7 @@ def fourier_joint_reference(traj: dict[str, Any], t: np.ndarray) -> np.ndarray:
 
 
 def _sample_fourier(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np.ndarray) -> SampledReference:
-    safety, t, attempts = check_settings(cfg)
+    safety, t, attempts, stride = check_settings(cfg)
     blend = blending_config(cfg)
     L = int(_get(cfg, "n_harmonics"))
     if L < 1:
@@ -277,11 +282,12 @@ def _sample_fourier(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: n
         for _shrink in range(20):  # the blend adds rate and acceleration: shrink until the blended reference fits
             traj = {**raw, "a": a.tolist(), "b": b.tolist(), "blending": blend}
             x = fourier_joint_reference(traj, t)
-            qd = x[:, nq:]
-            if not within_limits(x[:, :nq], qd, derivative(qd, t), lim, safety):
+            q, qd = x[:, :nq], x[:, nq:]
+            qdd = derivative(qd, t)
+            if not within_limits(q, qd, qdd, lim, safety):
                 a, b = 0.9 * a, 0.9 * b
                 continue
-            if trackable(cfg, x[:, :nq], qd, derivative(qd, t), robot, safety):
+            if within_input_check(stride, q, qd, qdd, robot, safety):
                 return SampledReference(traj, q0, attempt)
             break  # the plant cannot follow this draw within the input bounds: a new draw
     raise _exhausted(attempts)

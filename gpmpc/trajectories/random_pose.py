@@ -130,7 +130,7 @@ def sample_pose(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np.nd
     """Draw a ``pose_curve`` reference (see the module docstring)."""
     if getattr(robot, "kinematics", None) is None:
         raise ConfigError("robot.name", f"robot '{robot.name}' has no tool kinematics", "use a pose-capable robot")
-    safety, t, attempts = check_settings(cfg)
+    safety, t, attempts, stride = check_settings(cfg)
     blend = blending_config(cfg)
     tol, sigma_min = positive(cfg, "ik_tol"), positive(cfg, "min_singular_value")
     for attempt in range(1, attempts + 1):
@@ -139,7 +139,7 @@ def sample_pose(cfg: Any, rng: np.random.Generator, robot: Any, q_nominal: np.nd
         if q is None:
             continue
         qd = derivative(q, t)
-        if trackable(cfg, q, qd, derivative(qd, t), robot, safety):
+        if trackable(stride, q, qd, derivative(qd, t), robot, safety):
             return SampledReference(traj, q[0].copy(), attempt)
     raise _exhausted(attempts)
 

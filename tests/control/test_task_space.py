@@ -94,15 +94,9 @@ def test_task_space_controller_holds_a_reached_pose(robot, controller, tol):
     np.testing.assert_allclose(p_plan, np.tile(ref[0, :3], (ctrl.horizon + 1, 1)), atol=tol)
 
 
-@pytest.mark.parametrize("ts,r", [(0.015, 1.0), (0.01, 0.1), (0.015, 1.0e-2)])
-def test_task_space_controllers_solve_no_joint_space_riccati(robot, monkeypatch, ts, r):
-    """The pose terminal replaces the joint one (§6.2.2.1): no DARE on the zero joint weights, on any machine."""
-
-    def no_dare(*_a, **_k):
-        raise AssertionError("a task-space controller must not solve the joint-space Riccati equation")
-
-    monkeypatch.setattr(lm, "lqr_gain", no_dare)
-    kw = dict(
+def _task_kw(robot, ts: float = 0.015, r: float = 1.0, **more) -> dict:
+    """Constructor arguments of a task-space controller on the UR10e (zero joint weights, pose cost, HPIPM)."""
+    return dict(
         limits=robot.limits,
         ts=ts,
         horizon=5,
@@ -112,7 +106,19 @@ def test_task_space_controllers_solve_no_joint_space_riccati(robot, monkeypatch,
         task_space={"pose_weight": [1e4] * 6, "terminal_scale": 20.0},
         kinematics=robot.kinematics,
         qp_solver="hpipm",
+        **more,
     )
+
+
+@pytest.mark.parametrize("ts,r", [(0.015, 1.0), (0.01, 0.1), (0.015, 1.0e-2)])
+def test_task_space_controllers_solve_no_joint_space_riccati(robot, monkeypatch, ts, r):
+    """The pose terminal replaces the joint one (§6.2.2.1): no DARE on the zero joint weights, on any machine."""
+
+    def no_dare(*_a, **_k):
+        raise AssertionError("a task-space controller must not solve the joint-space Riccati equation")
+
+    monkeypatch.setattr(lm, "lqr_gain", no_dare)
+    kw = _task_kw(robot, ts=ts, r=r)
     c = LinearMPC(**kw)
     assert c.K is None and np.all(c.P == 0)
     np.testing.assert_allclose(c.solver.ocp.W_N, 20.0 * 1e4 * np.eye(6))  # the pose terminal, unscaled
@@ -139,19 +145,7 @@ def test_task_space_with_joint_weights_is_refused(robot):
 def test_task_space_gp_mpc_takes_the_online_dictionary_after_the_pose_rows(robot):
     """Task-space GP-MPC with the online dictionary: stage parameters [pose (7); dictionary], the dynamics see the
     dictionary part only (a residual sample shifts its prediction), and a reached pose is held as without it."""
-    kw = dict(
-        limits=robot.limits,
-        ts=0.015,
-        horizon=5,
-        q_weight=[0.0] * 6,
-        qd_weight=[0.0] * 6,
-        r_weight=[1.0] * 6,
-        task_space={"pose_weight": [1e4] * 6, "terminal_scale": 20.0},
-        kinematics=robot.kinematics,
-        qp_solver="hpipm",
-        gp=linear_gp(np.zeros((6, 18)), np.full(6, 1e-4)),
-        gp_noise_var=np.full(6, 1e-6),
-    )
+    kw = _task_kw(robot, gp=linear_gp(np.zeros((6, 18)), np.full(6, 1e-4)), gp_noise_var=np.full(6, 1e-6))
     hyp = {"lengthscales": np.ones((6, 18)), "signal_var": np.ones(6), "noise_var": np.full(6, 1e-4)}
     g = GPMPC(**kw, online={"size": 4}, gp_hyperparameters=hyp)
     n_own = g.online.params.size
