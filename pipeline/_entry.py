@@ -48,6 +48,9 @@ class StageFailed(Exception):
         super().__init__(message)
         self.code = code
 
+    def __reduce__(self):  # a process-pool launcher (joblib) sends it back to the parent: keep the code
+        return (type(self), (str(self), self.code))
+
 
 class Terminated(BaseException):
     """Raised by the SIGTERM handler so that the stage unwinds (outputs being written are deleted)."""

@@ -130,6 +130,16 @@ def test_os_errors_of_any_stage_become_clear_errors(code, fix, capsys):
     assert "/some/out.npz" in err and fix in err
 
 
+def test_a_failed_multirun_job_survives_the_trip_back_from_a_worker_process():
+    """joblib's process pool pickles a job's exception: its message and exit code must come back, not a TypeError."""
+    import pickle
+
+    from pipeline._entry import StageFailed
+
+    back = pickle.loads(pickle.dumps(StageFailed("compiling failed\n  fix: install gcc", 2)))
+    assert isinstance(back, StageFailed) and back.code == 2 and str(back) == "compiling failed\n  fix: install gcc"
+
+
 def _wait_for_temp(folder: Path, proc, timeout: float = 120.0) -> None:
     t0 = time.time()
     while time.time() - t0 < timeout:

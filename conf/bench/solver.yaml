@@ -7,13 +7,26 @@ defaults:
   # UR10e linear MPC on the HPIPM path with the equality shortcut (unconstrained_first) off, on a reference that
   # activates its bounds (reference_scale below); runs on the systems listed under `systems` only
   - /controller@controllers.linear_mpc_eq_off: linear_mpc
+  # the same controllers on HPIPM's C API (the QP solver of the thesis' acados set-up): the baselines of `baselines`
+  - /controller@controllers.gp_mpc_hpipm: gp_mpc
+  - /controller@controllers.nmpc_hpipm: nmpc
+  - /controller@controllers.linear_mpc_eq_off_hpipm: linear_mpc
   - _self_
 
 controllers:
   linear_mpc_eq_off:
     mpc:
-      qp_solver: hpipm            # HPIPM's C API, every step through the QP solver
-      unconstrained_first: false  # no equality presolve: the solver runs on every step
+      unconstrained_first: false  # no equality presolve: the QP solver (the default, riccati) runs on every step
+  linear_mpc_eq_off_hpipm:
+    mpc:
+      qp_solver: hpipm
+      unconstrained_first: false
+  gp_mpc_hpipm:
+    mpc:
+      qp_solver: hpipm
+  nmpc_hpipm:
+    mpc:
+      qp_solver: hpipm
 
 experiment: planar2_train   # must equal the selected experiment= (its trajectory and q0 are used)
 system: planar2             # label written to the `system` key of each record
@@ -23,11 +36,19 @@ skip: []
 # system), e.g. `bench.systems.linear_mpc_eq_off=[ur10e,planar2]`.
 systems:
   linear_mpc_eq_off: [ur10e]
+  linear_mpc_eq_off_hpipm: [ur10e]
+# Baseline of a controller, run in the same invocation: its record gets `baseline`, `ratio_to_baseline` (median step
+# time / the baseline's) and `p99_ratio_to_baseline`.
+baselines:
+  gp_mpc: gp_mpc_hpipm
+  nmpc: nmpc_hpipm
+  linear_mpc_eq_off: linear_mpc_eq_off_hpipm
 # Factor on the joint reference [q, qd] per controller (default 1: the experiment's trajectory). 1.6 drives the
 # UR10e's Fourier trajectory into its velocity/acceleration limits, so box constraints are active on part of the steps
 # (each record's share_steps_bounds_active says how many).
 reference_scale:
   linear_mpc_eq_off: 1.6
+  linear_mpc_eq_off_hpipm: 1.6
 # Also run each controller with converged SQP (shift=False iterations to sqp_tol) on the same closed loop and
 # record the RTI suboptimality (closed-loop tracking cost of RTI vs SQP, §7.2). Off by default (slow).
 suboptimality: false

@@ -37,18 +37,25 @@ mpc:
   # (gpmpc/control/online_gp.py). The tightening keeps the trained GP's variance. Task space: after the pose rows.
   # e.g. controller.mpc.online='{size: 20, stride: 1}'
   online: null
-  # QP back end: hpipm (HPIPM's C API on the OCP stage structure, native soft constraints; gpmpc/ocp/qp/hpipm_native.py)
-  # | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. hpipm vs osqp per step (gpmpc bench solver, 2 cores):
-  # planar2 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms before warm_start 2 (OSQP refactorises its KKT matrix whenever the
-  # linearisation changes)
-  qp_solver: hpipm
-  hpipm:                      # HPIPM settings, used by hpipm and hpipm_casadi
+  # QP back end: riccati (default; our interior-point method on a Riccati recursion generated for the OCP's sizes,
+  # gpmpc/ocp/qp/riccati.py) | hpipm (HPIPM's C API on the OCP stage structure, native soft constraints;
+  # gpmpc/ocp/qp/hpipm_native.py) | hpipm_casadi (HPIPM through CasADi's conic interface) | osqp. riccati vs hpipm,
+  # UR10e GP-MPC median per step: 0.85 vs 1.31 ms (gpmpc bench solver, same run). hpipm vs osqp per step: planar2
+  # 0.49 vs 0.52 ms, UR10e 4.5 vs 5.9 ms before warm_start 2 (OSQP refactorises its KKT matrix whenever the
+  # linearisation changes). Without a C compiler riccati and hpipm fall back to hpipm_casadi (with a warning).
+  qp_solver: riccati
+  hpipm:                      # interior-point settings, used by riccati, hpipm and hpipm_casadi
     inf: 1.0e4                # hpipm_casadi only: infinite bounds are replaced by +-inf (hpipm masks them out)
     # warm_start 2: primal guess = the shifted plan plus the previous solve's multipliers (hpipm only; hpipm_casadi
     # uses 1). Median IPM iterations on the UR10e 7 -> 3 (QP 2.24 -> 1.00 ms), same closed loop to 2e-11 (gpmpc bench
     # solver). A warm_start 2 solve that is not converged after warm_iter_max iterations is repeated from the primal
     # guess alone. mode speed checks the residuals (speed_abs with warm_start 2 is refused: it returns the guess).
-    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+    # riccati reads the same keys (ric_alg: 0 or -1 only) plus its own, with defaults in gpmpc/ocp/qp/riccati.py
+    # (DEFAULT_RICCATI_SETTINGS): mu0, t_min (cold start t * lam and smallest slack), tau (fraction to the boundary,
+    # -> 1 as the complementarity falls), sigma (centring without pred_corr), flags (its compiler flags,
+    # default [-O3, -march=native]: this CPU's vector unit; the build cache is keyed by the CPU it was built for).
+    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8,
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native]}  # riccati only
   jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

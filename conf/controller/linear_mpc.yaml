@@ -13,15 +13,19 @@ mpc:
   qd_weight: ${tuning.qd_weight}  # Q block for joint velocities
   r_weight: ${tuning.r_weight}    # R on the acceleration input
   terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
-  # QP back end: hpipm (HPIPM's C API, the QP solver of the thesis' acados set-up; default) | osqp (ADMM, see qp:) |
-  # hpipm_casadi (CasADi conic). In joint space unconstrained_first solves the QP exactly without a solver call
-  # whenever no bound is active, whichever back end is chosen. In task space the pose-error Hessian changes every
-  # step: OSQP refactorises its KKT matrix each time (ur10e_task: 2.27 ms per step over the first 300, p99 of the
-  # run ~100 ms) where HPIPM with warm_start 2 took 1.05 ms, 2 iterations (measured with gpmpc bench solver).
-  qp_solver: hpipm
-  hpipm:                      # HPIPM settings (gpmpc/ocp/qp/hpipm_native.py, hpipm_.py); warm_start 2 as for gp_mpc
+  # QP back end: riccati (default; our interior-point method on a Riccati recursion generated for the OCP's sizes,
+  # gpmpc/ocp/qp/riccati.py) | hpipm (HPIPM's C API, the QP solver of the thesis' acados set-up) | osqp (ADMM, see
+  # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; UR10e linear MPC
+  # with its bounds active, median per step: riccati 0.25 vs hpipm 0.53 ms (gpmpc bench solver). In joint space
+  # unconstrained_first solves the QP exactly without a solver call whenever no bound is active, whichever back end
+  # is chosen. In task space the pose-error Hessian changes every step: OSQP refactorises its KKT matrix each time
+  # (ur10e_task: 2.27 ms per step over the first 300, p99 of the run ~100 ms) where HPIPM with warm_start 2 took
+  # 1.05 ms, 2 iterations (measured with gpmpc bench solver).
+  qp_solver: riccati
+  hpipm:                      # interior-point settings of riccati, hpipm, hpipm_casadi (gp_mpc.yaml explains them)
     inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
-    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+    hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8,
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native]}  # riccati only
   jerk_weight: ${oc.select:tuning.linear_mpc_jerk_weight,null}  # jerk cost S (input-rate augmentation, §5.1.2); the thesis used it for GP-MPC only, except on the space manipulator (conf/tuning/space_*.yaml)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -19,16 +19,21 @@ mpc:
   r_tau_weight: ${tuning.nmpc.r_tau_weight}   # R_tau on the torque
   tau_max: ${tuning.nmpc.tau_max}             # |tau| bound [N m]
   terminal_scale: ${tuning.nmpc.terminal_scale}  # P = terminal_scale Q
-  # QP back end: hpipm (HPIPM's C API, native soft constraints) | hpipm_casadi (through CasADi's conic interface, slacks
-  # as extra stage inputs) | osqp. UR10e QP per step: hpipm 1.0 ms vs hpipm_casadi 1.4 ms (gpmpc bench solver)
-  qp_solver: hpipm
+  # QP back end: riccati (default; our generated Riccati interior-point solver, gpmpc/ocp/qp/riccati.py, options as
+  # in gp_mpc.yaml) | hpipm (HPIPM's C API, native soft constraints) | hpipm_casadi (through CasADi's conic interface,
+  # slacks as extra stage inputs) | osqp. UR10e NMPC median per step: riccati 0.79 ms vs hpipm 1.22 ms (gpmpc bench
+  # solver, same run); earlier: hpipm 1.0 ms vs hpipm_casadi 1.4 ms QP per step
+  qp_solver: riccati
   hpipm:
     inf: 1.0e4                # hpipm_casadi only (hpipm masks infinite bounds out)
-    # speed_abs + warm_start 1 (primal guess = shifted plan): 4 vs 6 IPM iterations, 0.41 vs 0.56 ms median per
-    # step on planar2, identical closed-loop tracking cost (gpmpc bench solver bench.suboptimality=true);
-    # warm_start 2 (primal-dual) is refused with speed_abs (it would return the guess unchanged); with mode speed it
-    # saves iterations on the UR10e (QP 0.97 -> 0.62 ms) but costs on planar2 (0.11 -> 0.16 ms): see gp_mpc.yaml
-    hpipm: {mode: speed_abs, warm_start: 1, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8}
+    # mode speed + warm_start 2 (the shifted plan and the previous solve's slacks and multipliers): riccati needs 3
+    # instead of 5 IPM iterations per step on a held-out UR10e reference (study_ur10e_joint, trajectory.seed=999, 4 s;
+    # feedback median 0.28 vs 0.42 ms) and the same 3 on planar2 (study_planar2, seed 999). Before: speed_abs +
+    # warm_start 1, which for HPIPM gave 4 vs 6 iterations on planar2 with an identical closed-loop tracking cost;
+    # with HPIPM warm_start 2 saves iterations on the UR10e (QP 0.97 -> 0.62 ms) but costs on planar2
+    # (0.11 -> 0.16 ms). speed_abs with warm_start 2 is refused (it would return the guess unchanged).
+    hpipm: {mode: speed, warm_start: 2, iter_max: 100, res_g_max: 1.0e-8, res_b_max: 1.0e-8, res_d_max: 1.0e-8, res_m_max: 1.0e-8,
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native]}  # riccati only
   jerk_weight: null           # input-rate cost on the torque (not used by the thesis' NMPC)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -312,7 +312,7 @@ def tracking_ocp(
     return apply_cost_options(ctrl, ocp, field_prefix)
 
 
-QP_SOLVERS = ("osqp", "hpipm", "hpipm_casadi")
+QP_SOLVERS = ("osqp", "hpipm", "hpipm_casadi", "riccati")
 
 
 def soft_penalties(soft_state, prefix: str = "") -> tuple:
@@ -337,14 +337,16 @@ def soft_penalties(soft_state, prefix: str = "") -> tuple:
 def check_qp_solver(qp_solver, prefix: str = "") -> str:
     """Validate the ``qp_solver`` knob (one of :data:`QP_SOLVERS`)."""
     if str(qp_solver) not in QP_SOLVERS:
-        raise ConfigError(_fld(prefix, "qp_solver"), f"unknown QP back end {qp_solver!r}", "use osqp or hpipm")
+        raise ConfigError(
+            _fld(prefix, "qp_solver"), f"unknown QP back end {qp_solver!r}", f"use one of {', '.join(QP_SOLVERS)}"
+        )
     return str(qp_solver)
 
 
 def backend_settings(qp_solver: str, qp: Mapping | None, hpipm: Mapping | None, prefix: str) -> dict:
     """RTISolver ``qp_settings`` for the selected back end: the ``qp`` (OSQP) or ``hpipm`` mapping
     plus ``backend``."""
-    if qp_solver in ("hpipm", "hpipm_casadi"):
+    if qp_solver in ("hpipm", "hpipm_casadi", "riccati"):
         return {**_qp_settings(hpipm, _fld(prefix, "hpipm")), "backend": qp_solver}
     return {**_qp_settings(qp, prefix), "backend": "osqp"}
 

@@ -20,7 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpmpc.ocp.problem import OCP
+from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
 from gpmpc.ocp.qp.hpipm_shim import native_available
+from gpmpc.ocp.qp.riccati import riccati_available
 
 log = logging.getLogger("gpmpc.ocp.rti")
 
@@ -72,14 +74,19 @@ class QPLayout:
 
 def backend_settings(ocp: OCP, qp_settings: Mapping | None, build: Mapping) -> tuple[str, dict]:
     """(back-end name, adapter settings) for ``qp_settings`` (key ``backend``, see :class:`gpmpc.ocp.rti.RTISolver`):
-    the HPIPM adapters get the OCP layout; ``hpipm`` falls back to ``hpipm_casadi`` without a C compiler."""
+    the stage-structured adapters (riccati, hpipm, hpipm_casadi) get the OCP layout; ``riccati`` and ``hpipm`` fall back
+    to ``hpipm_casadi`` without a C compiler."""
     N, nx, nu = ocp.N, ocp.nx, ocp.nu
     settings = dict(qp_settings or {})
     backend = str(settings.pop("backend", "osqp"))
     if backend == "hpipm" and not native_available(build):
         log.warning("rti: no C compiler for HPIPM's C layer; using HPIPM through CasADi (hpipm_casadi)")
         backend = "hpipm_casadi"
-    if backend == "hpipm":  # HPIPM's C API on the stage structure, native soft constraints
+    if backend == "riccati" and not riccati_available(build):
+        log.warning("rti: no C compiler for the riccati QP solver; using HPIPM through CasADi (hpipm_casadi)")
+        backend = "hpipm_casadi"
+        settings["hpipm"] = {k: v for k, v in dict(settings.get("hpipm") or {}).items() if k in DEFAULT_NATIVE_SETTINGS}
+    if backend in ("hpipm", "riccati"):  # a C solver on the stage structure, native soft constraints
         settings.update(N=N, nx=nx, nu=nu, soft_x=ocp.soft, nh=ocp.nh, soft_h=ocp.h_soft, **build)
     elif backend == "hpipm_casadi":  # CasADi's conic interface: slacks extend the stage inputs
         slack_stage = np.concatenate(

@@ -202,12 +202,26 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     base = records[0]["t_total_median_ms"]
     for r in records:
         r["ratio_to_" + records[0]["controller"]] = r["t_total_median_ms"] / base
+    _add_baseline_ratios(records, b.get("baselines") or {})
     out = str(b.out)
     merged = _merge_records(Path(out + ".json"), records, key=("system", "controller", "horizon", "qp_solver"))
     atomic_write_text(out + ".json", json.dumps(merged, indent=2) + "\n")
     atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
     common.progress(f"[bench] wrote {out}.json ({len(records)} new of {len(merged)} records)")
     return {"records": records}
+
+
+def _add_baseline_ratios(records: list[dict], baselines) -> None:
+    """``baseline``, ``ratio_to_baseline`` and ``p99_ratio_to_baseline`` of every record whose controller has a
+    baseline (``bench.baselines``) that ran in this invocation."""
+    by_name = {r["controller"]: r for r in records}
+    for name, base_name in dict(baselines).items():
+        r, base = by_name.get(str(name)), by_name.get(str(base_name))
+        if r is None or base is None:
+            continue
+        r["baseline"] = str(base_name)
+        r["ratio_to_baseline"] = r["t_total_median_ms"] / base["t_total_median_ms"]
+        r["p99_ratio_to_baseline"] = r["t_total_p99_ms"] / base["t_total_p99_ms"]
 
 
 def _profile_fields(rec: _Recorder) -> dict[str, Any]:

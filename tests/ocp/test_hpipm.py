@@ -24,14 +24,17 @@ HP = {
 }
 NO_GCC = shutil.which("gcc") is None  # without a compiler "hpipm" falls back to "hpipm_casadi"
 BACKENDS = [pytest.param("hpipm", marks=pytest.mark.skipif(NO_GCC, reason="no C compiler")), "hpipm_casadi"]
+# with our generated Riccati interior-point solver (gpmpc.ocp.qp.riccati): the same QP interface and options
+ALL = [*BACKENDS, pytest.param("riccati", marks=pytest.mark.skipif(NO_GCC, reason="no C compiler"))]
+_KIND = {"hpipm": ("hpipm", "native"), "hpipm_casadi": ("hpipm", "hpipm_"), "riccati": ("riccati", "riccati")}
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ALL)
 @pytest.mark.parametrize("margins", [False, True])
 def test_one_qp_matches_osqp(margins, backend):
     hook = casadi_margins() if margins else None
     a, b = RTISolver(make_ocp(hook), TIGHT), RTISolver(make_ocp(hook), {**HP, "backend": backend})
-    assert b.qp.name == "hpipm" and type(b.qp).__module__.endswith("native" if backend == "hpipm" else "hpipm_")
+    assert (b.qp.name, type(b.qp).__module__.rsplit(".", 1)[1].replace("hpipm_native", "native")) == _KIND[backend]
     for s in (a, b):
         s.reset(X0)
         s.prepare(REF)
@@ -44,7 +47,7 @@ def test_one_qp_matches_osqp(margins, backend):
     assert np.abs(a._y).max() > 1.0
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ALL)
 def test_sqp_matches_osqp_and_ipopt(backend):
     a, b = RTISolver(make_ocp(), TIGHT), RTISolver(make_ocp(), {**HP, "backend": backend})
     outs = []
@@ -112,7 +115,7 @@ def test_bad_knobs_and_structure():
         be.setup(P, np.zeros(3), A, -np.ones(3), np.ones(3))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ALL)
 def test_infeasible_qp_falls_back(backend):
     s = RTISolver(make_ocp(x_min=[-np.inf, -0.1], x_max=[np.inf, 0.1]), {**HP, "backend": backend})
     x0 = np.array([0.0, 0.8])  # |omega_1| <= 0.1 is unreachable with |u| <= 1.5 in one step
@@ -124,7 +127,7 @@ def test_infeasible_qp_falls_back(backend):
     np.testing.assert_array_equal(r.x_plan, zb[0])
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ALL)
 @pytest.mark.parametrize(
     ("mode", "warm", "atol"),
     [
@@ -204,7 +207,7 @@ def test_dual_warm_start_recovers_after_a_failed_solve():
     np.testing.assert_allclose(plans[1], plans[0], atol=1e-7)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ALL)
 def test_dual_warm_start_with_speed_abs_is_refused(backend):
     """speed_abs checks no residuals: with the previous multipliers it would return the guess unchanged."""
     with pytest.raises(ConfigError, match="hpipm.warm_start"):
@@ -223,6 +226,13 @@ def test_native_layer_is_cached_and_falls_back_without_compiler(tmp_path, caplog
     with caplog.at_level("WARNING"):
         s = RTISolver(make_ocp(), HP, codegen=codegen)
     assert type(s.qp).__module__.endswith("hpipm_") and "hpipm_casadi" in caplog.text
+    s.reset(X0)
+    s.prepare(REF)
+    assert s.feedback(X0).status == SOLVED
+    caplog.clear()
+    with caplog.at_level("WARNING"):  # the riccati solver too, its own options dropped for HPIPM's
+        s = RTISolver(make_ocp(), {**HP, "backend": "riccati", "hpipm": {"tau": 0.99}}, codegen=codegen)
+    assert type(s.qp).__module__.endswith("hpipm_") and "riccati" in caplog.text
     s.reset(X0)
     s.prepare(REF)
     assert s.feedback(X0).status == SOLVED

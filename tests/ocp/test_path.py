@@ -89,7 +89,7 @@ def acc_vel() -> ca.Function:
     return ca.Function("h", [x, u], [ca.vertcat(-2.0 * ca.sin(x[0]) + u[0], x[1])])
 
 
-@pytest.mark.parametrize("backend", ["hpipm", "hpipm_casadi"])
+@pytest.mark.parametrize("backend", ["hpipm", "hpipm_casadi", "riccati"])
 def test_hpipm_equals_osqp_on_soft_problem(backend):
     # soft bounds on the acceleration and on qd (the NMPC use case); x0 violates the qd bound
     kw = {"path_constraint": acc_vel(), "h_min": [-0.6, -0.3], "h_max": [0.6, 0.3], **SOFT}
@@ -104,7 +104,10 @@ def test_hpipm_equals_osqp_on_soft_problem(backend):
         out.append((s.solution[1], slacks(s), s._y.copy()))
     np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-5)
     np.testing.assert_allclose(out[0][1], out[1][1], atol=1e-5)
-    if backend == "hpipm":  # multipliers of every row (soft rows and s >= 0 rows included) in OSQP's convention
+    if backend in (
+        "hpipm",
+        "riccati",
+    ):  # multipliers of every row (soft rows and s >= 0 rows included) in OSQP's convention
         np.testing.assert_allclose(out[1][2], out[0][2], atol=1e-3 * max(1.0, np.abs(out[0][2]).max()))
     assert out[1][1][1] == pytest.approx(0.05, abs=1e-6)  # qd slack of stage 0 (0.35 - 0.3)
 

@@ -75,7 +75,7 @@ def test_soft_config_errors():
         make_ocp(slack_l1=0.0, slack_l2=0.0)
 
 
-@pytest.mark.parametrize("backend", ["hpipm", "hpipm_casadi"])
+@pytest.mark.parametrize("backend", ["hpipm", "hpipm_casadi", "riccati"])
 def test_hpipm_equals_osqp_with_soft_state_bounds(backend):
     x0 = np.array([0.0, 0.8])  # slacks of stages 1..N active, incl. the terminal ones (HPIPM: sigma states)
     out = []

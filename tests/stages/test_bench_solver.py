@@ -7,14 +7,14 @@ import json
 from gpmpc.stages import bench
 from tests.conftest import compose_cfg
 
-TINY = [
+BASE = [
     "experiment=planar2_train",
     "experiment.duration=0.2",
     "progress_every=0",
-    "bench.skip=[gp_mpc,nmpc]",
-    "bench.systems.linear_mpc_eq_off=[planar2]",
-    "controller.mpc.codegen.enabled=false",
+    "bench.skip=[gp_mpc,nmpc,gp_mpc_hpipm,nmpc_hpipm]",
 ]
+ON_PLANAR2 = ["bench.systems.linear_mpc_eq_off=[planar2]", "bench.systems.linear_mpc_eq_off_hpipm=[planar2]"]
+TINY = [*BASE, *ON_PLANAR2, "controller.mpc.codegen.enabled=false"]
 BREAKDOWN = (
     "t_qp_median_ms",
     "t_qp_core_median_ms",
@@ -30,9 +30,14 @@ BREAKDOWN = (
 
 
 def test_records_carry_a_consistent_breakdown(tmp_path):
-    bench.run(compose_cfg([*TINY, "bench.reference_scale.linear_mpc_eq_off=3.0"], tmp_path))
+    scale = ["bench.reference_scale.linear_mpc_eq_off=3.0", "bench.reference_scale.linear_mpc_eq_off_hpipm=3.0"]
+    bench.run(compose_cfg([*TINY, *scale], tmp_path))
     recs = {r["controller"]: r for r in json.loads((tmp_path / "results/bench/solver.json").read_text())}
-    assert set(recs) == {"linear_mpc", "linear_mpc_eq_off"}
+    assert set(recs) == {"linear_mpc", "linear_mpc_eq_off", "linear_mpc_eq_off_hpipm"}
+    off, base = recs["linear_mpc_eq_off"], recs["linear_mpc_eq_off_hpipm"]
+    assert (off["qp_solver"], base["qp_solver"], off["baseline"]) == ("riccati", "hpipm", "linear_mpc_eq_off_hpipm")
+    assert off["ratio_to_baseline"] == off["t_total_median_ms"] / base["t_total_median_ms"]
+    assert "baseline" not in base
     for r in recs.values():
         for key in BREAKDOWN:
             assert key in r and r[key] >= 0.0, key
@@ -40,12 +45,11 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
         assert r["t_python_overhead_median_ms"] <= r["t_feedback_median_ms"]
         assert r["t_prep_qp_median_ms"] <= r["t_prep_median_ms"]
         assert r["qp_iterations_median"] == r["qp_iter_median"]
-    off = recs["linear_mpc_eq_off"]
     assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
     assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
     assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0
 
 
 def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
-    out = bench.run(compose_cfg([*TINY[:-2], "controller.mpc.codegen.enabled=false"], tmp_path))
+    out = bench.run(compose_cfg([*BASE, "controller.mpc.codegen.enabled=false"], tmp_path))
     assert [r["controller"] for r in out["records"]] == ["linear_mpc"]

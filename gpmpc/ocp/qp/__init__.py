@@ -92,8 +92,9 @@ class QPBackend(ABC):
 
 def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBackend:
     """Create the adapter called ``name`` with back-end ``settings``: ``"osqp"``, ``"hpipm"`` (HPIPM's C API,
-    :mod:`gpmpc.ocp.qp.hpipm_native`) or ``"hpipm_casadi"`` (HPIPM through CasADi's conic interface,
-    :mod:`gpmpc.ocp.qp.hpipm_`). The HPIPM adapters also need the OCP layout in ``settings``; RTISolver adds it."""
+    :mod:`gpmpc.ocp.qp.hpipm_native`), ``"hpipm_casadi"`` (HPIPM through CasADi's conic interface,
+    :mod:`gpmpc.ocp.qp.hpipm_`) or ``"riccati"`` (our generated Riccati interior-point solver,
+    :mod:`gpmpc.ocp.qp.riccati`). All but OSQP also need the OCP layout in ``settings``; RTISolver adds it."""
     if name == "osqp":
         from gpmpc.ocp.qp.osqp_ import OSQPBackend
 
@@ -106,7 +107,11 @@ def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBa
         from gpmpc.ocp.qp.hpipm_ import HPIPMBackend
 
         return HPIPMBackend(settings)
-    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp', 'hpipm' or 'hpipm_casadi'")
+    if name == "riccati":
+        from gpmpc.ocp.qp.riccati import RiccatiBackend
+
+        return RiccatiBackend(settings)
+    raise ConfigError("qp.backend", f"unknown QP back end '{name}'", "use 'osqp', 'hpipm', 'hpipm_casadi' or 'riccati'")
 
 
 __all__ = [

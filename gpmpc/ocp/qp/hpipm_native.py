@@ -39,7 +39,7 @@ from gpmpc.ocp.qp.hpipm_fields import (
     _OUT,
     _PRIMAL_ONLY_BIT,
 )
-from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS, MODES, check_warm_start
+from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS, check_warm_start, ipm_options, shim_options
 from gpmpc.ocp.qp.hpipm_shim import BUILD_KEYS, Handle, dptr, iptr, load_shim, native_available
 from gpmpc.ocp.qp.hpipm_solution import NativeSolutionMixin
 
@@ -54,17 +54,16 @@ class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
     compiler, flags."""
 
     name = "hpipm"
+    defaults: dict = DEFAULT_NATIVE_SETTINGS  # the options and their defaults (the ``hpipm`` settings mapping)
+    statuses = {1: _qp.MAX_ITER_REACHED, 4: _qp.PRIMAL_INFEASIBLE}  # return codes but 0 (solved) -> status
+
+    def _check_options(self) -> None:
+        """Back-end specific option checks (HPIPM checks its own)."""
 
     def __init__(self, settings: Mapping | None = None) -> None:
         s = dict(settings or {})
-        self.options = dict(DEFAULT_NATIVE_SETTINGS)
-        for k, v in dict(s.pop("hpipm", {}) or {}).items():
-            if str(k) not in self.options:
-                raise ConfigError(f"hpipm.{k}", "not an HPIPM option", f"use one of {sorted(self.options)}")
-            self.options[str(k)] = v
-        if str(self.options["mode"]) not in MODES:
-            raise ConfigError("hpipm.mode", f"unknown mode {self.options['mode']!r}", f"use one of {sorted(MODES)}")
-        check_warm_start(self.options)
+        self.options = ipm_options(self.defaults, s.pop("hpipm", {}), self.name)
+        self._check_options()
         s.pop("inf", None)
         self.build = {k: s.pop(k) for k in BUILD_KEYS if k in s}
         missing = [k for k in _STRUCTURE if k not in s]
@@ -290,38 +289,20 @@ class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
         self._solution_maps({f: int(ooff[k]) for k, f in enumerate(_OUT)}, int(ooff[-1]))
         self._l1 = np.zeros(nsum)
         self._l2 = np.zeros(nsum)
-        so, self.build_s = load_shim(self.build)
-        opt = self.options
-        opts_i = np.array(
-            [
-                MODES[str(opt["mode"])],
-                int(opt["iter_max"]),
-                int(opt["warm_start"]),
-                int(opt["pred_corr"]),
-                int(opt["ric_alg"]),
-                int(opt["warm_iter_max"]),
-            ],
-            dtype=np.int32,
-        )
-        opts_d = np.array(
-            [float(opt["res_g_max"]), float(opt["res_b_max"]), float(opt["res_d_max"]), float(opt["res_m_max"])]
-        )
-        ptr = so.gp_hpipm_create(
-            N, *(iptr(dims[k]) for k in ("nx", "nu", "nbx", "nbu", "ng", "nsbx", "nsg")), iptr(opts_i), dptr(opts_d)
-        )
+        so, ptr, prefix = self._create_native(dims)
         if not ptr:
-            raise SolverError("hpipm", "HPIPM workspace allocation failed", "reduce the problem size")
-        self._so, self._h = so, Handle(so, ptr)
+            raise SolverError(self.name, "solver workspace allocation failed", "reduce the problem size")
+        self._so, self._h = so, Handle(so, ptr, getattr(so, prefix + "_free"))
         self._in_arrays = [self._buf[f] if self._buf[f].size else np.zeros(1) for f in _IN]
         in_p = (ctypes.POINTER(ctypes.c_double) * len(_IN))(*[dptr(a) for a in self._in_arrays])
         idx_p = (ctypes.POINTER(ctypes.c_int) * 3)(*[iptr(a) for a in self._idx])
         out_p = (ctypes.POINTER(ctypes.c_double) * len(_OUT))(*[dptr(self._out[f]) for f in _OUT])
         self._keep = (in_p, idx_p, out_p)
-        so.gp_hpipm_bind(ptr, in_p, idx_p, out_p)
+        getattr(so, prefix + "_bind")(ptr, in_p, idx_p, out_p)
         self._iter = ctypes.c_int(0)
         self._obj = ctypes.c_double(0.0)
         self._iter_p, self._obj_p = ctypes.byref(self._iter), ctypes.byref(self._obj)
-        self._solve = so.gp_hpipm_solve
+        self._solve = getattr(so, prefix + "_solve")
         self._Ax = np.zeros(A.nnz + 1)
         self._Px = np.zeros(P.nnz + 1)
         self._q = np.zeros(n)
@@ -330,6 +311,18 @@ class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
         self._fields = _INDEX_BIT
         self.update(q=q, l=l, u=u, Px=P.data, Ax=A.data)
         return (time.perf_counter() - t0) * 1e3
+
+    def _create_native(self, dims: dict) -> tuple[ctypes.CDLL, int, str]:
+        """(C library, solver object or 0 on allocation failure, symbol prefix of its create/bind/solve/free)."""
+        so, self.build_s = load_shim(self.build)
+        opts_i, opts_d = shim_options(self.options)
+        ptr = so.gp_hpipm_create(
+            self.N,
+            *(iptr(dims[k]) for k in ("nx", "nu", "nbx", "nbu", "ng", "nsbx", "nsg")),
+            iptr(opts_i),
+            dptr(opts_d),
+        )
+        return so, ptr, "gp_hpipm"
 
     # ------------------------------------------------------------------ data
     def update(self, *, q=None, l=None, u=None, Px=None, Ax=None) -> float:
@@ -383,8 +376,8 @@ class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
         self._duals_ok = status == 0  # the next warm_start 2 may start from these multipliers
         wall = (time.perf_counter() - t0) * 1e3
         x, y = self._solution()
-        ok = status == 0  # HPIPM reports non-finite iterates as status 3 (NaN)
-        st = _qp.SOLVED if ok else {1: _qp.MAX_ITER_REACHED, 4: _qp.PRIMAL_INFEASIBLE}.get(status, _qp.UNSOLVED)
+        st = _qp.SOLVED if status == 0 else self.statuses.get(status, _qp.UNSOLVED)  # non-finite iterates: 3
+        ok = st in (_qp.SOLVED, _qp.SOLVED_INACCURATE)
         return _qp.QPResult(
             x=x,
             y=y,

@@ -31,6 +31,29 @@ DEFAULT_NATIVE_SETTINGS: dict = {
     "warm_iter_max": 20,  # warm_start 2: iterations before a failing solve restarts from the primal guess alone
 }
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+#: options of the riccati back end only (gpmpc.ocp.qp.riccati.DEFAULT_RICCATI_SETTINGS): the controller configs share
+#: one interior-point options mapping between riccati and the HPIPM adapters, which leave these out
+RICCATI_ONLY = ("mu0", "t_min", "tau", "sigma", "flags")
+
+
+def without_riccati_only(options: Mapping) -> dict:
+    """``options`` without the keys only the riccati back end reads (:data:`RICCATI_ONLY`)."""
+    return {str(k): v for k, v in dict(options or {}).items() if str(k) not in RICCATI_ONLY}
+
+
+def ipm_options(defaults: Mapping, given: Mapping | None, backend: str) -> dict:
+    """``defaults`` updated by the ``hpipm`` settings mapping ``given`` of a C-API back end, checked: unknown keys
+    (but the riccati-only ones, which the HPIPM adapter leaves out), the mode, warm_start 2 with speed_abs."""
+    options = dict(defaults)
+    given = dict(given or {})
+    for k, v in (given if defaults is not DEFAULT_NATIVE_SETTINGS else without_riccati_only(given)).items():
+        if str(k) not in options:
+            raise ConfigError(f"hpipm.{k}", f"not an option of the {backend} back end", f"use one of {sorted(options)}")
+        options[str(k)] = v
+    if str(options["mode"]) not in MODES:
+        raise ConfigError("hpipm.mode", f"unknown mode {options['mode']!r}", f"use one of {sorted(MODES)}")
+    check_warm_start(options)
+    return options
 
 
 def check_warm_start(options: Mapping) -> None:
@@ -43,6 +66,15 @@ def check_warm_start(options: Mapping) -> None:
             "guess unchanged (speed_abs checks no residuals)",
             "use mode speed with warm_start 2, or warm_start 1 with speed_abs",
         )
+
+
+def shim_options(options: Mapping) -> tuple[np.ndarray, np.ndarray]:
+    """The option arrays of ``gp_hpipm_create`` (hpipm_shim.c): ints mode, iter_max, warm_start, pred_corr, ric_alg,
+    warm_iter_max; doubles res_g_max, res_b_max, res_d_max, res_m_max."""
+    keys_i = ("iter_max", "warm_start", "pred_corr", "ric_alg", "warm_iter_max")
+    opts_i = np.array([MODES[str(options["mode"])], *(int(options[k]) for k in keys_i)], dtype=np.int32)
+    opts_d = np.array([float(options[k]) for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")])
+    return opts_i, opts_d
 
 
 #: Adapter defaults (keys of CasADi's hpipm plugin: ``inf`` plus the ``hpipm`` dict of HPIPM
@@ -71,7 +103,7 @@ def hpipm_settings(settings: Mapping | None, field: str = "qp") -> dict:
     for key, value in dict(settings or {}).items():
         key = str(key)
         if key == "hpipm":
-            out["hpipm"].update({str(k): v for k, v in dict(value).items()})
+            out["hpipm"].update(without_riccati_only(value))
         elif key in ("inf", *STRUCTURE_KEYS, *_OPTIONAL_KEYS):
             out[key] = value
         else:

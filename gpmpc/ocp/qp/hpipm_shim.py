@@ -112,12 +112,13 @@ def dptr(a: np.ndarray) -> ctypes._Pointer:
 
 
 class Handle:
-    """Owns the C solver object (freed with the adapter)."""
+    """Owns a C solver object, freed with the adapter by ``free`` (a ctypes function of the library ``so``, which
+    this handle keeps loaded)."""
 
-    def __init__(self, so: ctypes.CDLL, ptr: int) -> None:
-        self.so, self.ptr = so, ptr
+    def __init__(self, so: ctypes.CDLL, ptr: int, free) -> None:
+        self.so, self.ptr, self.free = so, ptr, free
 
     def __del__(self) -> None:
         if self.ptr:
-            self.so.gp_hpipm_free(self.ptr)
+            self.free(self.ptr)
             self.ptr = None

@@ -1,0 +1,174 @@
+"""Our own interior-point QP core: a Riccati recursion generated for the OCP's dimensions (back end ``riccati``).
+
+The C solver (``riccati_ipm.c``: the interior-point method, ``riccati_lq.c``: the Riccati recursion, ``riccati_io.c``:
+data in and out, ``riccati_ipm.h``: shared definitions and the dense kernels) is a primal-dual interior-point method
+(Mehrotra predictor-corrector) whose Newton systems are solved by the classical Riccati recursion of the
+stage-structured QP, with soft constraints eliminated row by row (the header of ``riccati_ipm.c`` has the equations).
+It is compiled once per OCP shape (N, nx, nu, path rows, soft flags) with the sizes as constants, so every loop has a
+fixed trip count and the compiler unrolls and vectorises it for this CPU (``-march=native`` by default; the cache key
+holds the compiler's resolved target, so a cache shared between machines never loads a build for another CPU). The QP
+is the one :class:`~gpmpc.ocp.qp.hpipm_native.HPIPMNativeBackend` passes to HPIPM, gathered from the generic arrays by
+the same index maps, and the solution comes back in HPIPM's fields: this adapter differs from that one only in the C
+layer.
+
+Options (the ``hpipm`` settings mapping, :data:`DEFAULT_RICCATI_SETTINGS`): HPIPM's keys with the same meaning
+(``mode`` speed_abs stops on the complementarity measure alone, every other mode on all four residuals, the
+stationarity one relative to max(1, the largest gradient entry); ``ric_alg`` only the classical recursion, 0 or -1)
+plus the start and step rules of the interior-point method (:data:`~gpmpc.ocp.qp.hpipm_options.RICCATI_ONLY`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import subprocess
+import time
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from gpmpc.errors import ConfigError, SolverError
+from gpmpc.ocp import qp as _qp
+from gpmpc.ocp.build_cache import build_library, cache_dir, check_toolchain, verified
+from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
+from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
+from gpmpc.ocp.qp.hpipm_shim import dptr, iptr
+
+_DIR = Path(__file__).parent
+_SOURCES = tuple(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c"))  # compiled together
+_HEADERS = (_DIR / "riccati_ipm.h",)
+
+#: options of the riccati back end: HPIPM's (hpipm_options.DEFAULT_NATIVE_SETTINGS) plus
+#: mu0: complementarity t * lam of a cold start; t_min: smallest slack of a cold start (in the constraint's units);
+#: tau: fraction of the step to the boundary; sigma: centring factor without pred_corr; flags: compiler flags of
+#: the solver (added to the codegen flags; -march=native: this CPU's vector instructions).
+DEFAULT_RICCATI_SETTINGS: dict = {
+    **DEFAULT_NATIVE_SETTINGS,
+    "mu0": 1.0,
+    "t_min": 1.0,
+    "tau": 0.995,
+    "sigma": 0.1,
+    "flags": ["-O3", "-march=native"],
+}
+
+
+@functools.lru_cache(maxsize=8)
+def _native_target(compiler: str) -> str:
+    """What ``-march=native`` means for ``compiler`` on this machine (part of the cache key)."""
+    try:
+        out = subprocess.run(
+            [compiler, "-march=native", "-Q", "--help=target"], capture_output=True, text=True, timeout=30.0
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout
+
+
+def riccati_available(build: Mapping | None = None) -> bool:
+    """True when a C compiler for the solver is found."""
+    b = dict(build or {})
+    return bool(check_toolchain(str(b.get("compiler", "gcc")), [str(f) for f in b.get("flags", [])]))
+
+
+class RiccatiBackend(HPIPMNativeBackend):
+    """The OCP QP solved by ``riccati_ipm.c`` (module docstring); settings as for the HPIPM C-API back end, options
+    :data:`DEFAULT_RICCATI_SETTINGS`."""
+
+    name = "riccati"
+    defaults = DEFAULT_RICCATI_SETTINGS
+    # riccati_ipm.c: 1 iteration limit, 2 step too small, 3 non-finite or singular, 5 one of those within 100 x every
+    # tolerance (the iterate is returned as an inaccurate solution)
+    statuses = {1: _qp.MAX_ITER_REACHED, 2: _qp.UNSOLVED, 3: _qp.UNSOLVED, 5: _qp.SOLVED_INACCURATE}
+
+    def _check_options(self) -> None:
+        o = self.options
+        if int(o["ric_alg"]) not in (-1, 0):
+            raise ConfigError("hpipm.ric_alg", "the riccati back end has the classical recursion only", "use 0 or -1")
+        for key, lo, hi in (("tau", 0.0, 1.0), ("sigma", 0.0, 1.0)):
+            if not lo < float(o[key]) < hi:
+                raise ConfigError(f"hpipm.{key}", f"must lie in ({lo}, {hi}), got {o[key]}", f"e.g. {key}: 0.995")
+        for key in ("mu0", "t_min", "res_g_max", "res_b_max", "res_d_max", "res_m_max"):
+            if not float(o[key]) > 0.0:
+                raise ConfigError(f"hpipm.{key}", f"must be > 0, got {o[key]}", f"e.g. {key}: 1.0")
+        if int(o["iter_max"]) < 1 or int(o["warm_iter_max"]) < 1:
+            raise ConfigError("hpipm.iter_max", "iteration limits must be >= 1", "e.g. iter_max: 100")
+
+    def _create_native(self, dims: dict) -> tuple[ctypes.CDLL, int, str]:
+        so, self.build_s = _load(self.build, self._shape(), [str(f) for f in self.options["flags"]])
+        o = self.options
+        opts_i = np.array(
+            [
+                int(o["iter_max"]),
+                int(o["warm_start"]),
+                int(o["warm_iter_max"]),
+                int(o["pred_corr"]),
+                int(str(o["mode"]) == "speed_abs"),
+            ],
+            dtype=np.int32,
+        )
+        opts_d = np.array(
+            [float(o[k]) for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max", "mu0", "t_min", "tau", "sigma")]
+        )
+        ptr = so.gp_ric_create(*self._shape(), iptr(opts_i), dptr(opts_d))
+        return so, ptr, "gp_ric"
+
+    def _shape(self) -> tuple[int, ...]:
+        return self.N, self.nx, self.nu, self.nh, int(self.soft_x), int(self.soft_h)
+
+    def solve(self):
+        lbx, ubx = self._buf["lbx"][: self.nx], self._buf["ubx"][: self.nx]
+        if not np.array_equal(lbx, ubx):
+            raise SolverError(
+                self.name, "the initial-state rows must have l == u (x_0 fixed)", "build the QP with RTISolver"
+            )
+        return super().solve()
+
+
+def _load(build: Mapping, shape: tuple[int, ...], own_flags: list[str]) -> tuple[ctypes.CDLL, float]:
+    """The solver compiled for ``shape`` (N, nx, nu, ng, soft_x, soft_g), built into the codegen cache on first use,
+    and the build time [s] (0 when cached)."""
+    b = dict(build or {})
+    compiler_name = str(b.get("compiler", "gcc"))
+    flags = [*[str(f) for f in b.get("flags", [])], *own_flags]
+    compiler = check_toolchain(compiler_name, flags)
+    macros = [f"-D{k}={v}" for k, v in zip(("NN", "NX", "NU", "NG", "SOFTX", "SOFTG"), shape, strict=True)]
+    h = hashlib.sha256()
+    native = _native_target(compiler) if compiler and "-march=native" in flags else ""
+    texts = [f.read_text() for f in (*_SOURCES, *_HEADERS)]
+    for part in (*texts, compiler_name, " ".join(flags), " ".join(macros), native):
+        h.update(part.encode())
+        h.update(b"\0")
+    lib = cache_dir(b.get("cache_dir")) / f"riccati_ipm_{h.hexdigest()[:24]}.so"
+    t0 = time.perf_counter()
+    built = 0.0
+    if not verified(lib):
+        if not compiler:
+            raise SolverError(
+                "riccati",
+                f"compiler {compiler_name!r} not found for the riccati QP solver",
+                "install gcc or use qp_solver: hpipm or osqp",
+            )
+
+        def command(tmp: Path) -> list[str]:
+            src = [str(f) for f in _SOURCES]
+            return [compiler, *flags, *macros, f"-I{_DIR}", "-fPIC", "-shared", *src, "-o", str(tmp / "out.so"), "-lm"]
+
+        build_library(
+            lib,
+            command,
+            timeout_s=120.0,
+            what="the riccati QP solver",
+            fix="check codegen.compiler/flags and hpipm.flags, or use qp_solver: hpipm",
+        )
+        built = time.perf_counter() - t0
+    so = ctypes.CDLL(str(lib))
+    vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+    so.gp_ric_create.restype = vp
+    so.gp_ric_create.argtypes = [ctypes.c_int] * 6 + [ip, dp]
+    so.gp_ric_bind.argtypes = [vp, ctypes.POINTER(dp), ctypes.POINTER(ip), ctypes.POINTER(dp)]
+    so.gp_ric_solve.restype = ctypes.c_int
+    so.gp_ric_solve.argtypes = [vp, ctypes.c_uint, ip, dp]
+    so.gp_ric_free.argtypes = [vp]
+    return so, built
