@@ -142,9 +142,10 @@ class LinearMPC(RTIController):
     limits: joint limits (x box on stages 1..N, u box = qdd limits); ts: sampling time [s]; horizon:
     N; q_weight, qd_weight, r_weight: per-joint weights (Q = diag(q ++ qd), R = diag(r)); terminal:
     "riccati" (default, DARE (3.7)) or the terminal weight; qp: OSQP settings (see RTISolver);
-    qp_solver: QP back end, "osqp" (default), "hpipm" (HPIPM's C API) or "hpipm_casadi" (HPIPM through CasADi);
-    hpipm: HPIPM settings (see :data:`gpmpc.ocp.qp.hpipm_native.DEFAULT_NATIVE_SETTINGS`), used by both; codegen:
-    code-generation settings of the linearisation (see :func:`gpmpc.ocp.codegen.codegen_settings`,
+    qp_solver: QP back end, "osqp" (default here; the configs choose "riccati"), "riccati" (our generated Riccati
+    interior-point solver), "hpipm" (HPIPM's C API) or "hpipm_casadi" (HPIPM through CasADi);
+    hpipm: interior-point settings (see :data:`gpmpc.ocp.qp.riccati.DEFAULT_RICCATI_SETTINGS`), used by the last
+    three; codegen: code-generation settings of the linearisation (see :func:`gpmpc.ocp.codegen.codegen_settings`,
     None = CasADi VM); soft_state: None (hard state bounds, default) or {l1, l2} slack penalties
     (5.16)-(5.17) of soft state bounds; jerk_weight: None or (nu,) S of the jerk cost by input-rate
     augmentation (§5.1.2); task_space: None (joint-space tracking) or {pose_weight (6,), terminal_scale} of the

@@ -62,9 +62,10 @@ __all__ = [
 class RTISolver(RTIStructure):
     """SQP-RTI engine for an :class:`~gpmpc.ocp.problem.OCP`.
 
-    qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default), ``"hpipm"`` (HPIPM's C
-    API; CasADi's interface when no compiler is found) or ``"hpipm_casadi"``; the rest goes to the adapter, see
-    :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`, :data:`gpmpc.ocp.qp.hpipm_native.DEFAULT_NATIVE_SETTINGS`
+    qp_settings: QP back-end settings (optional key ``backend``: ``"osqp"`` (default), ``"riccati"`` (our generated
+    Riccati interior-point solver), ``"hpipm"`` (HPIPM's C API; both use CasADi's HPIPM interface when no compiler is
+    found) or ``"hpipm_casadi"``; the rest goes to the adapter, see :data:`gpmpc.ocp.qp.osqp_.DEFAULT_OSQP_SETTINGS`,
+    :data:`gpmpc.ocp.qp.riccati.DEFAULT_RICCATI_SETTINGS`, :data:`gpmpc.ocp.qp.hpipm_native.DEFAULT_NATIVE_SETTINGS`
     and :data:`gpmpc.ocp.qp.hpipm_.DEFAULT_HPIPM_SETTINGS`). accept_inaccurate: treat
     ``solved_inaccurate`` as a usable solution (default True: the iterate satisfies the relaxed
     tolerances and is better than the shifted plan). ipopt_options: options for :meth:`solve_ipopt`.

@@ -247,9 +247,6 @@ static int ipm(solver *s, int iter_max, int *iter) {
         if (!(isfinite(res[0]) && isfinite(res[1]) && isfinite(res[2]) && isfinite(mu))) return 3;
         int done = res[3] <= s->tol_comp && (s->stop_mu_only || (res[0] <= s->tol_stat * s->g_scale &&
                                                                   res[1] <= s->tol_eq && res[2] <= s->tol_ineq));
-#ifdef RIC_DEBUG
-        fprintf(stderr, "it %d stat %.3e eq %.3e ineq %.3e mu %.3e\n", *iter, res[0], res[1], res[2], mu);
-#endif
         if (done) return 0;
         /* within 100 x every tolerance: usable if the next step cannot be taken (status 5, inaccurate) */
         int near = res[3] <= 1e2 * s->tol_comp && res[0] <= 1e2 * s->tol_stat * s->g_scale &&
@@ -283,9 +280,6 @@ static int ipm(solver *s, int iter_max, int *iter) {
         reduced_gradient(s);
         solve_direction(s, &s->dir);
         double a = dmin(1.0, dmax(s->tau, 1.0 - mu) * max_step(s, &s->dir)); /* fraction to the boundary -> 1 as mu -> 0 */
-#ifdef RIC_DEBUG
-        fprintf(stderr, "   sigma %.3e alpha %.3e\n", sigma, a);
-#endif
         if (a < 1e-14) return near ? 5 : 2;
         axpy_iterate(&s->it, &s->dir, a);
     }

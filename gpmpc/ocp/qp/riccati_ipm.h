@@ -1,12 +1,9 @@
 /* Shared definitions of the riccati QP solver (riccati_ipm.c: the interior-point method, riccati_lq.c: the Riccati
- * recursion of its Newton systems, riccati_io.c: data in and out): the compile-time sizes, the field layout of the bound arrays, the solver state and
- * the small dense kernels. */
+ * recursion of its Newton systems, riccati_io.c: data in and out): the compile-time sizes, the field layout of the
+ * bound arrays, the solver state and the small dense kernels. */
 #ifndef GPMPC_RICCATI_IPM_H
 #define GPMPC_RICCATI_IPM_H
 #include <math.h>
-#ifdef RIC_DEBUG
-#include <stdio.h>
-#endif
 #include <stdlib.h>
 #include <string.h>
 
