@@ -151,7 +151,8 @@ def test_dual_warm_start_restarts_and_matches_the_primal_one():
     for name in ("w2", "w2cap"):
         for (ua, _), (ub, _) in zip(plans["w1"], plans[name], strict=True):
             np.testing.assert_allclose(ub, ua, atol=1e-6)
-    assert sum(i for _, i in plans["w2cap"][1:]) > sum(i for _, i in plans["w1"][1:])
+    # a capped try stops after 1 iteration; more counted iterations on a step mean it was repeated from the primal guess
+    assert max(i for _, i in plans["w2cap"][1:]) > 1
 
 
 def test_bad_options_and_structure_name_the_field(tmp_path):
