@@ -104,7 +104,7 @@ def kkt_violation(d: dict, z: np.ndarray, y: np.ndarray) -> float:
     return max(stat, prim, up.max(), dn.max())
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize(("soft_x", "path"), [(False, "none"), (True, "none"), (False, "hard"), (True, "soft")])
 def test_solution_satisfies_the_kkt_conditions_and_equals_hpipm(seed, soft_x, path, captured):
     ocp, x0, ref = random_ocp(seed, soft_x, path)

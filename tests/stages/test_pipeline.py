@@ -160,11 +160,10 @@ def test_nan_in_collected_data_names_the_sample(pipeline_dir, tmp_path, monkeypa
 def test_bench_writes_records_with_the_required_keys(pipeline_dir, tmp_path):
     tmp, _ = pipeline_dir
     shutil.copytree(tmp / "data", tmp_path / "data")
-    out = bench.run(compose_cfg(["experiment=planar2_train", "bench.skip=[nmpc,nmpc_hpipm]", *TINY], tmp_path))
+    skip = "bench.skip=[nmpc,nmpc_hpipm,gp_mpc_hpipm]"  # the baselines: tests/stages/test_bench_solver.py
+    out = bench.run(compose_cfg(["experiment=planar2_train", skip, *TINY], tmp_path))
     recs = json.loads((tmp_path / "results/bench/solver.json").read_text())
-    names = ["linear_mpc", "gp_mpc", "gp_mpc_hpipm"]
-    assert [r["controller"] for r in recs] == names == [r["controller"] for r in out["records"]]
-    assert recs[1]["baseline"] == "gp_mpc_hpipm" and recs[1]["ratio_to_baseline"] > 0.0  # HPIPM in the same run
+    assert [r["controller"] for r in recs] == ["linear_mpc", "gp_mpc"] == [r["controller"] for r in out["records"]]
     for key in (
         "system",
         "controller",
