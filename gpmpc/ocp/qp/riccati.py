@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import platform
 import subprocess
 import time
 from collections.abc import Mapping
@@ -56,14 +57,29 @@ DEFAULT_RICCATI_SETTINGS: dict = {
 
 @functools.lru_cache(maxsize=8)
 def _native_target(compiler: str) -> str:
-    """What ``-march=native`` means for ``compiler`` on this machine (part of the cache key)."""
+    """What ``-march=native`` means for ``compiler`` on this machine (part of the cache key): the compiler's resolved
+    target options (GCC; empty where the compiler cannot print them) and this CPU's model and feature flags."""
     try:
         out = subprocess.run(
             [compiler, "-march=native", "-Q", "--help=target"], capture_output=True, text=True, timeout=30.0
-        )
+        ).stdout
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout
+        out = ""
+    return out + "\n" + _cpu_signature()
+
+
+def _cpu_signature() -> str:
+    """The first CPU's model name and feature flags (Linux /proc/cpuinfo), else the platform's processor string."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    keep = {}
+    for line in lines:
+        key = line.split(":", 1)[0].strip()
+        if key in ("model name", "flags", "Features", "CPU part") and key not in keep:
+            keep[key] = line
+    return "\n".join(keep.values()) or f"{platform.machine()} {platform.processor()}"
 
 
 def riccati_available(build: Mapping | None = None) -> bool:
