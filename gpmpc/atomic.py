@@ -12,6 +12,8 @@ import contextlib
 import os
 import re
 import secrets
+import signal
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -46,6 +48,24 @@ def remove_stale_temps(path: Path) -> list[Path]:
     return removed
 
 
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back (delivered on exit) while a temporary file is created and handed to the code that
+    deletes it on an error: a signal in between would leave it behind (on the main thread, where Python runs signal
+    handlers; elsewhere, and without pthread_sigmask, a no-op)."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def open_temp(path: Path):
     """(temporary path, binary file opened for exclusive creation) beside ``path``, after removing stale ones; the
     file gets the usual permissions (umask)."""
@@ -63,8 +83,9 @@ def open_temp(path: Path):
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``, on error delete it."""
     path = Path(path)
-    tmp_path, fh = open_temp(path)
-    fh.close()
+    with signals_deferred():
+        tmp_path, fh = open_temp(path)
+        fh.close()
     try:
         yield tmp_path
         os.replace(tmp_path, path)

@@ -1,5 +1,7 @@
 """Atomic output writing: rename on success, nothing left on failure, normal permissions."""
 
+import os
+
 import pytest
 
 from gpmpc.atomic import atomic_path, atomic_write_text, current_umask
@@ -15,3 +17,36 @@ def test_success_replaces_and_failure_keeps_the_old_file(tmp_path):
         raise RuntimeError("crash")
     assert target.read_text() == "v1"
     assert sorted(p.name for p in target.parent.iterdir()) == ["table.md"]
+
+
+def test_signals_are_held_back_while_a_temporary_file_is_handed_over():
+    """SIGTERM inside signals_deferred() is delivered when the block ends, not while it runs."""
+    import signal
+
+    from gpmpc.atomic import signals_deferred
+
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    try:
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert seen == []
+        assert seen == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_log_writer_that_fails_while_opening_leaves_no_temporary_file(tmp_path, monkeypatch):
+    """__exit__ does not run when __enter__ fails (e.g. a SIGTERM while the header is written): __enter__ cleans up."""
+    from mcap.writer import Writer
+
+    from gpmpc.logs.writer import LogWriter
+
+    def interrupted(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Writer, "start", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with LogWriter(tmp_path / "run.mcap"):
+            pass
+    assert list(tmp_path.iterdir()) == []

@@ -21,7 +21,7 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from gpmpc.atomic import open_temp
+from gpmpc.atomic import open_temp, signals_deferred
 from gpmpc.errors import ConfigError, LogError, NonFiniteDataError
 from gpmpc.logs import descriptions as desc
 from gpmpc.logs.clock import CLOCK_METADATA, check_offset, clock_metadata
@@ -147,19 +147,25 @@ class LogWriter:
     def __enter__(self) -> LogWriter:
         if self._state != "new":
             raise LogError(self.path, "a LogWriter can be entered only once", "create a new LogWriter")
-        self._tmp, self._stream = self._open_temp()
-        self._mcap = Writer(
-            self._stream,
-            chunk_size=self._chunk_size,
-            compression=self._compression,
-            enable_crcs=True,
-            enable_data_crcs=True,
-        )
-        self._mcap.start(profile=self._profile, library=LIBRARY)
-        self._state = "open"
-        for name, data in self._pending_meta:
-            self._mcap.add_metadata(name, data)
-        self._pending_meta.clear()
+        with signals_deferred():  # the temporary file exists only once _discard() can find it
+            self._tmp, self._stream = self._open_temp()
+        try:  # __exit__ does not run when __enter__ fails (a SIGTERM while the header is written, say)
+            self._mcap = Writer(
+                self._stream,
+                chunk_size=self._chunk_size,
+                compression=self._compression,
+                enable_crcs=True,
+                enable_data_crcs=True,
+            )
+            self._mcap.start(profile=self._profile, library=LIBRARY)
+            self._state = "open"
+            for name, data in self._pending_meta:
+                self._mcap.add_metadata(name, data)
+            self._pending_meta.clear()
+        except BaseException:
+            self._state = "closed"
+            self._discard()
+            raise
         return self
 
     def __exit__(
