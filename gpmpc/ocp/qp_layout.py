@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpmpc.ocp.problem import OCP
-from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
 from gpmpc.ocp.qp.hpipm_shim import native_available
 from gpmpc.ocp.qp.riccati import riccati_available
 
@@ -84,8 +83,7 @@ def backend_settings(ocp: OCP, qp_settings: Mapping | None, build: Mapping) -> t
         backend = "hpipm_casadi"
     if backend == "riccati" and not riccati_available(build):
         log.warning("rti: no C compiler for the riccati QP solver; using HPIPM through CasADi (hpipm_casadi)")
-        backend = "hpipm_casadi"
-        settings["hpipm"] = {k: v for k, v in dict(settings.get("hpipm") or {}).items() if k in DEFAULT_NATIVE_SETTINGS}
+        backend = "hpipm_casadi"  # which leaves riccati's own options out (hpipm_options.hpipm_settings)
     if backend in ("hpipm", "riccati"):  # a C solver on the stage structure, native soft constraints
         settings.update(N=N, nx=nx, nu=nu, soft_x=ocp.soft, nh=ocp.nh, soft_h=ocp.h_soft, **build)
     elif backend == "hpipm_casadi":  # CasADi's conic interface: slacks extend the stage inputs

@@ -45,8 +45,9 @@ def ipm_options(defaults: Mapping, given: Mapping | None, backend: str) -> dict:
     """``defaults`` updated by the ``hpipm`` settings mapping ``given`` of a C-API back end, checked: unknown keys
     (but the riccati-only ones, which the HPIPM adapter leaves out), the mode, warm_start 2 with speed_abs."""
     options = dict(defaults)
-    given = dict(given or {})
-    for k, v in (given if defaults is not DEFAULT_NATIVE_SETTINGS else without_riccati_only(given)).items():
+    for k, v in dict(given or {}).items():
+        if str(k) in RICCATI_ONLY and str(k) not in options:  # a shared options mapping: riccati's keys
+            continue
         if str(k) not in options:
             raise ConfigError(f"hpipm.{k}", f"not an option of the {backend} back end", f"use one of {sorted(options)}")
         options[str(k)] = v

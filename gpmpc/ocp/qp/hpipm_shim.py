@@ -6,7 +6,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import casadi as ca
@@ -36,69 +36,90 @@ def _casadi_lib_dir() -> Path:
     return Path(ca.__file__).parent
 
 
-def _library_path(cfg: dict) -> Path:
+def library_key(*parts: str) -> str:
+    """24 hex digits of the SHA-256 of ``parts`` (NUL-separated): the cache key of a compiled C layer."""
     h = hashlib.sha256()
-    for part in (
-        _SHIM.read_text(),
-        ca.__version__,
-        str(cfg["compiler"]),
-        " ".join(cfg["flags"]),
-        str(_casadi_lib_dir()),
-    ):
+    for part in parts:
         h.update(part.encode())
         h.update(b"\0")
-    return cache_dir(cfg["cache_dir"]) / f"hpipm_shim_{h.hexdigest()[:24]}.so"
+    return h.hexdigest()[:24]
+
+
+def _library_path(cfg: dict) -> Path:
+    flags = " ".join(cfg["flags"])
+    key = library_key(_SHIM.read_text(), ca.__version__, str(cfg["compiler"]), flags, str(_casadi_lib_dir()))
+    return cache_dir(cfg["cache_dir"]) / f"hpipm_shim_{key}.so"
+
+
+def load_solver_library(
+    lib: Path,
+    compiler: str,
+    compiler_name: str,
+    command: Callable[[Path], list[str]],
+    *,
+    solver: str,
+    what: str,
+    fix: str,
+    no_compiler_fix: str,
+    prefix: str,
+    create_argtypes: list,
+) -> tuple[ctypes.CDLL, float]:
+    """A C solver layer with the shim interface (``<prefix>_create`` returning the solver object, ``_bind``,
+    ``_solve``, ``_free`` as in hpipm_shim.c): built into ``lib`` by ``command`` unless the cache holds a verified
+    build, loaded, its functions declared (``compiler``: the resolved compiler, empty when ``compiler_name`` was not
+    found). Returns (library, build time [s], 0 when cached)."""
+    t0 = time.perf_counter()
+    built = 0.0
+    if not verified(lib):
+        if not compiler:
+            raise SolverError(solver, f"compiler {compiler_name!r} not found for {what}", no_compiler_fix)
+        build_library(lib, command, timeout_s=120.0, what=what, fix=fix)
+        built = time.perf_counter() - t0
+    so = ctypes.CDLL(str(lib))
+    vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+    create, bind, solve, free = (getattr(so, f"{prefix}_{f}") for f in ("create", "bind", "solve", "free"))
+    create.restype, create.argtypes = vp, create_argtypes
+    bind.argtypes = [vp, ctypes.POINTER(dp), ctypes.POINTER(ip), ctypes.POINTER(dp)]
+    solve.restype, solve.argtypes = ctypes.c_int, [vp, ctypes.c_uint, ip, dp]
+    free.argtypes = [vp]
+    return so, built
 
 
 def load_shim(build: Mapping | None = None) -> tuple[ctypes.CDLL, float]:
     """The compiled C layer (built into the codegen cache on first use) and the build time [s] (0 when cached)."""
     cfg = _build_settings(build)
-    lib = _library_path(cfg)
-    t0 = time.perf_counter()
-    built = 0.0
-    if not verified(lib):
-        compiler = check_toolchain(str(cfg["compiler"]), cfg["flags"])
-        if not compiler:
-            raise SolverError(
-                "hpipm",
-                f"compiler {cfg['compiler']!r} not found for the HPIPM C layer",
-                "install gcc or use qp_solver: hpipm_casadi",
-            )
-        libdir = _casadi_lib_dir()
+    libdir = _casadi_lib_dir()
 
-        def command(tmp: Path) -> list[str]:
-            return [
-                compiler,
-                *cfg["flags"],
-                "-fPIC",
-                "-shared",
-                str(_SHIM),
-                "-o",
-                str(tmp / "out.so"),
-                f"-L{libdir}",
-                "-lhpipm",
-                "-lblasfeo",
-                f"-Wl,-rpath,{libdir}",
-                "-lm",
-            ]
+    def command(tmp: Path) -> list[str]:
+        return [
+            compiler,
+            *cfg["flags"],
+            "-fPIC",
+            "-shared",
+            str(_SHIM),
+            "-o",
+            str(tmp / "out.so"),
+            f"-L{libdir}",
+            "-lhpipm",
+            "-lblasfeo",
+            f"-Wl,-rpath,{libdir}",
+            "-lm",
+        ]
 
-        build_library(
-            lib,
-            command,
-            timeout_s=120.0,
-            what="the HPIPM C layer",
-            fix="check codegen.compiler/flags or use qp_solver: hpipm_casadi",
-        )
-        built = time.perf_counter() - t0
-    so = ctypes.CDLL(str(lib))
-    vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
-    so.gp_hpipm_create.restype = vp
-    so.gp_hpipm_create.argtypes = [ctypes.c_int, ip, ip, ip, ip, ip, ip, ip, ip, dp]
-    so.gp_hpipm_bind.argtypes = [vp, ctypes.POINTER(dp), ctypes.POINTER(ip), ctypes.POINTER(dp)]
-    so.gp_hpipm_solve.restype = ctypes.c_int
-    so.gp_hpipm_solve.argtypes = [vp, ctypes.c_uint, ip, dp]
-    so.gp_hpipm_free.argtypes = [vp]
-    return so, built
+    compiler = check_toolchain(str(cfg["compiler"]), cfg["flags"])
+    ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+    return load_solver_library(
+        _library_path(cfg),
+        compiler,
+        str(cfg["compiler"]),
+        command,
+        solver="hpipm",
+        what="the HPIPM C layer",
+        fix="check codegen.compiler/flags or use qp_solver: hpipm_casadi",
+        no_compiler_fix="install gcc or use qp_solver: hpipm_casadi",
+        prefix="gp_hpipm",
+        create_argtypes=[ctypes.c_int, *[ip] * 8, dp],
+    )
 
 
 def iptr(a: np.ndarray) -> ctypes._Pointer:

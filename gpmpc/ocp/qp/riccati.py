@@ -21,10 +21,8 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import platform
 import subprocess
-import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -32,10 +30,10 @@ import numpy as np
 
 from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp import qp as _qp
-from gpmpc.ocp.build_cache import build_library, cache_dir, check_toolchain, verified
+from gpmpc.ocp.build_cache import cache_dir, check_toolchain
 from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
-from gpmpc.ocp.qp.hpipm_shim import dptr, iptr
+from gpmpc.ocp.qp.hpipm_shim import dptr, iptr, library_key, load_solver_library
 
 _DIR = Path(__file__).parent
 _SOURCES = tuple(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c"))  # compiled together
@@ -95,7 +93,7 @@ class RiccatiBackend(HPIPMNativeBackend):
     name = "riccati"
     defaults = DEFAULT_RICCATI_SETTINGS
     # riccati_ipm.c: 1 iteration limit, 2 step too small, 3 non-finite or singular, 5 one of those within 100 x every
-    # tolerance (the iterate is returned as an inaccurate solution)
+    # tolerance (the iterate is returned as an inaccurate solution); 6 (x_0 not fixed) raises in solve()
     statuses = {1: _qp.MAX_ITER_REACHED, 2: _qp.UNSOLVED, 3: _qp.UNSOLVED, 5: _qp.SOLVED_INACCURATE}
 
     def _check_options(self) -> None:
@@ -134,12 +132,12 @@ class RiccatiBackend(HPIPMNativeBackend):
         return self.N, self.nx, self.nu, self.nh, int(self.soft_x), int(self.soft_h)
 
     def solve(self):
-        lbx, ubx = self._buf["lbx"][: self.nx], self._buf["ubx"][: self.nx]
-        if not np.array_equal(lbx, ubx):
+        res = super().solve()
+        if res.status_raw == 6:  # the C solver checks it: nothing solved
             raise SolverError(
                 self.name, "the initial-state rows must have l == u (x_0 fixed)", "build the QP with RTISolver"
             )
-        return super().solve()
+        return res
 
 
 def _load(build: Mapping, shape: tuple[int, ...], own_flags: list[str]) -> tuple[ctypes.CDLL, float]:
@@ -150,41 +148,24 @@ def _load(build: Mapping, shape: tuple[int, ...], own_flags: list[str]) -> tuple
     flags = [*[str(f) for f in b.get("flags", [])], *own_flags]
     compiler = check_toolchain(compiler_name, flags)
     macros = [f"-D{k}={v}" for k, v in zip(("NN", "NX", "NU", "NG", "SOFTX", "SOFTG"), shape, strict=True)]
-    h = hashlib.sha256()
     native = _native_target(compiler) if compiler and "-march=native" in flags else ""
     texts = [f.read_text() for f in (*_SOURCES, *_HEADERS)]
-    for part in (*texts, compiler_name, " ".join(flags), " ".join(macros), native):
-        h.update(part.encode())
-        h.update(b"\0")
-    lib = cache_dir(b.get("cache_dir")) / f"riccati_ipm_{h.hexdigest()[:24]}.so"
-    t0 = time.perf_counter()
-    built = 0.0
-    if not verified(lib):
-        if not compiler:
-            raise SolverError(
-                "riccati",
-                f"compiler {compiler_name!r} not found for the riccati QP solver",
-                "install gcc or use qp_solver: hpipm or osqp",
-            )
+    key = library_key(*texts, compiler_name, " ".join(flags), " ".join(macros), native)
 
-        def command(tmp: Path) -> list[str]:
-            src = [str(f) for f in _SOURCES]
-            return [compiler, *flags, *macros, f"-I{_DIR}", "-fPIC", "-shared", *src, "-o", str(tmp / "out.so"), "-lm"]
+    def command(tmp: Path) -> list[str]:
+        src = [str(f) for f in _SOURCES]
+        return [compiler, *flags, *macros, f"-I{_DIR}", "-fPIC", "-shared", *src, "-o", str(tmp / "out.so"), "-lm"]
 
-        build_library(
-            lib,
-            command,
-            timeout_s=120.0,
-            what="the riccati QP solver",
-            fix="check codegen.compiler/flags and hpipm.flags, or use qp_solver: hpipm",
-        )
-        built = time.perf_counter() - t0
-    so = ctypes.CDLL(str(lib))
-    vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
-    so.gp_ric_create.restype = vp
-    so.gp_ric_create.argtypes = [ctypes.c_int] * 6 + [ip, dp]
-    so.gp_ric_bind.argtypes = [vp, ctypes.POINTER(dp), ctypes.POINTER(ip), ctypes.POINTER(dp)]
-    so.gp_ric_solve.restype = ctypes.c_int
-    so.gp_ric_solve.argtypes = [vp, ctypes.c_uint, ip, dp]
-    so.gp_ric_free.argtypes = [vp]
-    return so, built
+    ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+    return load_solver_library(
+        cache_dir(b.get("cache_dir")) / f"riccati_ipm_{key}.so",
+        compiler,
+        compiler_name,
+        command,
+        solver="riccati",
+        what="the riccati QP solver",
+        fix="check codegen.compiler/flags and hpipm.flags, or use qp_solver: hpipm",
+        no_compiler_fix="install gcc or use qp_solver: hpipm or osqp",
+        prefix="gp_ric",
+        create_argtypes=[ctypes.c_int] * 6 + [ip, dp],
+    )

@@ -308,12 +308,21 @@ void gp_ric_bind(solver *s, double **in, int **idx, double **out) {
     for (int k = 0; k < N_OUT; k++) s->out[k] = out[k];
 }
 
-/* fields: bit GUESS_BIT = primal guess from the x0/u0 arrays; bit PRIMAL_ONLY_BIT = with warm_start 2 do not start
+/* fields: bits I_* = those inputs changed since the last solve; bit GUESS_BIT = primal guess from the x0/u0 arrays; bit PRIMAL_ONLY_BIT = with warm_start 2 do not start
  * from the stored slacks and multipliers. A warm_start 2 solve that fails within warm_iter_max iterations is
- * repeated from the primal guess alone (iter counts both). Returns the status (ipm()); iter and obj out. */
+ * repeated from the primal guess alone (iter counts both). Returns the status (ipm(); 6: the x_0 rows do not fix x_0,
+ * nothing solved); iter and obj out. */
 int gp_ric_solve(solver *s, unsigned int fields, int *iter, double *obj) {
+    *iter = 0;
+    *obj = 0.0;
+    for (int i = 0; i < NX; i++) /* x_0 is eliminated: its rows must fix it */
+        if (s->in[I_lbx][i] != s->in[I_ubx][i]) return 6;
     ric_load_rows(s);
-    ric_transposes(s);
+    const unsigned matrices = (1u << I_A) | (1u << I_B) | (1u << I_S) | (1u << I_C) | (1u << I_D);
+    if ((fields & matrices) || !s->transposed) { /* A', B', S', C', D' only when those changed */
+        ric_transposes(s);
+        s->transposed = 1;
+    }
     int guess = s->warm_start >= 1 && (fields & (1u << GUESS_BIT));
     int dual = s->warm_start >= 2 && s->has_iterate && !(fields & (1u << PRIMAL_ONLY_BIT));
     int it = 0, status;

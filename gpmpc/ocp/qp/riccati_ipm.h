@@ -39,6 +39,7 @@ typedef struct {
     double tol_stat, tol_eq, tol_ineq, tol_comp, mu0, t_min, tau, sigma;
     double g_scale; /* max(1, |q|, |r|, |zl|, |zu|): the stationarity tolerance is tol_stat * g_scale */
     int has_iterate; /* it holds a finished solve (warm_start 2 may start from its slacks and multipliers) */
+    int transposed;  /* AT, BT, ST, CT, DT hold the bound matrices */
     /* row data of the current QP */
     double lo[NR], hi[NR], mlo[NR], mhi[NR], Zl[NR], Zu[NR], zl[NR], zu[NR];
     double sf[NR]; /* 1 on soft rows, 0 elsewhere (there sl = su = 1 and their multipliers 0, as constants) */
