@@ -28,8 +28,10 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# The default tests in JOBS worker processes (pytest-xdist), whole files per worker so that a module's fixtures are
+# built once; `make test JOBS=1` runs them in one process.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m "slow or not slow"

@@ -53,17 +53,28 @@ _DEFERRED = (signal.SIGINT, signal.SIGTERM)
 
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back (delivered on exit) while a temporary file is created and handed to the code that
-    deletes it on an error: a signal in between would leave it behind (on the main thread, where Python runs signal
-    handlers; elsewhere, and without pthread_sigmask, a no-op)."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    """Hold SIGINT and SIGTERM back (delivered on exit, to the handlers in place before) while a temporary file is
+    created and handed to the code that deletes it on an error: a signal in between would leave it behind.
+
+    Done with Python-level handlers that only record the signal, not with a thread's signal mask: in a process with
+    other threads (torch's, a launcher's, pytest-xdist's) the kernel may deliver a signal to any of them, and Python
+    then runs the handler on the main thread at once. On other threads, where handlers cannot be set, a no-op; so is
+    a signal whose current handler was not set from Python (it cannot be restored)."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    held: list[int] = []
+    previous = {s: signal.getsignal(s) for s in _DEFERRED}
+    previous = {s: h for s, h in previous.items() if h is not None}
+    for s in previous:
+        signal.signal(s, lambda signum, frame: held.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(held):
+            signal.raise_signal(s)  # runs the restored handler now (e.g. KeyboardInterrupt from here)
 
 
 def open_temp(path: Path):

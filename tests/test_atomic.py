@@ -36,6 +36,36 @@ def test_signals_are_held_back_while_a_temporary_file_is_handed_over():
         signal.signal(signal.SIGTERM, previous)
 
 
+def test_signals_are_held_back_when_another_thread_could_take_them():
+    """With other threads alive the kernel may hand SIGTERM/SIGINT to any of them (a thread's signal mask cannot hold
+    it back); the deferral still holds both until the block ends, then delivers each once to the earlier handler."""
+    import signal
+    import threading
+
+    from gpmpc.atomic import signals_deferred
+
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait)
+    helper.start()
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with signals_deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):  # give a handler every chance to run early
+                    pass
+                assert seen == []
+        assert seen == [signal.SIGTERM]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        stop.set()
+        helper.join()
+
+
 def test_a_log_writer_that_fails_while_opening_leaves_no_temporary_file(tmp_path, monkeypatch):
     """__exit__ does not run when __enter__ fails (e.g. a SIGTERM while the header is written): __enter__ cleans up."""
     from mcap.writer import Writer
