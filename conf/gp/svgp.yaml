@@ -17,7 +17,8 @@ natgrad_step: 0.3       # natgrad only: the step size gamma in (0, 1]
 final_q: collapsed
 batch_size: 128         # minibatch size
 noise_std_floor: 1.0e-4 # lower bound on the noise std sigma_n (original target units)
-init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
+init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs) | greedy (training inputs of largest
+                        # conditional variance one after another, at the initial lengthscale; deterministic)
 log_every: 50           # record the training curve every this many steps
 num_threads: 1          # torch intra-op threads (null = all cores): minibatch-128 ops are too small to gain from
                         # a second thread, and extra threads spin badly when other processes share the cores

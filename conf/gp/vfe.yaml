@@ -40,7 +40,14 @@ jitter: 1.0e-6          # added to K_uu's diagonal, relative to the signal varia
                         # 2-core machine) 1e-6 gave a jitter-free bound of 20 997 nat, 1e-10 21 138 nat, a fit with
                         # 1e-10 run to full convergence more on every output. 1e-6 stays the default until the thesis
                         # tables are regenerated with a smaller value (issue 24)
-init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs)
+reinit_rounds: 0        # after L-BFGS, rounds that replace the redundant inducing inputs (conditional variance given
+                        # the others <= reinit_tolerance sf2: beyond the effective rank) by the training inputs of
+                        # largest conditional variance and train those outputs on (fresh memory, each round up to
+                        # `iterations`); an output keeps a round only if its objective rose (gpmpc/gp/collapsed_train.py;
+                        # needs lbfgs + separate). 0 = off (issue 24; measured in the note, not yet the default)
+reinit_tolerance: 1.0e-6 # conditional variance (relative to sf2) at or below which an inducing input is redundant
+init_inducing: kmeans   # kmeans | random (seeded subset of the training inputs) | greedy (training inputs of largest
+                        # conditional variance one after another, at the initial lengthscale; deterministic)
 warm_start_steps: 0     # full-batch Adam steps (size warm_start_learning_rate) before L-BFGS starts (0 = none).
                         # On ur10e_joint (measured): with summed L-BFGS, 300 steps raised the bound from 21 173 to
                         # 21 241 nat; with separate, 300 steps ended at 21 449 nat (as without them) in 11.5-13 s

@@ -168,7 +168,9 @@ class CollapsedSparseGP(InducingPointGP):
         std = Standardisation.of_dataset(dataset, normalise, std_floor)
         xs = (dataset.Z - std.z_mean) / std.z_std
         P, D = dataset.output_dim, dataset.input_dim
-        zu = initial_inducing_inputs(xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations)
+        zu = initial_inducing_inputs(
+            xs, num_inducing, init_inducing, P, seed, std, kmeans_iterations, lengthscale=init_lengthscale
+        )
         noise_std = np.maximum(np.sqrt(init_noise_var) * std.y_std, 2.0 * noise_std_floor)
         return cls(
             zu,

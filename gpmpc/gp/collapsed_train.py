@@ -13,7 +13,9 @@ import torch
 from gpmpc.errors import ConfigError, NumericalError
 from gpmpc.gp.base import GPModel
 from gpmpc.gp.collapsed_objective import MeanFn, collapsed_objective
+from gpmpc.gp.conditioning import RANK_TOLERANCE, redundant_inducing
 from gpmpc.gp.hyperprior import LengthscalePrior
+from gpmpc.gp.inducing import conditional_variance_picks
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, with_torch_threads
 from gpmpc.gp.lbfgs_batched import minimise_batched
 from gpmpc.gp.optimise import maximise_full_batch
@@ -49,6 +51,8 @@ def train_collapsed(
     warm_start_learning_rate: float = 0.05,
     lbfgs_outputs: str = "separate",
     lengthscale_prior: LengthscalePrior | None = None,
+    reinit_rounds: int = 0,
+    reinit_tolerance: float = RANK_TOLERANCE,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
@@ -69,7 +73,9 @@ def train_collapsed(
     objective + log prior instead (the logged objective is that sum; ``objective()`` of the result is not).
     ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
     iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
-    while training (None: all available cores; restored afterwards).
+    while training (None: all available cores; restored afterwards). ``reinit_rounds`` (separate L-BFGS with
+    trained inducing inputs only): after the run, up to that many rounds that replace redundant inducing inputs
+    and train the outputs concerned on (:func:`_reinitialise_redundant`; ``reinit_tolerance`` as its tolerance).
     """
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError(
@@ -77,6 +83,7 @@ def train_collapsed(
         )
     if lbfgs_outputs not in LBFGS_OUTPUTS:
         raise ConfigError("gp.lbfgs_outputs", f"unknown choice {lbfgs_outputs!r}", f"use one of {LBFGS_OUTPUTS}")
+    _check_reinit(reinit_rounds, reinit_tolerance, optimizer == "lbfgs" and lbfgs_outputs == "separate", train_inducing)
     xs, ys = model.standardised_data(device)
     N = xs.shape[0]
     s = model.standardisation
@@ -166,10 +173,106 @@ def train_collapsed(
             **shared,
         )
     it += offset
+    if reinit_rounds:
+        extra["reinit"] = _reinitialise_redundant(
+            model,
+            params,
+            xs,
+            ys,
+            y_std,
+            lambda: evaluate(False)[0].detach().clone(),
+            emit,
+            first=it,
+            rounds=int(reinit_rounds),
+            redundancy=float(reinit_tolerance),
+            per_output=extra["iterations_per_output"],
+            learning_rate=learning_rate,
+            iterations=iterations,
+            prior=lengthscale_prior,
+            **shared,
+        )
+        it += sum(r["iterations"] for r in extra["reinit"])
     log.info("%s %s stopped after %d iterations (%s; objective %.6g)", model.method, optimizer, it, reason, f)
     out = current()
     out.metadata = {**out.metadata, "stop_reason": reason, **extra}
     return out
+
+
+def _check_reinit(rounds, tolerance, separate_lbfgs: bool, train_inducing: bool) -> None:
+    if isinstance(rounds, bool) or not isinstance(rounds, int | np.integer) or rounds < 0:
+        raise ConfigError("gp.reinit_rounds", f"must be an integer >= 0, got {rounds!r}", "use e.g. gp.reinit_rounds=2")
+    if not isinstance(tolerance, int | float) or not 0.0 < float(tolerance) < 1.0:
+        raise ConfigError(
+            "gp.reinit_tolerance", f"must be a number in (0, 1), got {tolerance!r}", "use e.g. gp.reinit_tolerance=1e-6"
+        )
+    if rounds and not (separate_lbfgs and train_inducing):
+        raise ConfigError(
+            "gp.reinit_rounds",
+            "replacing redundant inducing inputs needs trained inducing inputs and one L-BFGS per output",
+            "set gp.optimizer=lbfgs, gp.lbfgs_outputs=separate and gp.train_inducing=true, or gp.reinit_rounds=0",
+        )
+
+
+def _reinitialise_redundant(
+    model, params, xs, ys, y_std, objective, emit, *, first, rounds, redundancy, per_output, **lbfgs
+) -> list[dict]:
+    """Up to ``rounds`` times: per output, replace the inducing inputs beyond the effective rank (conditional
+    variance <= ``redundancy`` sf2 given the others: :func:`gpmpc.gp.conditioning.redundant_inducing`) by the
+    training inputs of largest conditional variance (:func:`gpmpc.gp.inducing.conditional_variance_picks`) and train
+    those outputs on from there with a fresh L-BFGS memory; an output keeps a round's result only where its
+    objective (``objective()``: (P,), prior included) rose. Stops early once no output has a redundant input or
+    no output kept a round (the next would repeat it).
+    ``per_output`` (iterations per output) is updated in place. Returns one record per round that ran."""
+    raw_ls, raw_sf2, raw_noise, zu = params
+    records: list[dict] = []
+    done = first
+    for r in range(rounds):
+        with torch.no_grad():
+            ls, sf2, _ = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std)
+        redundant = redundant_inducing(zu.detach().cpu().numpy(), ls.cpu().numpy(), redundancy)
+        which = [p for p, idx in enumerate(redundant) if idx.size]
+        if not which:
+            break
+        before, saved = objective(), [p.detach().clone() for p in params]
+        with torch.no_grad():
+            for p in which:
+                keep = torch.as_tensor(np.setdiff1d(np.arange(zu.shape[1]), redundant[p]), device=zu.device)
+                new = conditional_variance_picks(xs, zu[p, keep], ls[p], sf2[p], redundant[p].size, model.jitter)
+                zu[p] = torch.cat([zu[p, keep], new])
+        only = torch.zeros(len(redundant), dtype=torch.bool, device=xs.device)
+        only[which] = True
+
+        def emit_round(i, obj_s, mean_fn, base=done):  # iteration 0 is the previous run's last logged point
+            return emit(i + base, obj_s, mean_fn) if i else float("nan")
+
+        it, _, _, iters = _separate_lbfgs(model, params, xs, ys, y_std, emit_round, only=only, **lbfgs)
+        after = objective()
+        kept = [bool(after[p] >= before[p]) for p in which]
+        with torch.no_grad():
+            for p, k in zip(which, kept, strict=True):
+                for current, old in zip(params, saved, strict=True):
+                    if not k:
+                        current[p] = old[p]
+        for p in which:
+            per_output[p] += iters[p]
+        done += it
+        gain = [float(after[p] - before[p]) for p in which]
+        records.append(
+            {"outputs": which, "replaced": [int(redundant[p].size) for p in which], "gain": gain, "kept": kept}
+        )
+        records[-1]["iterations"] = int(it)
+        log.info(
+            "%s re-initialisation round %d: outputs %s, inputs replaced %s, objective gain %s nat (kept %s)",
+            model.method,
+            r + 1,
+            which,
+            records[-1]["replaced"],
+            np.round(gain, 2).tolist(),
+            kept,
+        )
+        if not any(kept):  # back where the round started: another round would repeat it
+            break
+    return records
 
 
 def _objective_of_raw(
@@ -203,11 +306,13 @@ def _separate_lbfgs(
     grad_tolerance,
     what,
     prior,
+    only: torch.Tensor | None = None,
 ) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
-    flattened per output into x (P, n) and written back at the end. Returns (iterations of the longest run,
+    flattened per output into x (P, n) and written back at the end; ``only`` (P,) bool: train only these outputs.
+    Returns (iterations of the longest run,
     summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
     by commas, the iterations of each output)."""
     P = ys.shape[1]
@@ -250,6 +355,7 @@ def _separate_lbfgs(
             max_line_search=max_line_search,
             offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device),
             on_step=on_step,
+            only=only,
         )
     except ValueError as exc:
         raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc

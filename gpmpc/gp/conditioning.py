@@ -42,22 +42,40 @@ def jitter_used(zu: np.ndarray, ls: np.ndarray, sf2: np.ndarray, jitter: float) 
     return jitter + (extra / sf2_t).numpy()
 
 
-def pivoted_conditional_variances(k: np.ndarray) -> np.ndarray:
-    """Greedy pivoted Cholesky of a PSD matrix k (M, M): the conditional variance of each pivot given the earlier
-    ones, in pivot order (non-increasing; the tail is 0 or rounding once k is exhausted)."""
+def pivoted_cholesky(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy pivoted Cholesky of a PSD matrix k (M, M): (the conditional variance of each pivot given the earlier
+    ones, in pivot order (non-increasing; the tail is 0 or rounding once k is exhausted), the pivots' indices)."""
     M = k.shape[0]
     d = np.diag(k).astype(np.float64).copy()
     cols = np.zeros((M, M))
     out = np.zeros(M)
+    order = np.arange(M)
     free = np.ones(M, dtype=bool)
     for i in range(M):
         j = int(np.argmax(np.where(free, d, -np.inf)))
         out[i] = d[j]
-        if d[j] <= 0.0:
-            break
+        order[i] = j
         free[j] = False
+        if d[j] <= 0.0:
+            order[i + 1 :] = np.flatnonzero(free)
+            break
         cols[:, i] = (k[:, j] - cols[:, :i] @ cols[j, :i]) / np.sqrt(d[j])
         d = d - cols[:, i] ** 2
+    return out, order
+
+
+def pivoted_conditional_variances(k: np.ndarray) -> np.ndarray:
+    """The conditional variances of :func:`pivoted_cholesky`, in pivot order."""
+    return pivoted_cholesky(k)[0]
+
+
+def redundant_inducing(zu: np.ndarray, ls: np.ndarray, tol: float = RANK_TOLERANCE) -> list[np.ndarray]:
+    """Per output, the indices of the inducing inputs beyond the effective rank: those whose conditional variance
+    given the greedily chosen others is <= ``tol`` sf2 (what :func:`effective_rank` does not count)."""
+    out = []
+    for kp in kernel_of_inducing(zu, ls):
+        var, order = pivoted_cholesky(kp)
+        out.append(np.sort(order[var <= tol]))
     return out
 
 

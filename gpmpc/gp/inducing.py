@@ -1,11 +1,18 @@
-"""Inducing-input initialisation for the sparse GPs (SVGP, FITC, VFE): seeded k-means, random subset or given."""
+"""Inducing-input initialisation for the sparse GPs (SVGP, FITC, VFE): seeded k-means, random subset or given; and
+the greedy conditional-variance picks that replace redundant inducing inputs during training."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from gpmpc.errors import ConfigError
 from gpmpc.gp.dataset import Standardisation
+from gpmpc.gp.kernels import se_ard
+from gpmpc.gp.linalg import robust_cholesky
+
+#: relative jitter of the greedy initialisation's kernel matrix (keeps the picks defined on duplicated inputs)
+GREEDY_JITTER = 1e-10
 
 
 def kmeans(X: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 25) -> np.ndarray:
@@ -44,11 +51,14 @@ def initial_inducing_inputs(
     seed: int,
     std: Standardisation,
     kmeans_iterations: int = 25,
+    lengthscale: float = 3.0,
 ) -> np.ndarray:
     """Inducing inputs (P, M, D) in STANDARDISED units.
 
     init: "kmeans" (seeded k-means on the standardised inputs), "random" (seeded random subset of the
-    training inputs) or an array (M, D) / (P, M, D) in ORIGINAL input units.
+    training inputs), "greedy" (:func:`conditional_variance_picks` from an empty set under the SE-ARD kernel with
+    the initial ``lengthscale`` on every standardised input; deterministic, the seed is unused) or an array
+    (M, D) / (P, M, D) in ORIGINAL input units.
     """
     N, D = xs.shape
     if isinstance(init, str):
@@ -63,9 +73,15 @@ def initial_inducing_inputs(
             z = kmeans(xs, int(num_inducing), rng, kmeans_iterations)
         elif init == "random":
             z = xs[np.sort(rng.choice(N, int(num_inducing), replace=False))]
+        elif init == "greedy":
+            x_t = torch.as_tensor(xs, dtype=torch.float64)
+            ls, sf2 = torch.full((D,), float(lengthscale), dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64)
+            z = conditional_variance_picks(x_t, x_t[:0], ls, sf2, int(num_inducing), GREEDY_JITTER).numpy()
         else:
             raise ConfigError(
-                "gp.init_inducing", f"unknown initialisation {init!r}", "use 'kmeans', 'random' or an (M, D) array"
+                "gp.init_inducing",
+                f"unknown initialisation {init!r}",
+                "use 'kmeans', 'random', 'greedy' or an (M, D) array",
             )
         return np.broadcast_to(z, (P, *z.shape)).copy()
     z = np.asarray(init, dtype=np.float64)
@@ -78,3 +94,32 @@ def initial_inducing_inputs(
             "pass inducing inputs in original input units",
         )
     return (z - std.z_mean) / std.z_std
+
+
+def conditional_variance_picks(
+    xs: torch.Tensor, kept: torch.Tensor, ls: torch.Tensor, sf2: torch.Tensor, count: int, jitter: float
+) -> torch.Tensor:
+    """``count`` training inputs (count, D), picked one after another where the conditional variance
+    k(x, x) - k_K(x)^T (K_KK + jitter sf2 I)^{-1} k_K(x) given the inducing inputs ``kept`` (K, D) and the earlier
+    picks is largest (greedy conditional-variance selection, Burt et al. 2020). One output: xs (N, D), ls (D,), sf2
+    scalar tensor, all standardised; ``jitter`` relative to sf2, as the model's K_uu carries it. O(N (K + count)^2)."""
+
+    def k(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return se_ard(a, b, ls[None], sf2.reshape(1))[0]
+
+    eps = jitter * sf2
+    if kept.shape[0]:
+        L = robust_cholesky(k(kept, kept) + eps * torch.eye(kept.shape[0], dtype=xs.dtype), "K_uu of the kept inputs")
+        A = torch.linalg.solve_triangular(L, k(kept, xs), upper=False)  # (K, N): whitened cross-covariance
+    else:
+        A = xs.new_zeros((0, xs.shape[0]))
+    resid = sf2 - (A * A).sum(0)  # conditional variance of every training input
+    picks = []
+    for _ in range(int(count)):
+        j = int(torch.argmax(resid))
+        picks.append(j)
+        row = (k(xs[j : j + 1], xs)[0] - A[:, j] @ A) / torch.sqrt(resid[j].clamp_min(0.0) + eps)  # new Cholesky row
+        A = torch.cat([A, row[None]], dim=0)
+        resid = resid - row * row
+        resid[j] = -torch.inf  # never twice
+    return xs[picks]

@@ -141,8 +141,11 @@ def minimise_batched(
     max_line_search: int = 25,
     offset: torch.Tensor | None = None,
     on_step: OnStep | None = None,
+    only: torch.Tensor | None = None,
 ) -> BatchedResult:
     """Minimise P independent losses l_p(x_p) from x0 (P, n); see the module docstring for the rules.
+
+    ``only`` (P,) bool: minimise only these problems; the others keep x0 (0 iterations, reason "not run").
 
     ``offset`` (P,): added to the loss in the relative tolerance (the loss is a per-sample objective in standardised
     units; loss + offset is the per-sample objective in original units). Raises ValueError when the loss at x0 is
@@ -159,9 +162,9 @@ def minimise_batched(
     memory = CurvatureMemory(P, n, history_size, x.dtype, dev)
     w = max(1, int(tolerance_window))
     recent: collections.deque[torch.Tensor] = collections.deque([loss.clone()], maxlen=w + 1)
-    active = torch.ones(P, dtype=torch.bool, device=dev)
+    active = torch.ones(P, dtype=torch.bool, device=dev) if only is None else only.to(dev, torch.bool).clone()
     restarted = torch.zeros(P, dtype=torch.bool, device=dev)
-    iters, reasons = [0] * P, ["iterations"] * P
+    iters, reasons = [0] * P, ["iterations" if bool(a) else "not run" for a in active]
 
     def stop(mask: torch.Tensor, reason: str) -> None:
         for p in torch.nonzero(mask & active).flatten().tolist():

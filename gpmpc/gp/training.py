@@ -86,6 +86,8 @@ def fit_gp(
     lbfgs_outputs: str = "separate",
     lengthscale_prior_std: float | None = None,
     lengthscale_prior_median: float = 3.0,
+    reinit_rounds: int = 0,
+    reinit_tolerance: float = 1e-6,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -109,7 +111,9 @@ def fit_gp(
     ``lbfgs_outputs``: "summed" (one L-BFGS on the summed objective) or "separate" (one L-BFGS per output, batched;
     see :func:`gpmpc.gp.collapsed.train_collapsed`). ``lengthscale_prior_std`` (None: type-II maximum likelihood) /
     ``lengthscale_prior_median``: log-normal prior on the standardised lengthscales, type-II MAP
-    (:mod:`gpmpc.gp.hyperprior`); restarts are then compared by objective + log prior.
+    (:mod:`gpmpc.gp.hyperprior`); restarts are then compared by objective + log prior. ``reinit_rounds`` /
+    ``reinit_tolerance``: rounds that replace redundant inducing inputs after the L-BFGS run
+    (:func:`gpmpc.gp.collapsed_train.train_collapsed`; 0 = none).
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -239,12 +243,20 @@ def fit_gp(
                         warm_start_learning_rate=float(warm_start_learning_rate),
                         lbfgs_outputs=str(lbfgs_outputs),
                         lengthscale_prior=prior,
+                        reinit_rounds=reinit_rounds,
+                        reinit_tolerance=reinit_tolerance,
                     )
                 )
             model = best_per_output(fits, prior)
             settings.update(restarts=int(restarts), **(prior.settings() if prior is not None else {}))
             if optimizer == "lbfgs":
                 settings.update(lbfgs_outputs=str(lbfgs_outputs))
+            if reinit_rounds:
+                settings.update(
+                    reinit_rounds=int(reinit_rounds),
+                    reinit_tolerance=float(reinit_tolerance),
+                    reinit=model.metadata.get("reinit", []),
+                )
             if optimizer == "lbfgs" and warm_start_steps > 0:
                 settings.update(
                     warm_start_steps=int(warm_start_steps), warm_start_learning_rate=float(warm_start_learning_rate)

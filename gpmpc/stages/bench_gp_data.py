@@ -59,6 +59,8 @@ def _baseline_config(b: DictConfig, method: str, g: DictConfig) -> DictConfig:
         base.log_every = int(b.baseline_log_every)
         if method != "svgp":
             base.optimizer = "adam"
+            if "reinit_rounds" in base:  # the thesis' plain Adam: no inducing re-initialisation (an L-BFGS step)
+                base.reinit_rounds = 0
         for key, value in (b.get("baseline_overrides") or {}).get(method, {}).items():
             base[key] = value
     return base
@@ -72,9 +74,11 @@ LBFGS_ONLY_KEYS = (
     "warm_start_steps",
     "warm_start_learning_rate",
     "lbfgs_outputs",
+    "reinit_rounds",
+    "reinit_tolerance",
 )
 #: keys left out of a cached fit's identity when they hold the value that reproduces the fit made before they existed
-NEUTRAL_VALUES = {"restarts": 1}
+NEUTRAL_VALUES = {"restarts": 1, "reinit_rounds": 0}
 #: the lengthscale-prior keys, left out of a cached fit's identity when the prior is off
 PRIOR_KEYS = ("lengthscale_prior_std", "lengthscale_prior_median")
 
@@ -95,6 +99,8 @@ class _FitCache:
         if gp.get("optimizer") == "adam":  # L-BFGS-only settings do not affect an Adam fit
             gp = {k: v for k, v in gp.items() if k not in LBFGS_ONLY_KEYS}
         gp = {k: v for k, v in gp.items() if not (k in NEUTRAL_VALUES and v == NEUTRAL_VALUES[k])}
+        if not gp.get("reinit_rounds"):  # no re-initialisation rounds: its tolerance does not matter
+            gp.pop("reinit_tolerance", None)
         if gp.get("lengthscale_prior_std", None) is None:  # no prior (ML-II): as fitted before the prior existed
             gp = {k: v for k, v in gp.items() if k not in PRIOR_KEYS}
         revision = OBJECTIVE_REVISIONS.get(method, 1)

@@ -60,6 +60,8 @@ OPTIONAL_GP_KEYS = (
     "lbfgs_outputs",
     "lengthscale_prior_std",
     "lengthscale_prior_median",
+    "reinit_rounds",
+    "reinit_tolerance",
 )
 
 
