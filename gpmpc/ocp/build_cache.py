@@ -16,7 +16,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import fcntl
 import hashlib
 import logging
 import os
@@ -28,7 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from gpmpc.atomic import pid_alive
@@ -142,6 +144,30 @@ def remove_stale_builds(cache: Path) -> None:
         except (OSError, ValueError):
             pass
         shutil.rmtree(entry, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _build_lock(lib: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``<lib>.lock`` (owner-only; released by the kernel if this process dies)."""
+    fd = os.open(lib.with_name(lib.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def build_once(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str, fix: str) -> bool:
+    """Make sure the cache holds a verified ``lib``: build it (:func:`build_library`) unless it is there already.
+    Processes that need the same library at once (the workers of a sweep or of the tests) build it once: the
+    others wait for the lock and then find it verified. Returns whether this call built it."""
+    if verified(lib):
+        return False
+    with _build_lock(lib):
+        if verified(lib):
+            return False
+        build_library(lib, command, timeout_s=timeout_s, what=what, fix=fix)
+        return True
 
 
 def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str, fix: str) -> None:

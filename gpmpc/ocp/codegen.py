@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 
 from gpmpc.errors import ConfigError
-from gpmpc.ocp.build_cache import build_library, cache_dir, check_toolchain, verified
+from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain
 
 log = logging.getLogger(__name__)
 
@@ -104,23 +104,21 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
     cache = cache_dir(cfg["cache_dir"])
     lib = cache / f"{fn.name()}_{cache_key(fn, str(cfg['compiler']), flags)}.so"
     t0 = time.perf_counter()
-    cached = verified(lib)
-    if not cached:
-        src = f"{fn.name()}.c"
+    src = f"{fn.name()}.c"
 
-        def command(tmp: Path) -> list[str]:
-            cg = ca.CodeGenerator(src, {"with_header": False})
-            cg.add(fn)
-            cg.generate(str(tmp) + os.sep)
-            return [compiler, *flags, "-fPIC", "-shared", str(tmp / src), "-o", str(tmp / "out.so"), "-lm"]
+    def command(tmp: Path) -> list[str]:
+        cg = ca.CodeGenerator(src, {"with_header": False})
+        cg.add(fn)
+        cg.generate(str(tmp) + os.sep)
+        return [compiler, *flags, "-fPIC", "-shared", str(tmp / src), "-o", str(tmp / "out.so"), "-lm"]
 
-        build_library(
-            lib,
-            command,
-            timeout_s=float(cfg["timeout_s"]),
-            what=fn.name(),
-            fix="check codegen.compiler/flags or set codegen.enabled: false",
-        )
+    cached = not build_once(
+        lib,
+        command,
+        timeout_s=float(cfg["timeout_s"]),
+        what=fn.name(),
+        fix="check codegen.compiler/flags or set codegen.enabled: false",
+    )
     ext = ca.external(fn.name(), str(lib))
     dt = 0.0 if cached else time.perf_counter() - t0
     log.debug("codegen: %s %s (%.2f s)", fn.name(), "reused" if cached else "compiled", dt)

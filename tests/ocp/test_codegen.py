@@ -197,3 +197,31 @@ def test_many_workers_compiling_one_key_at_once_all_load_a_verified_library(tmp_
     assert np.allclose(values, np.sin(1.0) * 6.0)
     libs = list((tmp_path / "cg").glob("f_race_*.so"))
     assert len(libs) == 1 and verified(libs[0]) and not list((tmp_path / "cg").glob("build-*"))
+
+
+def test_callers_that_need_one_library_at_once_build_it_once(tmp_path):
+    """build_once: of several concurrent callers (threads here; processes share the same file lock) one compiles,
+    the others wait and load its verified library."""
+    import threading
+
+    from gpmpc.ocp.build_cache import build_once, cache_dir, verified
+
+    lib = cache_dir(tmp_path / "cg") / "slow.so"
+    calls = []
+
+    def command(tmp):
+        calls.append(tmp)
+        return ["sh", "-c", f"sleep 0.3; echo built > {tmp / 'out.so'}"]
+
+    built = []
+    workers = [
+        threading.Thread(target=lambda: built.append(build_once(lib, command, timeout_s=30, what="slow", fix="-")))
+        for _ in range(3)
+    ]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert len(calls) == 1 and sorted(built) == [False, False, True]
+    assert verified(lib) and not list(lib.parent.glob("build-*"))
+    assert build_once(lib, command, timeout_s=30, what="slow", fix="-") is False and len(calls) == 1

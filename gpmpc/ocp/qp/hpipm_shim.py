@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import SolverError
-from gpmpc.ocp.build_cache import build_library, cache_dir, check_toolchain, verified
+from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain, verified
 
 BUILD_KEYS = ("cache_dir", "compiler", "flags")  # shim build (from RTISolver's codegen settings)
 _SHIM = Path(__file__).with_name("hpipm_shim.c")
@@ -73,8 +73,8 @@ def load_solver_library(
     if not verified(lib):
         if not compiler:
             raise SolverError(solver, f"compiler {compiler_name!r} not found for {what}", no_compiler_fix)
-        build_library(lib, command, timeout_s=120.0, what=what, fix=fix)
-        built = time.perf_counter() - t0
+        if build_once(lib, command, timeout_s=120.0, what=what, fix=fix):
+            built = time.perf_counter() - t0
     so = ctypes.CDLL(str(lib))
     vp, ip, dp = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
     create, bind, solve, free = (getattr(so, f"{prefix}_{f}") for f in ("create", "bind", "solve", "free"))
