@@ -81,6 +81,16 @@ def test_an_added_unknown_top_level_key_is_refused_by_the_command_line_check():
     assert err.value.field == "sed" and "seed" in err.value.fix
 
 
+def test_a_mapping_may_be_set_to_null_but_not_to_a_scalar():
+    """bench.reference=null (documented: no reference fit) replaces a mapping; a scalar there is a type error naming
+    the field (it was reported as an unknown key with itself as the nearest name)."""
+    reference = compose_cfg(["experiment=planar2_train", "bench=gp"])
+    check_against_defaults(compose_cfg(["experiment=planar2_train", "bench=gp", "bench.reference=null"]), reference)
+    with pytest.raises(ConfigError) as err:
+        check_against_defaults(compose_cfg(["experiment=planar2_train", "bench=gp", "bench.reference=3"]), reference)
+    assert err.value.field == "bench.reference" and "mapping" in str(err.value)
+
+
 def test_group_choices_are_part_of_the_reference():
     cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", "gp.iterations=5", "+tabulate.experiments.x=[nmpc]"])
     check_against_defaults(cfg, compose_cfg(["experiment=planar2_train", "gp=vfe"]))

@@ -92,6 +92,14 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
             continue
         if any(path == m or path.startswith(m + ".") for m in OPEN_MAPS):
             continue
+        if any(p.startswith(path + ".") for p in ref):  # the reference holds a mapping here
+            if value is None or isinstance(value, dict):  # null or an empty mapping: "none of these"
+                continue
+            raise ConfigError(
+                path,
+                f"expected a mapping (or null), got {value!r}",
+                f"set the keys under it ({path}.<key>=...) or {path}=null",
+            )
         parent, _, key = path.rpartition(".")
         siblings = sorted(
             {p[len(parent) + 1 :].split(".", 1)[0] for p in ref if p.startswith(parent + ".")}
