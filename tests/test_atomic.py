@@ -49,6 +49,7 @@ def test_signals_are_held_back_when_another_thread_could_take_them():
     helper.start()
     seen = []
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # whatever an earlier test left there
     try:
         with pytest.raises(KeyboardInterrupt):
             with signals_deferred():
@@ -62,6 +63,7 @@ def test_signals_are_held_back_when_another_thread_could_take_them():
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         stop.set()
         helper.join()
 
