@@ -64,8 +64,7 @@ def signals_deferred() -> Iterator[None]:
         yield
         return
     held: list[int] = []
-    previous = {s: signal.getsignal(s) for s in _DEFERRED}
-    previous = {s: h for s, h in previous.items() if h is not None}
+    previous = {s: h for s in _DEFERRED if (h := signal.getsignal(s)) is not None}
     for s in previous:
         signal.signal(s, lambda signum, frame: held.append(signum))
     try:

@@ -249,24 +249,21 @@ def _reinitialise_redundant(
         after = objective()
         kept = [bool(after[p] >= before[p]) for p in which]
         with torch.no_grad():
-            for p, k in zip(which, kept, strict=True):
+            for p in (p for p, k in zip(which, kept, strict=True) if not k):
                 for current, old in zip(params, saved, strict=True):
-                    if not k:
-                        current[p] = old[p]
+                    current[p] = old[p]
         for p in which:
             per_output[p] += iters[p]
         done += it
         gain = [float(after[p] - before[p]) for p in which]
-        records.append(
-            {"outputs": which, "replaced": [int(redundant[p].size) for p in which], "gain": gain, "kept": kept}
-        )
-        records[-1]["iterations"] = int(it)
+        replaced = [int(redundant[p].size) for p in which]
+        records.append({"outputs": which, "replaced": replaced, "gain": gain, "kept": kept, "iterations": int(it)})
         log.info(
             "%s re-initialisation round %d: outputs %s, inputs replaced %s, objective gain %s nat (kept %s)",
             model.method,
             r + 1,
             which,
-            records[-1]["replaced"],
+            replaced,
             np.round(gain, 2).tolist(),
             kept,
         )

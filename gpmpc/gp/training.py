@@ -13,6 +13,7 @@ from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel, InducingPointGP
 from gpmpc.gp.collapsed import COLLAPSED_METHODS, collapsed_class, train_collapsed
 from gpmpc.gp.collapsed_train import best_per_output
+from gpmpc.gp.conditioning import RANK_TOLERANCE
 from gpmpc.gp.dataset import GPDataset
 from gpmpc.gp.exact import ExactGP, train_exact
 from gpmpc.gp.hyperprior import lengthscale_prior
@@ -87,7 +88,7 @@ def fit_gp(
     lengthscale_prior_std: float | None = None,
     lengthscale_prior_median: float = 3.0,
     reinit_rounds: int = 0,
-    reinit_tolerance: float = 1e-6,
+    reinit_tolerance: float = RANK_TOLERANCE,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
