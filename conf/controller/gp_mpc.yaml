@@ -66,14 +66,19 @@ mpc:
   task_space: ${oc.select:tuning.task_space,null}
   soft_state: ${tuning.soft_state}  # null: hard state bounds; {l1, l2}: soft q/qd bounds, slack penalties (5.16-5.17)
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
-    # true: gcc -O2 shared library loaded with casadi.external (cached by a hash of the OCP, GP included: each newly
+    # true: gcc shared library loaded with casadi.external (cached by a hash of the OCP, GP included: each newly
     # trained GP compiles once); false: CasADi VM. Measured (gpmpc bench solver, 2 cores): UR10e VFE M~ = 40
     # 1.70 vs 4.43 ms per step (cold compile 9.3 s).
     enabled: true
     cache_dir: null           # null: per-user (~/.cache/gpmpc/codegen), owner-only; libraries verified (gpmpc/ocp/build_cache.py)
     compiler: gcc             # a C compiler by name or path: gcc, cc or clang (optionally versioned)
-    flags: [-O2]              # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=)
+    # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=). -march=native: this
+    # CPU's vector and FMA instructions (the cache key holds what it resolves to, so a shared cache never loads another
+    # CPU's build); measured (gpmpc bench solver, 2 cores) against [-O2]: NMPC UR10e 0.622 -> 0.513 ms per step,
+    # space3 0.334 -> 0.276 ms, planar2 and GP-MPC unchanged
+    flags: [-O2, -march=native]
     inline_limit: 20000       # stages above this many inlined instructions are looped over in the C (gcc time)
+    split_instructions: 30000 # a looped stage above this many operations is generated as a chain of smaller C functions
   qp:                         # OSQP settings, as for linear_mpc
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

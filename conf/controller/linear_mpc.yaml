@@ -32,10 +32,14 @@ mpc:
   task_space: ${oc.select:tuning.task_space,null}
   soft_state: ${tuning.soft_state}  # null: hard state bounds; {l1, l2}: soft q/qd bounds, slack penalties (5.16-5.17)
   codegen:                    # C code generation of the linearisation (gpmpc/ocp/codegen.py)
-    enabled: false            # true: gcc -O2 shared library loaded with casadi.external; false: CasADi VM
+    enabled: false            # true: gcc shared library loaded with casadi.external; false: CasADi VM
     cache_dir: null           # null: per-user (~/.cache/gpmpc/codegen), owner-only; libraries verified (gpmpc/ocp/build_cache.py)
     compiler: gcc             # a C compiler by name or path: gcc, cc or clang (optionally versioned)
-    flags: [-O2]              # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=)
+    # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=). -march=native: this
+    # CPU's vector and FMA instructions (the cache key holds what it resolves to, so a shared cache never loads another
+    # CPU's build); measured (gpmpc bench solver, 2 cores) against [-O2]: NMPC UR10e 0.622 -> 0.513 ms per step,
+    # space3 0.334 -> 0.276 ms, planar2 and GP-MPC unchanged
+    flags: [-O2, -march=native]
   # Solve the equality-constrained QP (one sparse LU solve of a KKT system factorised once) and skip the QP solver
   # when its minimiser violates no bound: exact (it is then the QP solution). Joint space only (task space changes
   # the Hessian each step, where it is ignored).

@@ -44,10 +44,18 @@ mpc:
     enabled: true             # generated C linearisation: 0.68 vs 0.99 ms per step; ~12 s gcc once, then cached
     cache_dir: null           # null: per-user (~/.cache/gpmpc/codegen), owner-only; libraries verified (gpmpc/ocp/build_cache.py)
     compiler: gcc             # a C compiler by name or path: gcc, cc or clang (optionally versioned)
-    flags: [-O2]              # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=)
+    # optimisation/target/warning/macro flags only (-O*, -march=, -m*, -f*, -W*, -D*, -g, -std=). -march=native: this
+    # CPU's vector and FMA instructions (the cache key holds what it resolves to, so a shared cache never loads another
+    # CPU's build); measured (gpmpc bench solver, 2 cores) against [-O2]: NMPC UR10e 0.622 -> 0.513 ms per step,
+    # space3 0.334 -> 0.276 ms, planar2 and GP-MPC unchanged
+    flags: [-O2, -march=native]
     # stages whose N inlined copies exceed this many SX instructions are looped over (one copy in the C file):
     # space manipulator NMPC gcc 142 s -> 6 s and 1.28 -> 0.92 ms per step (gpmpc bench solver, measured)
     inline_limit: 20000
+    # a looped stage of more SX operations than this is generated as a chain of smaller C functions (the same
+    # operations, the same results): UR10e NMPC cold compile 32.7 -> 17.8 s at -O2, its stage call ~13 us slower
+    # (measured); null: never split
+    split_instructions: 30000
   qp:                         # OSQP settings
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

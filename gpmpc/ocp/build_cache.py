@@ -19,9 +19,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import functools
 import hashlib
 import logging
 import os
+import platform
 import re
 import shutil
 import signal
@@ -89,6 +91,39 @@ def check_toolchain(compiler: str, flags: Sequence[str]) -> str:
             )
     found = shutil.which(str(compiler))
     return found or ""
+
+
+def native_target(compiler: str, flags: Sequence[str]) -> str:
+    """What ``-march=native`` in ``flags`` means on this machine (part of a cache key, so a cache shared by machines
+    never loads a library built for another CPU); empty when the flags do not ask for the native target."""
+    return _native_target(compiler) if compiler and "-march=native" in [str(f) for f in flags] else ""
+
+
+@functools.lru_cache(maxsize=8)
+def _native_target(compiler: str) -> str:
+    """The compiler's resolved target options (GCC; empty where the compiler cannot print them) and this CPU's model
+    and feature flags."""
+    try:
+        out = subprocess.run(
+            [compiler, "-march=native", "-Q", "--help=target"], capture_output=True, text=True, timeout=30.0
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        out = ""
+    return out + "\n" + _cpu_signature()
+
+
+def _cpu_signature() -> str:
+    """The first CPU's model name and feature flags (Linux /proc/cpuinfo), else the platform's processor string."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    keep = {}
+    for line in lines:
+        key = line.split(":", 1)[0].strip()
+        if key in ("model name", "flags", "Features", "CPU part") and key not in keep:
+            keep[key] = line
+    return "\n".join(keep.values()) or f"{platform.machine()} {platform.processor()}"
 
 
 def digest(path: Path) -> str:

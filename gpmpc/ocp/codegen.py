@@ -23,24 +23,30 @@ from pathlib import Path
 import casadi as ca
 
 from gpmpc.errors import ConfigError
-from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain
+from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain, native_target
 
 log = logging.getLogger(__name__)
 
 #: Defaults of :func:`codegen_settings`: enabled (generate C, else CasADi VM), cache_dir (library
 #: cache; None = per-user, see :func:`gpmpc.ocp.build_cache.default_cache_dir`), compiler (a C compiler's
-#: name or path), flags (optimisation flags; -fPIC -shared are always added), timeout_s (compiler wall-time
+#: name or path), flags (optimisation flags; -fPIC -shared are always added; -march=native: this CPU's vector and FMA
+#: instructions, with what it resolves to in the cache key), timeout_s (compiler wall-time
 #: limit [s]).
 DEFAULT_CODEGEN_SETTINGS: dict = {
     "enabled": False,
     "cache_dir": None,
     "compiler": "gcc",
-    "flags": ["-O2"],
+    "flags": ["-O2", "-march=native"],
     "timeout_s": 600.0,
     # Generated code maps (loops over one copy of) every stage function whose N inlined copies would exceed this
     # many instructions; the VM path inlines up to gpmpc.ocp.stagefns.INLINE_LIMIT. Inlined C of the space
     # manipulator's NMPC (2 x 20 copies of its forward-dynamics Jacobian) took gcc 142 s.
     "inline_limit": 20_000,
+    # A mapped stage function of more operations than this is generated as a chain of smaller C functions
+    # (gpmpc.ocp.sx_split; the same operations, the same results): the UR10e NMPC's 52 000-operation stage took
+    # gcc -O2 32.7 s whole and 17.8 s in two parts (cold cache, gpmpc bench solver), its call about 13 us slower
+    # (4 %, timed alone); null = never split.
+    "split_instructions": 30_000,
 }
 
 
@@ -62,6 +68,11 @@ def codegen_settings(settings: bool | Mapping | None, field: str = "codegen") ->
             raise ConfigError(f"{field}.{key}", "unknown code-generation setting", f"use one of {sorted(out)}")
         out[key] = [str(f) for f in value] if key == "flags" else value
     out["enabled"] = bool(out["enabled"])
+    split = out["split_instructions"]
+    if split is not None and (isinstance(split, bool) or not isinstance(split, int) or split < 1):
+        raise ConfigError(
+            f"{field}.split_instructions", f"expected a positive integer or null, got {split!r}", "e.g. 30000"
+        )
     return out
 
 
@@ -79,10 +90,11 @@ class CompiledFunction:
     path: Path | None
 
 
-def cache_key(fn: ca.Function, compiler: str, flags: list[str]) -> str:
-    """Hex SHA-256 over the function's serialisation, the CasADi version, compiler and flags."""
+def cache_key(fn: ca.Function, compiler: str, flags: list[str], native: str = "") -> str:
+    """Hex SHA-256 over the function's serialisation, the CasADi version, compiler, flags and ``native`` (what
+    -march=native means on this machine, :func:`gpmpc.ocp.build_cache.native_target`)."""
     h = hashlib.sha256()
-    for part in (fn.serialize(), ca.__version__, compiler, " ".join(flags)):
+    for part in (fn.serialize(), ca.__version__, compiler, " ".join(flags), native):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:32]
@@ -102,7 +114,8 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
         )
         return CompiledFunction(fn, False, False, 0.0, None)
     cache = cache_dir(cfg["cache_dir"])
-    lib = cache / f"{fn.name()}_{cache_key(fn, str(cfg['compiler']), flags)}.so"
+    key = cache_key(fn, str(cfg["compiler"]), flags, native_target(compiler, flags))
+    lib = cache / f"{fn.name()}_{key}.so"
     t0 = time.perf_counter()
     src = f"{fn.name()}.c"
 

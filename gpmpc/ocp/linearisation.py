@@ -150,7 +150,8 @@ def stage_calls(
         part_res += B.h_res
     fused = None
     if any(fn.is_a("MXFunction") for fn, _ in parts):  # large stages: fuse per stage (CSE), then map
-        fused = fused_stage_function(ocp, nx, nu, N, not ocp.affine, ocp.margin_fn if cas_margin else None)
+        split = codegen["split_instructions"] if codegen["enabled"] else None
+        fused = fused_stage_function(ocp, nx, nu, N, not ocp.affine, ocp.margin_fn if cas_margin else None, split)
     elif parts:
         fused = fused_function(parts, nx, nu, N, ocp.n_p)
     functions = {"fused": fused, "lin": lin_vm, "gn": gn_vm, "h": h_vm}

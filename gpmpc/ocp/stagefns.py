@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from gpmpc.errors import SolverError
+from gpmpc.ocp.sx_split import split_sx
 
 _SYMBOLIC_ERRORS = (RuntimeError, NotImplementedError, TypeError)
 
@@ -158,13 +159,17 @@ def constraint_function(
     return ca.Function("h_horizon", ins, [ca.densify(d), ca.densify(J)])
 
 
-def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: ca.Function | None) -> ca.Function:
+def fused_stage_function(
+    ocp, nx: int, nu: int, N: int, with_lin: bool, margin: ca.Function | None, split_limit: int | None = None
+) -> ca.Function:
     """The fused preparation function of large stages (the mapped case of :func:`fused_function`) with the same
     outputs: ONE stage function (x, u, p) -> [lin (c, -A, -B), Gauss-Newton (H, g), path (d, J)] (those present),
     expanded to SX and after common-subexpression elimination, mapped over stages 0..N-1; the terminal Gauss-Newton
     terms and the whole-horizon ``margin`` hook are separate calls (with ``ocp.margin_stages`` the margins' stage terms
     join the stage function and only their recursion is separate). For the NMPC the forward-dynamics Jacobian at
-    (x_i, u_i) is then evaluated once for the ERK4's first stage, the qdd residual and the qdd path constraint."""
+    (x_i, u_i) is then evaluated once for the ERK4's first stage, the qdd residual and the qdd path constraint.
+    A stage function of more than ``split_limit`` operations is evaluated as a chain of smaller ones
+    (:func:`gpmpc.ocp.sx_split.split_sx`: the same operations; its C compiles faster)."""
     n_p = ocp.n_p
     x, u, p = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p)
     outs: list = []
@@ -182,7 +187,7 @@ def fused_stage_function(ocp, nx: int, nu: int, N: int, with_lin: bool, margin: 
         outs += split.stage.call([x, u])
     stage = ca.Function("prep_stage", [x, u, p], outs).expand()
     xs, us, ps = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p)
-    stage = ca.Function("prep_stage", [xs, us, ps], ca.cse(stage.call([xs, us, ps])))
+    stage = split_sx(ca.Function("prep_stage", [xs, us, ps], ca.cse(stage.call([xs, us, ps]))), split_limit)
     X, U, PM, ins = horizon_inputs(ca.MX, nx, nu, N, n_p, N + 1)
     Pm = PM[:, :N] if n_p else ca.MX(0, N)
     mapped = stage.map(N)(X[:, :N], U, Pm)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gpmpc.errors import ConfigError
+from gpmpc.ocp.build_cache import native_target
 from gpmpc.ocp.codegen import cache_key, codegen_settings, compile_function
 from gpmpc.ocp.rti import RTISolver
 from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp, pendulum
@@ -66,6 +67,22 @@ def test_key_depends_on_function_and_flags():
     assert cache_key(f, "gcc", ["-O2"]) != cache_key(g, "gcc", ["-O2"])
     assert cache_key(f, "gcc", ["-O2"]) != cache_key(f, "gcc", ["-O3"])
     assert cache_key(f, "gcc", ["-O2"]) == cache_key(ca.Function("f", [x], [2 * x]), "gcc", ["-O2"])
+    native = ["-O2", "-march=native"]
+    assert cache_key(f, "gcc", native, "this CPU") != cache_key(f, "gcc", native, "another CPU")
+
+
+def test_a_native_build_is_not_loaded_on_another_cpu(tmp_path, monkeypatch):
+    """-march=native libraries are keyed by what the flag resolves to: another CPU builds its own."""
+    import gpmpc.ocp.codegen as codegen
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f_native", [x], [ca.sin(x) * x])
+    first = compile_function(f, _cg(tmp_path, flags=["-O2", "-march=native"]))
+    assert not first.cached and compile_function(f, _cg(tmp_path, flags=["-O2", "-march=native"])).cached
+    monkeypatch.setattr(codegen, "native_target", lambda compiler, flags: "another CPU")
+    other = compile_function(f, _cg(tmp_path, flags=["-O2", "-march=native"]))
+    assert not other.cached and other.path != first.path
+    assert float(other.fn(0.5)) == pytest.approx(float(f(0.5)), rel=1e-14)
 
 
 def test_no_compiler_falls_back_to_vm(tmp_path, caplog):
@@ -123,7 +140,9 @@ def test_a_planted_or_overwritten_library_is_rebuilt_not_loaded(tmp_path, caplog
     assert not again.cached and "not verified" in caplog.text  # rebuilt, not loaded
     lib.with_name(lib.name + ".sha256").unlink()  # a library without the digest written at build time
     assert not _lib(tmp_path)[1].cached
-    planted = tmp_path / "cg" / f"f_trust_{cache_key(f, 'gcc', ['-O2'])}.so"
+    flags = codegen_settings(True)["flags"]
+    native = native_target(shutil.which("gcc"), flags)
+    planted = tmp_path / "cg" / f"f_trust_{cache_key(f, 'gcc', flags, native)}.so"
     assert planted == lib
 
 

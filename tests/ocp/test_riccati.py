@@ -185,7 +185,6 @@ def test_library_is_cached_per_shape_and_target(tmp_path, monkeypatch):
     assert t_first > 0.0 and t_again == 0.0  # built once, then loaded from the verified cache
     ric._load(build, (4, 2, 1, 0, 0, 0), ["-O2"])
     assert len(list(tmp_path.glob("riccati_ipm_*.so"))) == 2  # one library per OCP shape
-    ric._native_target.cache_clear()
-    monkeypatch.setattr(ric, "_native_target", lambda compiler: "another CPU")
+    monkeypatch.setattr(ric, "native_target", lambda compiler, flags: "another CPU")
     _, t_other = ric._load(build, (3, 2, 1, 0, 0, 0), ["-O2", "-march=native"])
     assert t_other > 0.0  # -march=native on another CPU: another key, never the build for this one

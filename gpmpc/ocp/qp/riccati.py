@@ -20,9 +20,6 @@ plus the start and step rules of the interior-point method (:data:`~gpmpc.ocp.qp
 from __future__ import annotations
 
 import ctypes
-import functools
-import platform
-import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -30,7 +27,7 @@ import numpy as np
 
 from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp import qp as _qp
-from gpmpc.ocp.build_cache import cache_dir, check_toolchain
+from gpmpc.ocp.build_cache import cache_dir, check_toolchain, native_target
 from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
 from gpmpc.ocp.qp.hpipm_shim import dptr, iptr, library_key, load_solver_library
@@ -51,33 +48,6 @@ DEFAULT_RICCATI_SETTINGS: dict = {
     "sigma": 0.1,
     "flags": ["-O3", "-march=native"],
 }
-
-
-@functools.lru_cache(maxsize=8)
-def _native_target(compiler: str) -> str:
-    """What ``-march=native`` means for ``compiler`` on this machine (part of the cache key): the compiler's resolved
-    target options (GCC; empty where the compiler cannot print them) and this CPU's model and feature flags."""
-    try:
-        out = subprocess.run(
-            [compiler, "-march=native", "-Q", "--help=target"], capture_output=True, text=True, timeout=30.0
-        ).stdout
-    except (OSError, subprocess.SubprocessError):
-        out = ""
-    return out + "\n" + _cpu_signature()
-
-
-def _cpu_signature() -> str:
-    """The first CPU's model name and feature flags (Linux /proc/cpuinfo), else the platform's processor string."""
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        lines = []
-    keep = {}
-    for line in lines:
-        key = line.split(":", 1)[0].strip()
-        if key in ("model name", "flags", "Features", "CPU part") and key not in keep:
-            keep[key] = line
-    return "\n".join(keep.values()) or f"{platform.machine()} {platform.processor()}"
 
 
 def riccati_available(build: Mapping | None = None) -> bool:
@@ -148,7 +118,7 @@ def _load(build: Mapping, shape: tuple[int, ...], own_flags: list[str]) -> tuple
     flags = [*[str(f) for f in b.get("flags", [])], *own_flags]
     compiler = check_toolchain(compiler_name, flags)
     macros = [f"-D{k}={v}" for k, v in zip(("NN", "NX", "NU", "NG", "SOFTX", "SOFTG"), shape, strict=True)]
-    native = _native_target(compiler) if compiler and "-march=native" in flags else ""
+    native = native_target(compiler, flags)
     texts = [f.read_text() for f in (*_SOURCES, *_HEADERS)]
     key = library_key(*texts, compiler_name, " ".join(flags), " ".join(macros), native)
 
