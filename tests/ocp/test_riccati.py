@@ -188,3 +188,45 @@ def test_library_is_cached_per_shape_and_target(tmp_path, monkeypatch):
     monkeypatch.setattr(ric, "native_target", lambda compiler, flags: "another CPU")
     _, t_other = ric._load(build, (3, 2, 1, 0, 0, 0), ["-O2", "-march=native"])
     assert t_other > 0.0  # -march=native on another CPU: another key, never the build for this one
+
+
+def test_a_warm_start_whose_residuals_still_fall_is_not_abandoned():
+    """The UR10e NMPC with its thesis settings (QP tolerance 1e-5, warm_start 2): a warm-started solve reaches tiny
+    complementarity while the equality/stationarity residuals are still above tolerance but falling fast. That is
+    progress, not a stall; counted as a stall, the try was abandoned and repeated from the primal guess (2 + 4
+    iterations on 22 % of the steps of the full ur10e_joint run, from step 3 of this one)."""
+    from gpmpc.closed_loop import run_closed_loop
+    from gpmpc.stages import common
+    from gpmpc.stages.rollout import build_controller
+    from tests.conftest import compose_cfg
+
+    cfg = compose_cfg(
+        ["experiment=ur10e_joint", "controller=nmpc", "experiment.duration=0.3", "controller.mpc.codegen.enabled=false"]
+    )
+    robot = common.build_robot(cfg)
+    ctrl, _ = build_controller(cfg, robot)
+    steps = common.n_steps(cfg)
+    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    iterations = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(ctrl, name)
+
+        def feedback(self, x0):
+            out = ctrl.feedback(x0)
+            iterations.append(ctrl.solver.profile.qp_iterations)
+            return out
+
+    run_closed_loop(
+        sim=common.build_simulator(cfg, robot),
+        controller=Counting(),
+        prior_inverse_dynamics=robot.prior_model.inverse_dynamics,
+        reference=common.controller_reference(cfg, robot, ctrl, steps + common.horizon(cfg)),
+        q0=q0,
+        qd0=qd0,
+        steps=steps,
+        writer=None,
+    )
+    assert len(iterations) == steps == 30
+    assert max(iterations) <= 3, iterations

@@ -238,9 +238,12 @@ static void start(solver *s, int guess, int keep_duals) {
 
 /* ---------------------------------------------------------------- the interior-point loop */
 /* status 0 solved, 1 iteration limit, 2 step too small, 3 non-finite iterate or singular reduced Hessian, 5 stopped
- * by 1, 2 or 3 within 100 x every tolerance (solved inaccurately) */
+ * by 1, 2 or 3 within 100 x every tolerance (solved inaccurately) or stalled there: complementarity below 1e-2 x its
+ * tolerance while the worst other residual (relative to its tolerance) fell by less than half in the last iteration.
+ * Without that progress test a warm start, whose complementarity is tiny from the start, was declared stalled while
+ * its residuals were still falling fast (UR10e NMPC: abandoned and repeated cold on 22 % of the steps). */
 static int ipm(solver *s, int iter_max, int *iter) {
-    double res[4];
+    double res[4], last_worst = INFINITY;
     *iter = 0;
     for (;;) {
         double mu = residuals(s, res);
@@ -251,7 +254,10 @@ static int ipm(solver *s, int iter_max, int *iter) {
         /* within 100 x every tolerance: usable if the next step cannot be taken (status 5, inaccurate) */
         int near = res[3] <= 1e2 * s->tol_comp && res[0] <= 1e2 * s->tol_stat * s->g_scale &&
                    res[1] <= 1e2 * s->tol_eq && res[2] <= 1e2 * s->tol_ineq;
-        if (*iter >= iter_max || (near && res[3] < 1e-2 * s->tol_comp)) return near ? 5 : 1; /* or stalled */
+        double worst = dmax(res[0] / (s->tol_stat * s->g_scale), dmax(res[1] / s->tol_eq, res[2] / s->tol_ineq));
+        int stalled = near && res[3] < 1e-2 * s->tol_comp && *iter > 0 && worst > 0.5 * last_worst;
+        last_worst = worst;
+        if (*iter >= iter_max || stalled) return near ? 5 : 1;
         (*iter)++;
         weights(s);
         if (!ric_factorise(s)) return near ? 5 : 3;
