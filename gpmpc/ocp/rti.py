@@ -112,6 +112,7 @@ class RTISolver(RTIStructure):
         self._ipopt: ca.Function | None = None
         self._initial_linearisation()
         self.setup_ms = self.qp.setup(P_qp, self._q, A_qp, self._l, self._u)
+        self.qp.bind_arrays(self._q, P_qp.data, self._Ax, self._l, self._u, self._zb, self._yb)
         self.presolve: EqualityPresolve | None = None
         if unconstrained_first and self._fixed_qp_matrices():
             self.presolve = EqualityPresolve(P_qp, A_qp, self._nX + self._nU, (self.N + 1) * self.nx)
@@ -245,11 +246,11 @@ class RTISolver(RTIStructure):
         t_qp = perf_counter_ns()
         if not self._nonfinite:
             if self._gn is not None and self.presolve is None:  # fixed QP matrices: the Hessian is unchanged
-                self.qp.update(q=self._q, Px=self._Px, Ax=self._Ax)
+                self.qp.update_bound(q=True, Px=True, Ax=True)
             elif self.ocp.affine and self._hcall is None:
-                self.qp.update(q=self._q)
+                self.qp.update_bound(q=True)
             else:
-                self.qp.update(q=self._q, Ax=self._Ax)
+                self.qp.update_bound(q=True, Ax=True)
         self._prepared = True
         t1 = perf_counter_ns()
         self.profile.prep_qp_ns, self.profile.prep_ns = t1 - t_qp, t1 - t0
@@ -293,14 +294,12 @@ class RTISolver(RTIStructure):
     def _solve_qp(self) -> QPResult:
         """Send the bound vectors and the warm start (zb, yb) to the back end and solve, timed into ``profile``."""
         t0 = perf_counter_ns()
-        self.qp.update(l=self._l, u=self._u)
-        self.qp.warm_start(x=self._zb, y=self._yb)
-        t1 = perf_counter_ns()
-        res = self.qp.solve()
+        res = self.qp.solve_feedback()  # the arrays bound at setup; one C call on the native back ends
         t2 = perf_counter_ns()
         prof = self.profile
-        prof.qp_data_ns += t1 - t0
-        prof.qp_ns += t2 - t1
+        data_ns = int(res.update_ms * 1e6)
+        prof.qp_data_ns += data_ns
+        prof.qp_ns += t2 - t0 - data_ns
         prof.qp_calls += 1
         prof.qp_core_ms += res.solve_ms
         self.last_qp = res

@@ -235,7 +235,8 @@ def _profile_fields(rec: _Recorder) -> dict[str, Any]:
     return {
         "t_qp_median_ms": med(qp) * 1e-6,  # the back end's solve() calls (0 on steps without a solver call)
         "t_qp_core_median_ms": med(core),  # the back end's own solve time (HPIPM: the C call)
-        "t_qp_data_median_ms": med(qp_data) * 1e-6,  # feedback's bound-vector update and warm start
+        # feedback's bound-vector update and warm start (0 on riccati/hpipm: moved inside their one C call)
+        "t_qp_data_median_ms": med(qp_data) * 1e-6,
         "t_python_overhead_median_ms": med(fb - qp) * 1e-6,  # feedback total minus the solve() calls
         "t_prep_qp_median_ms": med(prep_qp) * 1e-6,  # prepare's back-end update (matrices, q; OSQP: refactorisation)
         "t_prep_python_overhead_median_ms": med(prep - prep_qp) * 1e-6,  # prepare total minus that update

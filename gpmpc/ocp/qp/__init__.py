@@ -7,6 +7,7 @@ between solves. Adapters return a :class:`QPResult` with canonical status string
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -88,6 +89,31 @@ class QPBackend(ABC):
     def solve(self) -> QPResult:
         """Solve the current problem; never raises for infeasible/unsolved problems (see
         ``status``)."""
+
+    def bind_arrays(
+        self, q: np.ndarray, Px: np.ndarray, Ax: np.ndarray, l: np.ndarray, u: np.ndarray, x: np.ndarray, y: np.ndarray
+    ) -> None:
+        """Name the caller's data arrays (q, the CSC data Px, Ax), bound vectors l, u and warm start x, y, updated in
+        place between calls, that :meth:`update_bound` and :meth:`solve_feedback` read (back ends with a C path
+        read them there)."""
+        self._bound_arrays = (q, Px, Ax, l, u, x, y)
+
+    def update_bound(self, *, q: bool = False, Px: bool = False, Ax: bool = False) -> float:
+        """update() with the bound arrays named True (changed since the last call). Returns elapsed ms."""
+        bq, bP, bA = self._bound_arrays[:3]
+        return self.update(q=bq if q else None, Px=bP if Px else None, Ax=bA if Ax else None)
+
+    def solve_feedback(self) -> QPResult:
+        """update(l, u), warm_start(x, y) and solve() on the arrays of :meth:`bind_arrays`; ``update_ms`` of the
+        result is the time of the first two."""
+        l, u, x, y = self._bound_arrays[3:]
+        t0 = time.perf_counter()
+        self.update(l=l, u=u)
+        self.warm_start(x=x, y=y)
+        data_ms = (time.perf_counter() - t0) * 1e3
+        res = self.solve()
+        res.update_ms = data_ms
+        return res
 
 
 def make_qp_backend(name: str = "osqp", settings: Mapping | None = None) -> QPBackend:

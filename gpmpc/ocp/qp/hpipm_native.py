@@ -42,12 +42,13 @@ from gpmpc.ocp.qp.hpipm_fields import (
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS, check_warm_start, ipm_options, shim_options
 from gpmpc.ocp.qp.hpipm_shim import BUILD_KEYS, Handle, dptr, iptr, load_shim, native_available
 from gpmpc.ocp.qp.hpipm_solution import NativeSolutionMixin
+from gpmpc.ocp.qp.native_glue import GlueFeedbackMixin
 
 __all__ = ["DEFAULT_NATIVE_SETTINGS", "HPIPMNativeBackend", "check_warm_start", "load_shim", "native_available"]
 _STRUCTURE = ("N", "nx", "nu", "soft_x", "nh", "soft_h")
 
 
-class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
+class HPIPMNativeBackend(GlueFeedbackMixin, NativeSolutionMixin, _qp.QPBackend):
     """HPIPM's OCP QP solver called directly (see the module docstring); ``settings``: the structure keys N, nx, nu,
     soft_x, nh, soft_h (RTISolver passes them), ``hpipm`` (options, :data:`DEFAULT_NATIVE_SETTINGS`), ``inf``
     (accepted for compatibility and unused: infinite bounds are masked out) and the shim build keys cache_dir,
@@ -370,12 +371,18 @@ class HPIPMNativeBackend(NativeSolutionMixin, _qp.QPBackend):
 
     def solve(self) -> _qp.QPResult:
         t0 = time.perf_counter()
-        fields = self._fields | (_GUESS_BIT if self._guess else 0) | (0 if self._duals_ok else _PRIMAL_ONLY_BIT)
-        status = int(self._solve(self._h.ptr, fields, self._iter_p, self._obj_p))
+        status = int(self._solve(self._h.ptr, self._solve_fields(self._guess), self._iter_p, self._obj_p))
+        wall = (time.perf_counter() - t0) * 1e3
+        return self._finish(status, wall, *self._solution())
+
+    def _solve_fields(self, guess: bool) -> int:
+        """The changed-inputs bits of the next solve, with the primal-guess and no-multiplier-guess bits."""
+        return self._fields | (_GUESS_BIT if guess else 0) | (0 if self._duals_ok else _PRIMAL_ONLY_BIT)
+
+    def _finish(self, status: int, wall: float, x: np.ndarray, y: np.ndarray) -> _qp.QPResult:
+        """After a solve with return code ``status`` (``wall`` ms): nothing pending, and the result."""
         self._fields, self._guess = 0, False
         self._duals_ok = status == 0  # the next warm_start 2 may start from these multipliers
-        wall = (time.perf_counter() - t0) * 1e3
-        x, y = self._solution()
         st = _qp.SOLVED if status == 0 else self.statuses.get(status, _qp.UNSOLVED)  # non-finite iterates: 3
         ok = st in (_qp.SOLVED, _qp.SOLVED_INACCURATE)
         return _qp.QPResult(

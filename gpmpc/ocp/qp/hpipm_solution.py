@@ -61,8 +61,13 @@ class NativeSolutionMixin:
         y = o.take(i1)
         y *= s1
         y += s2 * o.take(i2)
+        self._slack_solution(z, y)
+        return z, y
+
+    def _slack_solution(self, z: np.ndarray, y: np.ndarray) -> None:
+        """The slack entries of z and the s >= 0 row multipliers of y, in place (nothing without soft constraints)."""
         if self._slack_var.size:  # slack s = max(sl, su); s >= 0 rows: l2 s + l1 + y_lo - y_hi + y_s = 0
+            o = self._outbuf
             sv = np.maximum(o.take(self._sl_idx), o.take(self._su_idx))
             z[self._slack_var] = sv
             y[self._s_rows] = -(self._l2 * sv + self._l1 + y.take(self._s_lo_rows) - y.take(self._s_hi_rows))
-        return z, y

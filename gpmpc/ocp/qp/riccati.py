@@ -30,10 +30,10 @@ from gpmpc.ocp import qp as _qp
 from gpmpc.ocp.build_cache import cache_dir, check_toolchain, native_target
 from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
-from gpmpc.ocp.qp.hpipm_shim import dptr, iptr, library_key, load_solver_library
+from gpmpc.ocp.qp.hpipm_shim import GLUE_SOURCE, dptr, iptr, library_key, load_solver_library
 
 _DIR = Path(__file__).parent
-_SOURCES = tuple(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c"))  # compiled together
+_SOURCES = (*(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c")), GLUE_SOURCE)  # compiled together
 _HEADERS = (_DIR / "riccati_ipm.h",)
 
 #: options of the riccati back end: HPIPM's (hpipm_options.DEFAULT_NATIVE_SETTINGS) plus
@@ -101,8 +101,8 @@ class RiccatiBackend(HPIPMNativeBackend):
     def _shape(self) -> tuple[int, ...]:
         return self.N, self.nx, self.nu, self.nh, int(self.soft_x), int(self.soft_h)
 
-    def solve(self):
-        res = super().solve()
+    def _finish(self, status: int, wall: float, x: np.ndarray, y: np.ndarray) -> _qp.QPResult:
+        res = super()._finish(status, wall, x, y)
         if res.status_raw == 6:  # the C solver checks it: nothing solved
             raise SolverError(
                 self.name, "the initial-state rows must have l == u (x_0 fixed)", "build the QP with RTISolver"
