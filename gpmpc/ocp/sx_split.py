@@ -25,19 +25,18 @@ def segment_count(fn: ca.Function, max_instructions: int | None) -> int:
     """K: the number of segments of at most ``max_instructions`` operations (1 = no split; None or 0 = never)."""
     if not max_instructions or not fn.is_a("SXFunction"):
         return 1
-    return max(1, math.ceil(_n_operations(fn) / int(max_instructions)))
+    return _count(_op_codes(fn), max_instructions)
 
 
 def split_sx(fn: ca.Function, max_instructions: int | None) -> ca.Function:
     """An MX function equal to the SX function ``fn`` (same inputs, outputs and names) that calls K segment
     functions in sequence (see the module docstring); ``fn`` itself when K = 1 or it holds calls or free
     parameters, which a segment could not rebuild."""
-    k = segment_count(fn, max_instructions)
-    if k == 1 or fn.has_free():
+    if not max_instructions or not fn.is_a("SXFunction") or fn.has_free():
         return fn
-    n = fn.n_instructions()
-    ops = [fn.instruction_id(i) for i in range(n)]
-    if any(op == ca.OP_CALL for op in ops):
+    ops = _op_codes(fn)
+    k = _count(ops, max_instructions)
+    if k == 1 or ca.OP_CALL in ops:
         return fn
     segments = _build_segments(fn, ops, k)
     args = [ca.MX.sym(fn.name_in(j), fn.sparsity_in(j)) for j in range(fn.n_in())]
@@ -48,8 +47,16 @@ def split_sx(fn: ca.Function, max_instructions: int | None) -> ca.Function:
     return ca.Function(fn.name(), args, outs, fn.name_in(), fn.name_out())
 
 
-def _n_operations(fn: ca.Function) -> int:
-    return sum(fn.instruction_id(i) not in (*_NO_OPERANDS, ca.OP_OUTPUT) for i in range(fn.n_instructions()))
+def _op_codes(fn: ca.Function) -> list[int]:
+    return [fn.instruction_id(i) for i in range(fn.n_instructions())]
+
+
+def _is_operation(op: int) -> bool:
+    return op not in (*_NO_OPERANDS, ca.OP_OUTPUT)
+
+
+def _count(ops: list[int], max_instructions: int) -> int:
+    return max(1, math.ceil(sum(map(_is_operation, ops)) / int(max_instructions)))
 
 
 def _build_segments(fn: ca.Function, ops: list[int], k: int) -> list[ca.Function]:
@@ -57,7 +64,7 @@ def _build_segments(fn: ca.Function, ops: list[int], k: int) -> list[ca.Function
     operands = [fn.instruction_input(i) for i in range(n)]
     targets = [fn.instruction_output(i) for i in range(n)]
     # each instruction's segment: K equal shares of the operations; every output is written by the last segment
-    op_at = [i for i in range(n) if ops[i] not in (*_NO_OPERANDS, ca.OP_OUTPUT)]
+    op_at = [i for i in range(n) if _is_operation(ops[i])]
     starts = [op_at[len(op_at) * j // k] for j in range(1, k)]
     seg_of, j = [], 0
     for i in range(n):
@@ -102,7 +109,7 @@ def _segment(plan: _Plan, inputs: list[ca.SX], j: int, k: int) -> ca.Function:
     value = {v: received[b][p] for b in range(j) for v, p in plan.passed_on[b].items()}
 
     def leaf(v: int) -> ca.SX:
-        if v not in value:  # an input or constant read in a later segment: read or made again
+        if v not in value:  # an input or constant, read (made) where it is first used
             if ops[v] == ca.OP_INPUT:
                 value[v] = inputs[operands[v][0]].nz[operands[v][1]]
             else:
@@ -110,17 +117,14 @@ def _segment(plan: _Plan, inputs: list[ca.SX], j: int, k: int) -> ca.Function:
         return value[v]
 
     out_nz = [[ca.SX(0)] * fn.nnz_out(o) for o in range(fn.n_out())]
-    for i in (i for i in range(len(ops)) if plan.seg_of[i] == j):
-        if ops[i] in _NO_OPERANDS:
-            leaf(i)
-        elif ops[i] == ca.OP_OUTPUT:
+    for i in (i for i in range(len(ops)) if plan.seg_of[i] == j and ops[i] not in _NO_OPERANDS):
+        if ops[i] == ca.OP_OUTPUT:
             out_nz[plan.targets[i][0]][plan.targets[i][1]] = leaf(plan.reads[i][0])
         else:
             a = [leaf(v) for v in plan.reads[i]]
             value[i] = ca.SX.binary(ops[i], a[0], a[1]) if len(a) == 2 else ca.SX.unary(ops[i], a[0])
     if j < k - 1:
-        order = sorted(plan.passed_on[j], key=plan.passed_on[j].get)
-        outs = [ca.vertcat(*[value[v] for v in order])]
+        outs = [ca.vertcat(*[value[v] for v in plan.passed_on[j]])]  # positions are in insertion order
     else:
         outs = [ca.SX(fn.sparsity_out(o), ca.vertcat(*out_nz[o])) for o in range(fn.n_out())]
     return ca.Function(f"{fn.name()}_part{j}", [*inputs, *received], outs)

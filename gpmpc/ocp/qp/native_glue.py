@@ -41,7 +41,14 @@ class FeedbackGlue:
     """One C object holding pointers to every array of the two phases, in ``native_glue.c``'s order (its enums),
     kept alive with it: the caller's arrays, the adapter's buffers, int32 gather maps and the sizes."""
 
-    def __init__(self, so: ctypes.CDLL, doubles: list[np.ndarray], maps: list[np.ndarray], sizes: list[int]) -> None:
+    def __init__(
+        self,
+        so: ctypes.CDLL,
+        solve: ctypes._CFuncPtr,
+        doubles: list[np.ndarray],
+        maps: list[np.ndarray],
+        sizes: list[int],
+    ) -> None:
         ints = [np.ascontiguousarray(a, dtype=np.int32) for a in maps]
         d = (_DP * len(doubles))(*[dptr(a) for a in doubles])
         i = (_IP * len(ints))(*[a.ctypes.data_as(_IP) for a in ints])
@@ -53,6 +60,7 @@ class FeedbackGlue:
         self._handle = Handle(so, create(d, i, s.ctypes.data_as(_IP)), so.gp_glue_free)
         self._prepare = so.gp_glue_prepare
         self._prepare.restype, self._prepare.argtypes = None, [ctypes.c_void_p, ctypes.c_int]
+        self._solve = ctypes.cast(solve, ctypes.c_void_p)  # the adapter's C solve, called inside the feedback
         self._feedback = so.gp_glue_feedback
         self._feedback.restype = ctypes.c_int
         self._feedback.argtypes = [
@@ -69,10 +77,9 @@ class FeedbackGlue:
         """Gather the changed data (bit 0 q, bit 1 Px, bit 2 Ax) into the solver's stage blocks."""
         self._prepare(self._handle.ptr, which)
 
-    def __call__(self, solve: ctypes._CFuncPtr, solver: int, fields: int, guess: bool, iter_p, obj_p) -> int:
+    def __call__(self, solver: int, fields: int, guess: bool, iter_p, obj_p) -> int:
         """The solver's status, or -1 when some l > u (nothing was changed or solved)."""
-        fn = ctypes.cast(solve, ctypes.c_void_p)
-        return int(self._feedback(self._handle.ptr, fn, solver, fields, int(guess), iter_p, obj_p))
+        return int(self._feedback(self._handle.ptr, self._solve, solver, fields, int(guess), iter_p, obj_p))
 
 
 class GlueFeedbackMixin:
@@ -99,7 +106,7 @@ class GlueFeedbackMixin:
         maps = [self._bnd_idx, self._z_idx, i1, i2, self._mat_idx, self._hess_idx, self._grad_idx]
         sizes = [m, self._bnd_idx.size, self._nb_dyn, L["nX"], L["nU"], self._z_idx.size, Ax.size]
         sizes += [self._mat_idx.size, Px.size, self._hess_idx.size, n, self._grad_idx.size, self._l1.size]
-        self._glue = FeedbackGlue(self._so, doubles, maps, sizes)
+        self._glue = FeedbackGlue(self._so, self._solve, doubles, maps, sizes)
 
     def update_bound(self, *, q: bool = False, Px: bool = False, Ax: bool = False) -> float:
         if self._glue is None:
@@ -115,7 +122,7 @@ class GlueFeedbackMixin:
         guess = int(self.options["warm_start"]) != 0
         fields = self._solve_fields(guess) | self._bound_bits
         t0 = time.perf_counter()
-        status = self._glue(self._solve, self._h.ptr, fields, guess, self._iter_p, self._obj_p)
+        status = self._glue(self._h.ptr, fields, guess, self._iter_p, self._obj_p)
         wall = (time.perf_counter() - t0) * 1e3
         if status == -1:
             raise SolverError(self.name, "vector update has l > u", "check that l <= u")
