@@ -2,7 +2,8 @@
 
 See :mod:`gpmpc.gp.collapsed` for the formulas. Both use the whitened A = L^{-1} K_uf (VFE only needs A A^T and
 A y, FITC also the per-sample diag(Q_ff)). Both build K_uf with
-the fused :func:`gpmpc.gp.kernels.se_ard_cross`. The predictive mean at the training inputs is only computed when
+the fused :func:`gpmpc.gp.kernels.se_ard_cross`. VFE is :mod:`gpmpc.gp.vfe_bound` (hand-written gradient); FITC is
+differentiated by autograd. The predictive mean at the training inputs is only computed when
 asked for (training logs it every ``log_every`` iterations).
 """
 
@@ -17,8 +18,8 @@ from gpmpc.errors import ConfigError
 from gpmpc.gp.kernels import se_ard, se_ard_cross
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.svgp_objective import KUU_NAME
+from gpmpc.gp.vfe_bound import B_NAME, vfe_bound
 
-B_NAME = "I + A Lambda^-1 A^T of output {index}"
 COLLAPSED_METHODS = ("fitc", "vfe")
 
 
@@ -59,56 +60,7 @@ def _woodbury_parts(
     return L, A, lam, LB
 
 
-class _Gram(torch.autograd.Function):
-    """C = K K^T (P, M, M) and b = K y (P, M, 1) of K (P, M, N), y (P, N); the backward pass needs one batched
-    GEMM, dK = (G_C + G_C^T) K + g_b y^T, instead of autograd's two (C is symmetric)."""
-
-    @staticmethod
-    def forward(ctx, k: torch.Tensor, yt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        ctx.save_for_backward(k, yt)
-        return k @ k.transpose(-1, -2), k @ yt[:, :, None]
-
-    @staticmethod
-    def backward(ctx, g_c: torch.Tensor | None, g_b: torch.Tensor | None):
-        k, yt = ctx.saved_tensors
-        if not ctx.needs_input_grad[0]:
-            return None, None
-        gk = torch.bmm(g_c + g_c.transpose(-1, -2), k) if g_c is not None else torch.zeros_like(k)
-        if g_b is not None:
-            gk.baddbmm_(g_b, yt[:, None, :])
-        return gk, None
-
-
 MeanFn = Callable[[], torch.Tensor]
-
-
-def _vfe(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
-    """Titsias bound through the whitened A = L^{-1} K_uf: A A^T and A y by one fused Gram (:class:`_Gram`),
-    tr(Q_ff) = tr(A A^T). A is formed as (L^{-1}) K_uf, one batched GEMM instead of a triangular solve over N
-    columns (~20 % faster per evaluation here, same accuracy). Not through C = K_uf K_fu and A A^T = L^{-1} C
-    L^{-T}: that is cheaper still, but the rounding of C (entries ~N sf2^2) is amplified by 1/lambda_min(K_uu), and
-    with the long lengthscales and large signal variances of the UR10e residuals the bound became noisy by
-    ~0.2 nat, enough to stall the L-BFGS line search far from the optimum
-    (tests/gp/test_collapsed.py::test_vfe_bound_smooth_when_kuu_ill_conditioned)."""
-    N, M = xs.shape[0], zu.shape[1]
-    L = _kuu_chol(zu, ls, sf2, jitter)
-    eye = torch.eye(M, dtype=xs.dtype, device=xs.device)
-    A = torch.linalg.solve_triangular(L, eye, upper=False) @ se_ard_cross(zu, xs, ls, sf2)
-    yt = ys.T.contiguous()
-    AAT, Ay = _Gram.apply(A, yt)
-    LB = robust_cholesky(eye + AAT / nv[:, None, None], B_NAME)
-    c = torch.linalg.solve_triangular(LB, Ay, upper=False) / nv[:, None, None]  # L_B^{-1} A y / s2
-    quad = (yt * yt).sum(-1) / nv - (c * c).sum((-1, -2))  # y^T (Q_ff + s2 I)^{-1} y  (Woodbury)
-    logdet = N * torch.log(nv) + 2.0 * torch.log(torch.diagonal(LB, dim1=-2, dim2=-1)).sum(-1)
-    trace = N * sf2 - torch.diagonal(AAT, dim1=-2, dim2=-1).sum(-1)  # tr(K_ff - Q_ff)
-    obj = -0.5 * quad - 0.5 * logdet - 0.5 * N * math.log(2.0 * math.pi) - 0.5 * trace / nv  # (4.26-4.27)
-
-    def mean() -> torch.Tensor:  # A^T B^{-1} A y / s2 at the training inputs (4.29)
-        with torch.no_grad():
-            v = torch.linalg.solve_triangular(LB.detach().transpose(-1, -2), c.detach(), upper=True)
-            return (v.transpose(-1, -2) @ A.detach())[:, 0, :]
-
-    return obj, mean
 
 
 def _fitc(xs, ys, zu, ls, sf2, nv, jitter) -> tuple[torch.Tensor, MeanFn]:
@@ -148,7 +100,7 @@ def collapsed_objective(
     (P, N) on demand (detached; training only computes it at logged iterations). Arguments as
     :func:`collapsed_objective_std`."""
     _check_method(method)
-    return (_fitc if method == "fitc" else _vfe)(xs, ys, zu, ls, sf2, nv, jitter)
+    return (_fitc if method == "fitc" else vfe_bound)(xs, ys, zu, ls, sf2, nv, jitter)
 
 
 def collapsed_objective_std(

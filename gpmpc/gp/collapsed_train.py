@@ -321,28 +321,35 @@ def _separate_lbfgs(
         out = [part.reshape(rows.numel(), *p.shape[1:]) for part, p in zip(parts, params, strict=True)]
         return (*out, fixed_zu[rows]) if fixed_zu is not None else tuple(out)
 
-    def evaluate(rows: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        x = x.detach().requires_grad_(True)
+    def evaluate(rows: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rows_t = torch.as_tensor(rows, device=xs.device)
+        xt = torch.as_tensor(x, device=xs.device).requires_grad_(True)
         with torch.enable_grad():
-            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows], y_std[rows], *unpack(x, rows), prior)
-            (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, x)
-        return obj_s.detach() / -n_samples, grad, mean_fn()  # the mean at the training inputs: for the log
+            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows_t], y_std[rows_t], *unpack(xt, rows_t), prior)
+            (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, xt)
+        # the mean at the training inputs: for the log
+        return _np(obj_s.detach() / -n_samples), _np(grad), _np(mean_fn())
 
-    def write_back(x: torch.Tensor) -> None:  # into params: emit (the training log) and the caller read them
+    def write_back(x: np.ndarray) -> None:  # into params: emit (the training log) and the caller read them
         with torch.no_grad():
-            for p, part in zip(params, unpack(x, torch.arange(P, device=xs.device)), strict=False):
+            xt = torch.as_tensor(x, device=xs.device)
+            for p, part in zip(params, unpack(xt, torch.arange(P, device=xs.device)), strict=False):
                 p.copy_(part)
 
-    def on_step(it: int, x: torch.Tensor, loss: torch.Tensor, mean: torch.Tensor, last: bool) -> None:
+    def on_step(it: int, x: np.ndarray, loss: np.ndarray, mean: np.ndarray, last: bool) -> None:
         if it % log_every == 0 or last:
             write_back(x)
-            emit(it, -n_samples * loss, lambda: mean)
+            emit(
+                it,
+                torch.as_tensor(-n_samples * loss, device=xs.device),
+                lambda: torch.as_tensor(mean, device=xs.device),
+            )
 
     x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
     try:
         res = minimise_batched(
             evaluate,
-            x0,
+            _np(x0),
             iterations=iterations,
             tolerance=tolerance,
             tolerance_window=tolerance_window,
@@ -350,16 +357,21 @@ def _separate_lbfgs(
             history_size=history_size,
             learning_rate=learning_rate,
             max_line_search=max_line_search,
-            offset=torch.as_tensor(log_y_std, dtype=xs.dtype, device=xs.device),
+            offset=np.asarray(log_y_std, dtype=np.float64),
             on_step=on_step,
-            only=only,
+            only=None if only is None else _np(only),
         )
     except ValueError as exc:
         raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc
     write_back(res.x)
-    f = float((-res.loss * n_samples).cpu().numpy().sum() - n_samples * np.sum(log_y_std))
+    f = float((-res.loss * n_samples).sum() - n_samples * np.sum(log_y_std))
     reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
     return max(res.iterations), f, reason, res.iterations
+
+
+def _np(a: torch.Tensor) -> np.ndarray:
+    """float64 numpy view (a copy only off the CPU) of a detached tensor: the L-BFGS bookkeeping is numpy."""
+    return a.detach().cpu().numpy()
 
 
 def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPModel:

@@ -15,6 +15,11 @@ outputs with the largest |f_p|. Here every problem p keeps its own
 
 Each trial point of all problems still searching is evaluated in ONE call of ``evaluate(rows, x)``, so the work
 stays batched while each problem takes its own steps.
+
+The bookkeeping is numpy (float64): its arrays are small ((P, m, n) with n a few hundred), where every operation
+costs its dispatch. Measured on the 2-core machine (AMD EPYC, torch 2.13 with MKL): the batched matrix-vector
+product S v of (3, 50, 380) took 85 us in torch and 8.7 us in numpy, and one L-BFGS iteration's bookkeeping about
+2.5 ms in torch -- as much as the VFE bound's backward pass on 2700 samples.
 """
 
 from __future__ import annotations
@@ -23,21 +28,17 @@ import collections
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import torch
+import numpy as np
 
-#: (rows (k,) long, x (k, n)) -> loss (k,), gradient d loss / d x (k, n), aux (k, ...) or None: whatever the caller
+#: (rows (k,) int, x (k, n)) -> loss (k,), gradient d loss / d x (k, n), aux (k, ...) or None: whatever the caller
 #: wants kept for the accepted points (e.g. the predictive mean, for logging). A non-finite loss rejects the trial.
-BatchedEvaluate = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]]
+#: All numpy float64.
+BatchedEvaluate = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
 #: (iteration, x (P, n), loss (P,), aux (P, ...) or None, last call) -> None; at iteration 0 and after every iteration.
-OnStep = Callable[[int, torch.Tensor, torch.Tensor, torch.Tensor | None, bool], None]
+OnStep = Callable[[int, np.ndarray, np.ndarray, np.ndarray | None, bool], None]
 
 ARMIJO_C1 = 1e-4  # sufficient-decrease constant
 SHRINK_MIN, SHRINK_MAX = 0.1, 0.5  # bounds of the backtracking factor per failed trial
-
-
-def _take(a: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-    """a[rows]; a itself (no copy) when ``rows`` (sorted, unique) are all of a's rows."""
-    return a if rows.numel() == a.shape[0] else a[rows]
 
 
 class CurvatureMemory:
@@ -51,59 +52,70 @@ class CurvatureMemory:
     the m-vectors S^T v, Y^T v are put into chronological order, never the (m, n) pair arrays.
     """
 
-    def __init__(self, P: int, n: int, m: int, dtype: torch.dtype, device: torch.device | str) -> None:
+    def __init__(self, P: int, n: int, m: int) -> None:
         self.m = m
-        self.S = torch.zeros(P, m, n, dtype=dtype, device=device)
-        self.Y = torch.zeros(P, m, n, dtype=dtype, device=device)
-        self.SY = torch.zeros(P, m, m, dtype=dtype, device=device)  # s_i^T y_j, ring positions
-        self.YY = torch.zeros(P, m, m, dtype=dtype, device=device)
-        self.count = torch.zeros(P, dtype=torch.long, device=device)
-        self.head = torch.zeros(P, dtype=torch.long, device=device)  # ring position of the next pair
+        self.S = np.zeros((P, m, n))
+        self.Y = np.zeros((P, m, n))
+        self.SY = np.zeros((P, m, m))  # s_i^T y_j, ring positions
+        self.YY = np.zeros((P, m, m))
+        self.count = np.zeros(P, dtype=np.int64)
+        self.head = np.zeros(P, dtype=np.int64)  # ring position of the next pair
 
-    def push(self, rows: torch.Tensor, s: torch.Tensor, y: torch.Tensor) -> None:
+    def push(self, rows: np.ndarray, s: np.ndarray, y: np.ndarray) -> None:
         """Add the pair (s, y) (k, n) to the memories of ``rows`` (overwriting their oldest pair when full)."""
-        if rows.numel() == 0:
+        if rows.size == 0:
             return
         h = self.head[rows]
         self.S[rows, h], self.Y[rows, h] = s, y
-        S, Y = _take(self.S, rows), _take(self.Y, rows)
-        sy_row = (Y @ s[:, :, None])[..., 0]  # s_new^T y_j
-        sy_col = (S @ y[:, :, None])[..., 0]  # s_i^T y_new
-        yy = (Y @ y[:, :, None])[..., 0]
+        s_all, y_all = self._spread(rows, s), self._spread(rows, y)
+        sy_row = (self.Y @ s_all[:, :, None])[rows, :, 0]  # s_new^T y_j
+        sy_col = (self.S @ y_all[:, :, None])[rows, :, 0]  # s_i^T y_new
+        yy = (self.Y @ y_all[:, :, None])[rows, :, 0]
         self.SY[rows, h], self.SY[rows, :, h] = sy_row, sy_col
         self.YY[rows, h], self.YY[rows, :, h] = yy, yy
         self.head[rows] = (h + 1) % self.m
-        self.count[rows] = (self.count[rows] + 1).clamp_max(self.m)
+        self.count[rows] = np.minimum(self.count[rows] + 1, self.m)
 
-    def clear(self, rows: torch.Tensor) -> None:
+    def _spread(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """v (k, n) placed at ``rows`` of a (P, n) array of zeros: products with all P memories at once cost less
+        than copying the (k, m, n) pair arrays of a subset of the problems."""
+        if rows.size == self.S.shape[0]:
+            return v
+        out = np.zeros((self.S.shape[0], v.shape[1]))
+        out[rows] = v
+        return out
+
+    def clear(self, rows: np.ndarray) -> None:
         """Forget every pair of ``rows`` (the next direction is the steepest descent)."""
         for a in (self.S, self.Y, self.SY, self.YY):
             a[rows] = 0.0
         self.count[rows] = 0
         self.head[rows] = 0
 
-    def apply(self, rows: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-        """H v (k, n) for the problems ``rows`` and vectors v (k, n); H = I for an empty memory."""
-        m = self.m
-        S, Y, count = _take(self.S, rows), _take(self.Y, rows), self.count[rows]
-        order = (self.head[rows][:, None] + torch.arange(m, device=v.device)[None, :]) % m  # oldest .. newest
-        SY = self.SY[rows].gather(1, order[:, :, None].expand(-1, -1, m)).gather(2, order[:, None, :].expand(-1, m, -1))
-        YY = self.YY[rows].gather(1, order[:, :, None].expand(-1, -1, m)).gather(2, order[:, None, :].expand(-1, m, -1))
-        used = torch.arange(m, device=v.device)[None, :] >= (m - count)[:, None]  # (k, m), chronological
-        diag = torch.diagonal(SY, dim1=-2, dim2=-1)
+    def apply(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """H v (k, n) for the problems ``rows`` and vectors v (k, n); H = I for an empty memory. Evaluated for all P
+        memories (zero vectors for the others; see :meth:`_spread`) and the rows taken at the end."""
+        m, P = self.m, self.S.shape[0]
+        v = self._spread(rows, v)
+        order = (self.head[:, None] + np.arange(m)[None, :]) % m  # oldest .. newest
+        k, kk = np.arange(P)[:, None, None], np.arange(P)[:, None]
+        SY = self.SY[k, order[:, :, None], order[:, None, :]]
+        YY = self.YY[k, order[:, :, None], order[:, None, :]]
+        used = np.arange(m)[None, :] >= (m - self.count)[:, None]  # (P, m), chronological
+        diag = np.diagonal(SY, axis1=-2, axis2=-1)
         sy, yy = diag[:, -1], YY[:, -1, -1]
-        gamma = torch.where(count > 0, sy / torch.where(count > 0, yy, 1.0), 1.0)
-        R = torch.triu(SY) + torch.diag_embed((~used).to(v.dtype))
-        a = (S @ v[:, :, None]).gather(1, order[:, :, None])  # S^T v, Y^T v (k, m, 1), chronological
-        b = (Y @ v[:, :, None]).gather(1, order[:, :, None])
-        t = torch.linalg.solve_triangular(R, a, upper=True)
+        gamma = np.where(self.count > 0, sy / np.where(self.count > 0, yy, 1.0), 1.0)
+        R = np.triu(SY) + (~used)[:, :, None] * np.eye(m)
+        a = (self.S @ v[:, :, None])[kk, order]  # S^T v, Y^T v (P, m, 1), chronological
+        b = (self.Y @ v[:, :, None])[kk, order]
+        t = np.linalg.solve(R, a)  # triangular; a batched LU is one call for all P (m ~ 50)
         rhs = (diag * used)[:, :, None] * t + gamma[:, None, None] * (YY @ t - b)
-        u = torch.linalg.solve_triangular(R.transpose(-1, -2), rhs, upper=False)
-        coef = torch.empty_like(u).scatter_(1, order[:, :, None], u)  # back to ring positions
-        tr = torch.empty_like(t).scatter_(1, order[:, :, None], t)
-        s_part = (S.transpose(-1, -2) @ coef)[..., 0]
-        y_part = (Y.transpose(-1, -2) @ tr)[..., 0]
-        return gamma[:, None] * (v - y_part) + s_part
+        u = np.linalg.solve(R.transpose(0, 2, 1), rhs)
+        coef, tr = np.empty_like(u), np.empty_like(t)
+        coef[kk, order], tr[kk, order] = u, t  # back to ring positions
+        s_part = (self.S.transpose(0, 2, 1) @ coef)[..., 0]
+        y_part = (self.Y.transpose(0, 2, 1) @ tr)[..., 0]
+        return (gamma[:, None] * (v - y_part) + s_part)[rows]
 
 
 @dataclass
@@ -112,25 +124,26 @@ class BatchedResult:
     "iterations", as :data:`gpmpc.gp.optimise.STOP_REASONS`) and the number of
     batched ``evaluate`` calls (all problems together)."""
 
-    x: torch.Tensor
-    loss: torch.Tensor
+    x: np.ndarray
+    loss: np.ndarray
     iterations: list[int]
     reasons: list[str]
     evaluations: int
 
 
-def _backtrack_factor(alpha: torch.Tensor, f0: torch.Tensor, f1: torch.Tensor, slope: torch.Tensor) -> torch.Tensor:
+def _backtrack_factor(alpha: np.ndarray, f0: np.ndarray, f1: np.ndarray, slope: np.ndarray) -> np.ndarray:
     """Next step / current step for failed Armijo trials: minimiser of the quadratic through f(0), f'(0) and
     f(alpha), kept in [SHRINK_MIN, SHRINK_MAX] (SHRINK_MIN for a non-finite trial value)."""
     curv = f1 - f0 - slope * alpha
-    q = -slope * alpha / (2.0 * torch.where(curv > 0, curv, 1.0))
-    q = torch.where((curv > 0) & torch.isfinite(f1), q, SHRINK_MIN)
-    return q.clamp(SHRINK_MIN, SHRINK_MAX)
+    with np.errstate(invalid="ignore"):
+        fits = (curv > 0) & np.isfinite(f1)
+    q = -slope * alpha / (2.0 * np.where(fits, curv, 1.0))
+    return np.clip(np.where(fits, q, SHRINK_MIN), SHRINK_MIN, SHRINK_MAX)
 
 
 def minimise_batched(
     evaluate: BatchedEvaluate,
-    x0: torch.Tensor,
+    x0: np.ndarray,
     *,
     iterations: int,
     tolerance: float,
@@ -139,9 +152,9 @@ def minimise_batched(
     history_size: int = 20,
     learning_rate: float = 1.0,
     max_line_search: int = 25,
-    offset: torch.Tensor | None = None,
+    offset: np.ndarray | None = None,
     on_step: OnStep | None = None,
-    only: torch.Tensor | None = None,
+    only: np.ndarray | None = None,
 ) -> BatchedResult:
     """Minimise P independent losses l_p(x_p) from x0 (P, n); see the module docstring for the rules.
 
@@ -151,61 +164,61 @@ def minimise_batched(
     units; loss + offset is the per-sample objective in original units). Raises ValueError when the loss at x0 is
     not finite (the caller names the model).
     """
-    P, n = x0.shape
-    dev = x0.device
-    x = x0.detach().clone()
-    offset = torch.zeros(P, dtype=x.dtype, device=dev) if offset is None else offset.to(x)
-    loss, g, aux = evaluate(torch.arange(P, device=dev), x)
+    x = np.array(x0, dtype=np.float64)
+    P, n = x.shape
+    offset = np.zeros(P) if offset is None else np.asarray(offset, dtype=np.float64)
+    loss, g, aux = evaluate(np.arange(P), x)
     calls = 1
-    if not bool(torch.isfinite(loss).all()):
+    if not np.isfinite(loss).all():
         raise ValueError(f"non-finite initial loss {loss.tolist()}")
-    memory = CurvatureMemory(P, n, history_size, x.dtype, dev)
+    memory = CurvatureMemory(P, n, history_size)
     w = max(1, int(tolerance_window))
-    recent: collections.deque[torch.Tensor] = collections.deque([loss.clone()], maxlen=w + 1)
-    active = torch.ones(P, dtype=torch.bool, device=dev) if only is None else only.to(dev, torch.bool).clone()
-    restarted = torch.zeros(P, dtype=torch.bool, device=dev)
-    iters, reasons = [0] * P, ["iterations" if bool(a) else "not run" for a in active]
+    recent: collections.deque[np.ndarray] = collections.deque([loss.copy()], maxlen=w + 1)
+    active = np.ones(P, dtype=bool) if only is None else np.array(only, dtype=bool)
+    restarted = np.zeros(P, dtype=bool)
+    iters, reasons = [0] * P, ["iterations" if a else "not run" for a in active]
 
-    def stop(mask: torch.Tensor, reason: str) -> None:
-        for p in torch.nonzero(mask & active).flatten().tolist():
+    def stop(mask: np.ndarray, reason: str) -> None:
+        for p in np.flatnonzero(mask & active):
             reasons[p] = reason
-        active.logical_and_(~mask)
+        active[mask] = False
 
     if grad_tolerance > 0:
-        stop(g.abs().amax(-1) <= grad_tolerance, "grad_tolerance")
+        stop(np.abs(g).max(-1) <= grad_tolerance, "grad_tolerance")
     if on_step is not None:
-        on_step(0, x, loss, aux, not bool(active.any()))
+        on_step(0, x, loss, aux, not active.any())
     for it in range(1, iterations + 1):
-        rows = torch.nonzero(active).flatten()
-        if rows.numel() == 0:
+        rows = np.flatnonzero(active)
+        if rows.size == 0:
             break
         g_r = g[rows]
         d = -memory.apply(rows, g_r)
         slope = (g_r * d).sum(-1)
         uphill = ~(slope < 0)  # not a descent direction (or NaN): forget the memory, go along -g
-        if bool(uphill.any()):
+        if uphill.any():
             memory.clear(rows[uphill])
             d[uphill] = -g_r[uphill]
             slope = (g_r * d).sum(-1)
         fresh = memory.count[rows] == 0
-        alpha = torch.where(
-            fresh, learning_rate * torch.clamp(1.0 / g_r.abs().sum(-1), max=1.0), torch.full_like(slope, learning_rate)
-        )
-        accepted = torch.zeros(rows.numel(), dtype=torch.bool, device=dev)
-        new_loss, new_g = loss[rows].clone(), g_r.clone()
-        pending = torch.arange(rows.numel(), device=dev)
+        with np.errstate(divide="ignore"):
+            first = learning_rate * np.minimum(1.0 / np.abs(g_r).sum(-1), 1.0)
+        alpha = np.where(fresh, first, learning_rate)
+        accepted = np.zeros(rows.size, dtype=bool)
+        new_loss, new_g = loss[rows].copy(), g_r.copy()
+        pending = np.arange(rows.size)
         for _ in range(max_line_search):
             lt, gt, at = evaluate(rows[pending], x[rows[pending]] + alpha[pending, None] * d[pending])
             calls += 1
             f0, sl = loss[rows[pending]], slope[pending]
-            ok = torch.isfinite(lt) & (lt <= f0 + ARMIJO_C1 * alpha[pending] * sl)
+            with np.errstate(invalid="ignore"):
+                ok = np.isfinite(lt) & (lt <= f0 + ARMIJO_C1 * alpha[pending] * sl)
             done = pending[ok]
             accepted[done], new_loss[done], new_g[done] = True, lt[ok], gt[ok]
             if aux is not None:
                 aux[rows[done]] = at[ok]
             alpha[pending[~ok]] *= _backtrack_factor(alpha[pending[~ok]], f0[~ok], lt[~ok], sl[~ok])
             pending = pending[~ok]
-            if pending.numel() == 0:
+            if pending.size == 0:
                 break
         moved = rows[accepted]
         s = alpha[accepted, None] * d[accepted]
@@ -216,18 +229,18 @@ def minimise_batched(
         loss[moved], g[moved] = new_loss[accepted], new_g[accepted]
         stuck = rows[~accepted]  # no acceptable step: restart from -g once; a second time in a row ends the run
         memory.clear(stuck)
-        stalled = torch.zeros(P, dtype=torch.bool, device=dev)
+        stalled = np.zeros(P, dtype=bool)
         stalled[stuck] = True
-        for p in rows.tolist():
+        for p in rows:
             iters[p] = it
-        recent.append(loss.clone())
+        recent.append(loss.copy())
         stop(stalled & restarted, "tolerance")
         restarted = stalled
         if len(recent) == w + 1:
-            change = (recent[-1] - recent[0]).abs()
-            stop(change <= w * tolerance * torch.clamp((loss + offset).abs(), min=1.0), "tolerance")
+            change = np.abs(recent[-1] - recent[0])
+            stop(change <= w * tolerance * np.maximum(np.abs(loss + offset), 1.0), "tolerance")
         if grad_tolerance > 0:
-            stop(g.abs().amax(-1) <= grad_tolerance, "grad_tolerance")
+            stop(np.abs(g).max(-1) <= grad_tolerance, "grad_tolerance")
         if on_step is not None:
-            on_step(it, x, loss, aux, not bool(active.any()) or it == iterations)
+            on_step(it, x, loss, aux, not active.any() or it == iterations)
     return BatchedResult(x=x, loss=loss, iterations=iters, reasons=reasons, evaluations=calls)

@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from gpmpc.errors import ConfigError, NumericalError
 from gpmpc.gp import GPDataset, fit_gp
-from gpmpc.gp.collapsed import _Gram
 from gpmpc.gp.kernels import available_cores, resolve_threads, se_ard, se_ard_cross, torch_threads
 from gpmpc.gp.optimise import maximise_full_batch
 
@@ -121,13 +120,6 @@ def test_fused_cross_kernel_matches_se_ard(seed, m, n, d):
     np.testing.assert_allclose(
         se_ard_cross(z, x, ls, sf2).numpy(), se_ard(z, x, ls, sf2).numpy(), rtol=1e-11, atol=1e-13
     )
-
-
-def test_gram_backward_matches_autograd():
-    rng = np.random.default_rng(0)
-    k = torch.tensor(rng.normal(size=(2, 3, 7)), requires_grad=True)
-    yt = torch.as_tensor(rng.normal(size=(2, 7)))
-    assert torch.autograd.gradcheck(lambda k: _Gram.apply(k, yt), (k,))
 
 
 def test_threads_default_to_all_cores_and_are_restored():
