@@ -34,6 +34,7 @@ the gradient against autograd through the dense N x N formulas and against finit
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -63,7 +64,8 @@ class VFEBound(torch.autograd.Function):
         A = Li @ kuf  # one batched GEMM instead of a triangular solve over N columns
         C = A @ A.transpose(-1, -2)
         b = (yt[:, None, :] @ A.transpose(-1, -2)).transpose(-1, -2)  # A y; as y^T A^T: 5x faster batched here
-        LB = robust_cholesky(eye + C / nv[:, None, None], B_NAME)
+        B = eye + C / nv[:, None, None]
+        LB = robust_cholesky(B, B_NAME)
         c = torch.linalg.solve_triangular(LB, b, upper=False) / nv[:, None, None]  # L_B^-1 b / s2
         yy = (yt * yt).sum(-1)
         cc = (c * c).sum((-1, -2))
@@ -76,12 +78,12 @@ class VFEBound(torch.autograd.Function):
         w = Li.transpose(-1, -2) @ v  # K^-1 K_uf y-weights: the mean at xs is s2 h^T K_uf = w^T K_uf (4.29)
         out["mean"] = lambda: (w.transpose(-1, -2) @ kuf)[:, 0, :]
         ctx.jitter = jitter
-        ctx.save_for_backward(zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, b, LB, v, yy, cc, trC)
+        ctx.save_for_backward(zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, B, LB, v, yy, cc, trC)
         return obj
 
     @staticmethod
     def backward(ctx, g: torch.Tensor):  # noqa: D102 (see the module docstring)
-        zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, b, LB, v, yy, cc, trC = ctx.saved_tensors
+        zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, B, LB, v, yy, cc, trC = ctx.saved_tensors
         N, M = xs.shape[0], zu.shape[1]
         eye = torch.eye(M, dtype=xs.dtype, device=xs.device)
         s2 = nv[:, None, None]
@@ -91,7 +93,6 @@ class VFEBound(torch.autograd.Function):
         H = _sym(LiT @ (eye - Binv - vvT) @ Li) / s2  # dF/dK_uf = H K_uf + h y^T
         h = (LiT @ v) / s2
         E = torch.bmm(H, kuf).baddbmm_(h, yt[:, None, :]).mul_(kuf)  # dF/dK_uf * K_uf
-        B = eye + C / s2
         dK = -0.5 * _sym(LiT @ (B + Binv - 2.0 * eye + vvT) @ Li)  # dF/dK
         Ep = dK * kuu  # dF/dK * K_uu (jitter excluded: it is sf2-proportional, below)
         e, f, ep = E.sum(-1), E.sum(-2), Ep.sum(-1)  # (P, M), (P, N), (P, M)
@@ -122,10 +123,10 @@ def vfe_bound(
     sf2: torch.Tensor,
     nv: torch.Tensor,
     jitter: float,
-):
+) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
     """VFE bound (P,) (differentiable in zu, ls, sf2, nv by :class:`VFEBound`) and a callable giving the predictive
-    mean at xs (P, N), detached. xs (N, D), ys (N, P) standardised; zu (P, M, D); ls (P, D); sf2, nv (P,)."""
+    mean at xs (P, N), detached (formed inside the forward pass, outside the graph). xs (N, D), ys (N, P)
+    standardised; zu (P, M, D); ls (P, D); sf2, nv (P,)."""
     out: dict = {}
     obj = VFEBound.apply(zu, ls, sf2, nv, xs, ys.T.contiguous(), float(jitter), out)
-    mean = out["mean"]
-    return obj, lambda: mean().detach()
+    return obj, out["mean"]
