@@ -19,6 +19,18 @@ class GpmpcError(Exception):
         self.fix = fix
         super().__init__(f"{message}" + (f"\n  fix: {fix}" if fix else ""))
 
+    def __reduce__(self):
+        """Pickled as its message and fields (the constructors take other arguments than ``args``), so an error
+        raised in a worker process arrives whole."""
+        return _rebuild_error, (type(self), self.args, dict(self.__dict__))
+
+
+def _rebuild_error(cls: type[GpmpcError], args: tuple, state: dict) -> GpmpcError:
+    err = Exception.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err
+
 
 class ConfigError(GpmpcError):
     """A configuration value is missing, unknown or has the wrong shape/type."""

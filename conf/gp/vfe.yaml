@@ -70,3 +70,8 @@ log_every: 5            # record the training curve (objective, training RMSE, h
                         # iterations (and at the stop); the RMSE needs an extra pass, so not every iteration
 num_threads: 1          # torch intra-op threads (null = all cores). 1: on a shared 2-core machine 2 threads ran 26x slower (spinning)
 device: cpu             # torch device (cpu; cuda only where available)
+output_workers: null    # worker processes (forked; where the OS has no fork, one after another) that train the outputs
+                        # side by side with separate L-BFGS, each output alone over the numpy bound
+                        # (gpmpc/gp/separate_lbfgs.py); null = all cores, 1 = in this process. The result is the same
+                        # for any value: an output's run does not depend on the others, and the BLAS is held at one
+                        # thread meanwhile

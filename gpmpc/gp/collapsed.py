@@ -36,7 +36,7 @@ from gpmpc.gp.collapsed_objective import (
     collapsed_objective,
     collapsed_objective_std,
 )
-from gpmpc.gp.collapsed_train import LBFGS_OUTPUTS, LogFn, _objective_of_raw, _separate_lbfgs, train_collapsed
+from gpmpc.gp.collapsed_train import LBFGS_OUTPUTS, LogFn, train_collapsed
 from gpmpc.gp.conditioning import jitter_used
 from gpmpc.gp.dataset import GPDataset, Standardisation
 from gpmpc.gp.inducing import initial_inducing_inputs
@@ -53,8 +53,6 @@ __all__ = [
     "LogFn",
     "MeanFn",
     "_check_method",
-    "_objective_of_raw",
-    "_separate_lbfgs",
     "_woodbury_parts",
     "collapsed_class",
     "collapsed_objective",

@@ -10,15 +10,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from gpmpc.errors import ConfigError, NumericalError
+from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel
-from gpmpc.gp.collapsed_objective import MeanFn, collapsed_objective
 from gpmpc.gp.conditioning import RANK_TOLERANCE, redundant_inducing
 from gpmpc.gp.hyperprior import LengthscalePrior
 from gpmpc.gp.inducing import conditional_variance_picks
 from gpmpc.gp.kernels import DTYPE, constrained_hyperparameters, with_torch_threads
-from gpmpc.gp.lbfgs_batched import minimise_batched
 from gpmpc.gp.optimise import maximise_full_batch
+from gpmpc.gp.separate_lbfgs import objective_of_raw, separate_lbfgs
 
 if TYPE_CHECKING:
     from gpmpc.gp.collapsed import CollapsedSparseGP
@@ -53,6 +52,7 @@ def train_collapsed(
     lengthscale_prior: LengthscalePrior | None = None,
     reinit_rounds: int = 0,
     reinit_tolerance: float = RANK_TOLERANCE,
+    output_workers: int | None = None,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
@@ -76,6 +76,8 @@ def train_collapsed(
     while training (None: all available cores; restored afterwards). ``reinit_rounds`` (separate L-BFGS with
     trained inducing inputs only): after the run, up to that many rounds that replace redundant inducing inputs
     and train the outputs concerned on (:func:`_reinitialise_redundant`; ``reinit_tolerance`` as its tolerance).
+    ``output_workers`` (VFE, separate L-BFGS): worker processes that train the outputs side by side, each output alone
+    (:mod:`gpmpc.gp.separate_lbfgs`; None or 0: all available cores; the result does not depend on it).
     """
     if optimizer not in ("lbfgs", "adam"):
         raise ConfigError(
@@ -107,7 +109,7 @@ def train_collapsed(
 
     def evaluate(grad: bool) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
         with torch.set_grad_enabled(grad):
-            return _objective_of_raw(model, xs, ys, y_std, *hyp, zu, lengthscale_prior)
+            return objective_of_raw(model, xs, ys, y_std, *hyp, zu, lengthscale_prior)
 
     def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
         obj = obj_s.detach().cpu().numpy() - N * log_y_std
@@ -128,6 +130,7 @@ def train_collapsed(
         tolerance_window=tolerance_window,
         tolerance=tolerance,
     )
+    separate = dict(prior=lengthscale_prior, output_workers=output_workers)
     offset = 0
     if optimizer == "lbfgs" and warm_start_steps > 0:
         offset, _, _ = maximise_full_batch(
@@ -148,7 +151,7 @@ def train_collapsed(
 
     extra: dict = {}
     if optimizer == "lbfgs" and lbfgs_outputs == "separate":
-        it, f, reason, per_output = _separate_lbfgs(
+        it, f, reason, per_output = separate_lbfgs(
             model,
             params,
             xs,
@@ -157,7 +160,7 @@ def train_collapsed(
             emit_after,
             learning_rate=learning_rate,
             iterations=iterations,
-            prior=lengthscale_prior,
+            **separate,
             **shared,
         )
         extra["iterations_per_output"] = [i + offset for i in per_output]
@@ -188,7 +191,7 @@ def train_collapsed(
             per_output=extra["iterations_per_output"],
             learning_rate=learning_rate,
             iterations=iterations,
-            prior=lengthscale_prior,
+            **separate,
             **shared,
         )
         it += sum(r["iterations"] for r in extra["reinit"])
@@ -198,14 +201,14 @@ def train_collapsed(
     return out
 
 
-def _check_reinit(rounds, tolerance, separate_lbfgs: bool, train_inducing: bool) -> None:
+def _check_reinit(rounds, tolerance, separate: bool, train_inducing: bool) -> None:
     if isinstance(rounds, bool) or not isinstance(rounds, int | np.integer) or rounds < 0:
         raise ConfigError("gp.reinit_rounds", f"must be an integer >= 0, got {rounds!r}", "use e.g. gp.reinit_rounds=2")
     if not isinstance(tolerance, int | float) or not 0.0 < float(tolerance) < 1.0:
         raise ConfigError(
             "gp.reinit_tolerance", f"must be a number in (0, 1), got {tolerance!r}", "use e.g. gp.reinit_tolerance=1e-6"
         )
-    if rounds and not (separate_lbfgs and train_inducing):
+    if rounds and not (separate and train_inducing):
         raise ConfigError(
             "gp.reinit_rounds",
             "replacing redundant inducing inputs needs trained inducing inputs and one L-BFGS per output",
@@ -245,7 +248,7 @@ def _reinitialise_redundant(
         def emit_round(i, obj_s, mean_fn, base=done):  # iteration 0 is the previous run's last logged point
             return emit(i + base, obj_s, mean_fn) if i else float("nan")
 
-        it, _, _, iters = _separate_lbfgs(model, params, xs, ys, y_std, emit_round, only=only, **lbfgs)
+        it, _, _, iters = separate_lbfgs(model, params, xs, ys, y_std, emit_round, only=only, **lbfgs)
         after = objective()
         kept = [bool(after[p] >= before[p]) for p in which]
         with torch.no_grad():
@@ -270,108 +273,6 @@ def _reinitialise_redundant(
         if not any(kept):  # back where the round started: another round would repeat it
             break
     return records
-
-
-def _objective_of_raw(
-    model, xs, ys, y_std, raw_ls, raw_sf2, raw_noise, zu, prior: LengthscalePrior | None
-) -> tuple[torch.Tensor, MeanFn]:
-    """collapsed_objective of ``model``'s method at raw (unconstrained) hyperparameters, plus the log prior density
-    of the lengthscales when ``prior`` is set; ys / y_std may be a subset of the outputs (columns / entries matching
-    the leading dimension of the raw parameters and zu)."""
-    ls, sf2, nv = constrained_hyperparameters(raw_ls, raw_sf2, raw_noise, model.noise_std_floor, y_std)
-    obj, mean = collapsed_objective(model.method, xs, ys, zu, ls, sf2, nv, model.jitter)
-    return (obj if prior is None else obj + prior.log_density(raw_ls)), mean
-
-
-def _separate_lbfgs(
-    model,
-    params,
-    xs,
-    ys,
-    y_std,
-    emit,
-    *,
-    learning_rate,
-    iterations,
-    n_samples,
-    log_y_std,
-    log_every,
-    history_size,
-    max_line_search,
-    tolerance,
-    tolerance_window,
-    grad_tolerance,
-    what,
-    prior,
-    only: torch.Tensor | None = None,
-) -> tuple[int, float, str, list[int]]:
-    """One L-BFGS per output (:func:`gpmpc.gp.lbfgs_batched.minimise_batched`) on the loss -objective_p / N.
-
-    ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
-    flattened per output into x (P, n) and written back at the end; ``only`` (P,) bool: train only these outputs.
-    Returns (iterations of the longest run,
-    summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
-    by commas, the iterations of each output)."""
-    P = ys.shape[1]
-    sizes = [p[0].numel() for p in params]
-    fixed_zu = None if len(params) == 4 else torch.as_tensor(model.inducing, dtype=xs.dtype, device=xs.device)
-
-    def unpack(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        parts = torch.split(x, sizes, dim=1)
-        out = [part.reshape(rows.numel(), *p.shape[1:]) for part, p in zip(parts, params, strict=True)]
-        return (*out, fixed_zu[rows]) if fixed_zu is not None else tuple(out)
-
-    def evaluate(rows: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        rows_t = torch.as_tensor(rows, device=xs.device)
-        xt = torch.as_tensor(x, device=xs.device).requires_grad_(True)
-        with torch.enable_grad():
-            obj_s, mean_fn = _objective_of_raw(model, xs, ys[:, rows_t], y_std[rows_t], *unpack(xt, rows_t), prior)
-            (grad,) = torch.autograd.grad(obj_s.sum() / -n_samples, xt)
-        # the mean at the training inputs: for the log
-        return _np(obj_s.detach() / -n_samples), _np(grad), _np(mean_fn())
-
-    def write_back(x: np.ndarray) -> None:  # into params: emit (the training log) and the caller read them
-        with torch.no_grad():
-            xt = torch.as_tensor(x, device=xs.device)
-            for p, part in zip(params, unpack(xt, torch.arange(P, device=xs.device)), strict=False):
-                p.copy_(part)
-
-    def on_step(it: int, x: np.ndarray, loss: np.ndarray, mean: np.ndarray, last: bool) -> None:
-        if it % log_every == 0 or last:
-            write_back(x)
-            emit(
-                it,
-                torch.as_tensor(-n_samples * loss, device=xs.device),
-                lambda: torch.as_tensor(mean, device=xs.device),
-            )
-
-    x0 = torch.cat([p.detach().reshape(P, -1) for p in params], dim=1)
-    try:
-        res = minimise_batched(
-            evaluate,
-            _np(x0),
-            iterations=iterations,
-            tolerance=tolerance,
-            tolerance_window=tolerance_window,
-            grad_tolerance=grad_tolerance,
-            history_size=history_size,
-            learning_rate=learning_rate,
-            max_line_search=max_line_search,
-            offset=np.asarray(log_y_std, dtype=np.float64),
-            on_step=on_step,
-            only=None if only is None else _np(only),
-        )
-    except ValueError as exc:
-        raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc
-    write_back(res.x)
-    f = float((-res.loss * n_samples).sum() - n_samples * np.sum(log_y_std))
-    reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
-    return max(res.iterations), f, reason, res.iterations
-
-
-def _np(a: torch.Tensor) -> np.ndarray:
-    """float64 numpy view (a copy only off the CPU) of a detached tensor: the L-BFGS bookkeeping is numpy."""
-    return a.detach().cpu().numpy()
 
 
 def best_per_output(fits: list, prior: LengthscalePrior | None = None) -> GPModel:

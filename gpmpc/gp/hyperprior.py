@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from gpmpc.errors import ConfigError
@@ -39,11 +40,16 @@ class LengthscalePrior:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(field, f"must be a finite number > 0, got {value!r}", fix)
 
-    def log_density(self, raw_lengthscale: torch.Tensor) -> torch.Tensor:
-        """sum_d log N(log l_pd; log median, log_std^2) per output, (P,), of raw (= log) lengthscales (P, D)."""
+    def log_density(self, raw_lengthscale: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
+        """sum_d log N(log l_pd; log median, log_std^2) per output, (P,), of raw (= log) lengthscales (P, D) (torch or
+        numpy; a (D,) vector gives a scalar)."""
         z = (raw_lengthscale - math.log(self.median)) / self.log_std
         const = math.log(self.log_std) + 0.5 * math.log(2.0 * math.pi)
         return -0.5 * (z * z).sum(-1) - raw_lengthscale.shape[-1] * const
+
+    def log_density_grad(self, raw_lengthscale: np.ndarray) -> np.ndarray:
+        """d log_density / d raw_lengthscale, same shape (numpy)."""
+        return -(raw_lengthscale - math.log(self.median)) / self.log_std**2
 
     def settings(self) -> dict[str, float]:
         """The prior as training-metadata entries."""

@@ -29,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dtrtrs
 
 #: (rows (k,) int, x (k, n)) -> loss (k,), gradient d loss / d x (k, n), aux (k, ...) or None: whatever the caller
 #: wants kept for the accepted points (e.g. the predictive mean, for logging). A non-finite loss rejects the trial.
@@ -47,9 +48,9 @@ class CurvatureMemory:
     Inverse-Hessian product in the compact form (Byrd, Nocedal & Schnabel 1994, eq. 3.1 with H_0 = gamma I), with
     the pairs in chronological order:
         H v = gamma v + S R^-T ((D + gamma Y^T Y) t - gamma Y^T v) - gamma Y t,   t = R^-1 S^T v,
-    R = upper triangle of S^T Y (unit diagonal on unused slots), D = diag(S^T Y), gamma = s^T y / y^T y of the
-    newest pair. S^T Y and Y^T Y are kept up to date (one row and column per new pair); only these m x m matrices and
-    the m-vectors S^T v, Y^T v are put into chronological order, never the (m, n) pair arrays.
+    R = upper triangle of S^T Y, D = diag(S^T Y), gamma = s^T y / y^T y of the newest pair, over the pairs stored.
+    S^T Y and Y^T Y are kept up to date (one row and column per new pair); only these m x m matrices and the
+    m-vectors S^T v, Y^T v are put into chronological order, never the (m, n) pair arrays.
     """
 
     def __init__(self, P: int, n: int, m: int) -> None:
@@ -93,29 +94,28 @@ class CurvatureMemory:
         self.head[rows] = 0
 
     def apply(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """H v (k, n) for the problems ``rows`` and vectors v (k, n); H = I for an empty memory. Evaluated for all P
-        memories (zero vectors for the others; see :meth:`_spread`) and the rows taken at the end."""
-        m, P = self.m, self.S.shape[0]
-        v = self._spread(rows, v)
-        order = (self.head[:, None] + np.arange(m)[None, :]) % m  # oldest .. newest
-        k, kk = np.arange(P)[:, None, None], np.arange(P)[:, None]
-        SY = self.SY[k, order[:, :, None], order[:, None, :]]
-        YY = self.YY[k, order[:, :, None], order[:, None, :]]
-        used = np.arange(m)[None, :] >= (m - self.count)[:, None]  # (P, m), chronological
-        diag = np.diagonal(SY, axis1=-2, axis2=-1)
-        sy, yy = diag[:, -1], YY[:, -1, -1]
-        gamma = np.where(self.count > 0, sy / np.where(self.count > 0, yy, 1.0), 1.0)
-        R = np.triu(SY) + (~used)[:, :, None] * np.eye(m)
-        a = (self.S @ v[:, :, None])[kk, order]  # S^T v, Y^T v (P, m, 1), chronological
-        b = (self.Y @ v[:, :, None])[kk, order]
-        t = np.linalg.solve(R, a)  # triangular; a batched LU is one call for all P (m ~ 50)
-        rhs = (diag * used)[:, :, None] * t + gamma[:, None, None] * (YY @ t - b)
-        u = np.linalg.solve(R.transpose(0, 2, 1), rhs)
-        coef, tr = np.empty_like(u), np.empty_like(t)
-        coef[kk, order], tr[kk, order] = u, t  # back to ring positions
-        s_part = (self.S.transpose(0, 2, 1) @ coef)[..., 0]
-        y_part = (self.Y.transpose(0, 2, 1) @ tr)[..., 0]
-        return (gamma[:, None] * (v - y_part) + s_part)[rows]
+        """H v (k, n) for the problems ``rows`` and vectors v (k, n); H = I for an empty memory."""
+        out = np.empty_like(v)
+        for i, p in enumerate(rows):
+            out[i] = self._apply_one(int(p), v[i])
+        return out
+
+    def _apply_one(self, p: int, v: np.ndarray) -> np.ndarray:
+        """H v (n,) of problem p: the products with its (m, n) pair arrays in ring order, the m x m algebra over the
+        used pairs in chronological order (one problem at a time: a run of one problem then rounds as a batch
+        member does, and LAPACK's triangular solves cost a tenth of a batched LU here)."""
+        count = int(self.count[p])
+        if count == 0:
+            return v.copy()
+        used = (self.head[p] + np.arange(self.m - count, self.m)) % self.m  # ring slots, oldest .. newest
+        a, b = self.S[p] @ v, self.Y[p] @ v  # S^T v, Y^T v at ring positions
+        SY, YY = self.SY[p].take(used, 0).take(used, 1), self.YY[p].take(used, 0).take(used, 1)
+        gamma = SY[-1, -1] / YY[-1, -1]
+        t, _ = dtrtrs(SY, a[used])  # R t = S^T v, R = upper triangle of S^T Y (LAPACK reads only that)
+        u, _ = dtrtrs(SY, np.diagonal(SY) * t + gamma * (YY @ t - b[used]), trans=1)  # R^T u = ...
+        coef, tr = np.zeros(self.m), np.zeros(self.m)
+        coef[used], tr[used] = u, t
+        return gamma * (v - tr @ self.Y[p]) + coef @ self.S[p]
 
 
 @dataclass
@@ -216,10 +216,10 @@ def minimise_batched(
             accepted[done], new_loss[done], new_g[done] = True, lt[ok], gt[ok]
             if aux is not None:
                 aux[rows[done]] = at[ok]
+            if ok.all():
+                break
             alpha[pending[~ok]] *= _backtrack_factor(alpha[pending[~ok]], f0[~ok], lt[~ok], sl[~ok])
             pending = pending[~ok]
-            if pending.size == 0:
-                break
         moved = rows[accepted]
         s = alpha[accepted, None] * d[accepted]
         y = new_g[accepted] - g_r[accepted]
@@ -227,15 +227,16 @@ def minimise_batched(
         memory.push(moved[curved], s[curved], y[curved])
         x[moved] = x[moved] + s
         loss[moved], g[moved] = new_loss[accepted], new_g[accepted]
-        stuck = rows[~accepted]  # no acceptable step: restart from -g once; a second time in a row ends the run
-        memory.clear(stuck)
         stalled = np.zeros(P, dtype=bool)
-        stalled[stuck] = True
+        if not accepted.all():  # no acceptable step: restart from -g once; a second time in a row ends the run
+            stuck = rows[~accepted]
+            memory.clear(stuck)
+            stalled[stuck] = True
+            stop(stalled & restarted, "tolerance")
+        restarted = stalled
         for p in rows:
             iters[p] = it
         recent.append(loss.copy())
-        stop(stalled & restarted, "tolerance")
-        restarted = stalled
         if len(recent) == w + 1:
             change = np.abs(recent[-1] - recent[0])
             stop(change <= w * tolerance * np.maximum(np.abs(loss + offset), 1.0), "tolerance")

@@ -41,8 +41,9 @@ log = logging.getLogger(__name__)
 METHODS = ("exact", "fitc", "vfe", "svgp")
 #: revision of each method's training-objective numerics, raised when a change alters the optimisation path (not
 #: just its speed); `gpmpc bench gp` does not reuse cached fits of an older revision. vfe 2: the bound through the
-#: whitened A = L^-1 K_uf instead of the Gram K_uf K_fu (noisy by ~0.2 nat when K_uu is ill-conditioned).
-OBJECTIVE_REVISIONS = {"exact": 1, "fitc": 1, "vfe": 2, "svgp": 1}
+#: whitened A = L^-1 K_uf instead of the Gram K_uf K_fu (noisy by ~0.2 nat when K_uu is ill-conditioned); vfe 3: the
+#: bound in numpy one output at a time (gpmpc/gp/vfe_bound.py; rounds differently from the batched torch one).
+OBJECTIVE_REVISIONS = {"exact": 1, "fitc": 1, "vfe": 3, "svgp": 1}
 # method -> (iterations, learning_rate, log_every) used when the argument is None
 DEFAULTS = {"exact": (200, 1.0, 1), "fitc": (300, 1.0, 1), "vfe": (300, 1.0, 1), "svgp": (2000, 0.05, 50)}
 # fitc / vfe with optimizer="adam": (iterations, learning_rate, log_every) when the argument is None
@@ -89,6 +90,7 @@ def fit_gp(
     lengthscale_prior_median: float = 3.0,
     reinit_rounds: int = 0,
     reinit_tolerance: float = RANK_TOLERANCE,
+    output_workers: int | None = None,
 ) -> tuple[GPModel, TrainingHistory]:
     """Train a GP of ``method`` ("exact", "fitc", "vfe" or "svgp") on ``dataset``; returns (model, history).
 
@@ -114,7 +116,8 @@ def fit_gp(
     ``lengthscale_prior_median``: log-normal prior on the standardised lengthscales, type-II MAP
     (:mod:`gpmpc.gp.hyperprior`); restarts are then compared by objective + log prior. ``reinit_rounds`` /
     ``reinit_tolerance``: rounds that replace redundant inducing inputs after the L-BFGS run
-    (:func:`gpmpc.gp.collapsed_train.train_collapsed`; 0 = none).
+    (:func:`gpmpc.gp.collapsed_train.train_collapsed`; 0 = none). ``output_workers`` (VFE with separate L-BFGS):
+    worker processes training the outputs side by side (None or 0: all available cores; the result is the same for any).
     SVGP only (see :func:`gpmpc.gp.svgp.train_svgp`): num_inducing M, batch_size, init_inducing
     ("kmeans" | "random" | (M, D) array in original units), init_q ("collapsed" | "prior"),
     q_update ("natgrad" | "adam"), natgrad_step, final_lr_fraction (Adam learning rate decays
@@ -246,6 +249,7 @@ def fit_gp(
                         lengthscale_prior=prior,
                         reinit_rounds=reinit_rounds,
                         reinit_tolerance=reinit_tolerance,
+                        output_workers=output_workers,
                     )
                 )
             model = best_per_output(fits, prior)

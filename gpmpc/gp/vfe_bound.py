@@ -1,8 +1,8 @@
-"""The VFE (Titsias) bound (4.26-4.27) with a hand-written gradient, batched over the P outputs.
+"""The VFE (Titsias) bound (4.26-4.27) and its gradient in closed form, one output at a time, in numpy.
 
-Symbols (per output; batch dimension P in front of every array): N samples, M inducing inputs, D input
-dimensions; K = K_uu + jitter I (M, M) = L L^T, L^-1 =: Li; K_uf (M, N); A = Li K_uf; C = A A^T; b = A y;
-B = I + C / s2 = L_B L_B^T; c = L_B^-1 b / s2; v = B^-1 b / s2 (M,).
+Symbols (one output): N samples, M inducing inputs, D input dimensions; K = K_uu + jitter sf2 I (M, M) = L L^T,
+L^-1 =: Li; K_uf (M, N); A = Li K_uf; C = A A^T; b = A y; B = I + C / s2 = L_B L_B^T; c = L_B^-1 b / s2;
+v = B^-1 b / s2 (M,).
 
     F = -1/2 (y^T y / s2 - c^T c) - 1/2 (N log s2 + log|B|) - N/2 log 2 pi - (N sf2 - tr C) / (2 s2)   (4.26-4.27)
 
@@ -15,104 +15,174 @@ F depends on K and K_uf only through Q_ff = K_fu K^-1 K_uf, which gives the grad
                + (N sf2 - tr C) / (2 s2^2)
 
 and, through the SE-ARD kernel (4.16) with E = dF/dK_uf * K_uf (elementwise), e = E 1, f = E^T 1,
-E' = dF/dK * K_uu (without the jitter):
+E' = dF/dK * K_uu (without the jitter), e' = E' 1:
 
     dF/dz_md = ((E X)_md - z_md e_m) / l_d^2 + 2 ((E' Z)_md - z_md e'_m) / l_d^2
-    dF/dl_d  = (sum_m e_m z_md^2 - 2 sum_m z_md (E X)_md + sum_n f_n x_nd^2) / l_d^3
-               + sum_mm' E'_mm' (z_md - z_m'd)^2 / l_d^3
-    dF/dsf2  = (sum E + sum E') / sf2 + jitter_rel tr(dF/dK) - N / (2 s2)
+    dF/dl_d  = (sum_m (e_m + 2 e'_m) z_md^2 - 2 sum_m z_md ((E X)_md + (E' Z)_md) + sum_n f_n x_nd^2) / l_d^3
+    dF/dsf2  = (sum E + sum E') / sf2 + jitter tr(dF/dK) - N / (2 s2)
 
-The backward pass is three GEMMs over N (H K_uf, its rank-one update, E X) where autograd's took about twice the
-time on the UR10e bench data. The forward pass forms A = (L^-1) K_uf explicitly, one batched GEMM instead of a
-triangular solve over N columns, and C = A A^T from it -- not C = L^-1 K_uf K_fu L^-T, which is cheaper but whose
-rounding (entries ~N sf2^2) is amplified by 1/lambda_min(K_uu): with the long lengthscales and large signal
-variances of the UR10e residuals that bound was noisy by ~0.2 nat and stalled the L-BFGS line search
-(tests/gp/test_collapsed.py::test_vfe_bound_smooth_when_kuu_ill_conditioned). tests/gp/test_vfe_bound.py checks
-the gradient against autograd through the dense N x N formulas and against finite differences.
+Escalated jitter (:func:`gpmpc.gp.linalg.robust_cholesky`) is a constant, as under autograd.
+
+Why numpy, one output per call (measured on the 2-core machine, AMD EPYC without AVX-512, the UR10e bench shape
+N 2700, D 18, M 20): one value and gradient took 1.3 ms here against 2.2 ms for the same formulas batched in torch
+(whose MKL GEMMs run at ~20 GFLOP/s on this CPU, OpenBLAS' at ~30), and the result of an output does not depend on
+which other outputs are evaluated beside it (batched GEMMs round differently with the batch size), so the outputs
+can be trained in parallel threads with results that do not depend on the thread count
+(:mod:`gpmpc.gp.vfe_train`). The exp of K_uf runs in torch (its vectorised exp took 120 us for the 54 000 entries,
+numpy's 300 us on this CPU). The forward pass forms A = (L^-1) K_uf explicitly and C = A A^T from it -- not
+C = L^-1 K_uf K_fu L^-T, whose rounding (entries ~N sf2^2) is amplified by 1/lambda_min(K_uu): with the long
+lengthscales and large signal variances of the UR10e residuals that bound was noisy by ~0.2 nat and stalled the
+L-BFGS line search (tests/gp/test_collapsed.py::test_vfe_bound_smooth_when_kuu_ill_conditioned).
+
+:class:`VFEBound` is the torch view of the same computation (autograd.Function, looping over the outputs) for the
+callers that work in torch: the model's ``objective()``, Adam and the summed L-BFGS. tests/gp/test_vfe_bound.py
+checks both against autograd through the dense N x N formulas and against finite differences.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
+import numpy as np
 import torch
+from scipy.linalg.lapack import dpotrf, dtrtri
 
-from gpmpc.gp.kernels import se_ard, se_ard_cross
+from gpmpc.errors import NumericalError
 from gpmpc.gp.linalg import robust_cholesky
 from gpmpc.gp.svgp_objective import KUU_NAME
 
 B_NAME = "I + A Lambda^-1 A^T of output {index}"
+LOG_2PI = math.log(2.0 * math.pi)
 
 
-def _sym(a: torch.Tensor) -> torch.Tensor:
-    return 0.5 * (a + a.transpose(-1, -2))
+@dataclass(frozen=True)
+class TrainingInputs:
+    """The training inputs in the layouts the bound uses: x (N, D), x_sq = x * x (N, D)."""
+
+    x: np.ndarray
+    x_sq: np.ndarray
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> TrainingInputs:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        return cls(x, x * x)
+
+
+@dataclass(frozen=True)
+class VFEValue:
+    """F and dF/d(z (M, D), ls (D,), sf2, s2) of one output; ``mean_weights`` (M,) w with the predictive mean at the
+    training inputs w^T K_uf (4.29): :meth:`mean`."""
+
+    F: float
+    dz: np.ndarray
+    dls: np.ndarray
+    dsf2: float
+    ds2: float
+    mean_weights: np.ndarray
+    kuf: np.ndarray
+
+    def mean(self) -> np.ndarray:
+        """Predictive mean at the training inputs (N,), standardised units."""
+        return self.mean_weights @ self.kuf
+
+
+def _cholesky(a: np.ndarray, what: str, index: int) -> np.ndarray:
+    """Lower factor of a; where LAPACK fails, robust_cholesky's deterministic jitter escalation (the one rule)."""
+    if np.isfinite(a).all():
+        L, info = dpotrf(a, lower=1, clean=1)
+        if info == 0:
+            return L
+    return robust_cholesky(torch.from_numpy(a)[None], what.replace("{index}", str(index))).numpy()[0]
+
+
+def _inverse_lower(L: np.ndarray, what: str) -> np.ndarray:
+    Li, info = dtrtri(L, lower=1)
+    if info != 0:
+        raise NumericalError(what, f"triangular inverse failed (LAPACK info {info})", "raise gp.jitter")
+    return Li
+
+
+def vfe_value_and_grad(
+    xs: TrainingInputs,
+    y: np.ndarray,
+    z: np.ndarray,
+    ls: np.ndarray,
+    sf2: float,
+    s2: float,
+    jitter: float,
+    index: int = 0,
+) -> VFEValue:
+    """The bound (4.26-4.27) of one output and its gradient (module docstring). y (N,) standardised targets; z (M, D)
+    inducing inputs; ls (D,) lengthscales, sf2 signal and s2 noise variance (standardised units); jitter relative to
+    sf2; ``index``: the output, for error messages."""
+    x, N, M = xs.x, xs.x.shape[0], z.shape[0]
+    eye = np.eye(M)
+    w = ls**-2
+    zw = z * w
+    zs = z / ls  # K_uu as se_ard forms it (4.16)
+    zz_s = (zs * zs).sum(-1)
+    kuu = sf2 * np.exp(-0.5 * np.maximum(zz_s[:, None] + zz_s[None, :] - 2.0 * zs @ zs.T, 0.0))
+    L = _cholesky(kuu + jitter * sf2 * eye, KUU_NAME, index)
+    Li = _inverse_lower(L, KUU_NAME.format(index=index))
+    kuf_y = np.empty((M + 1, N))  # [K_uf; y^T]: dF/dK_uf = [H, h] [K_uf; y^T] in one GEMM
+    kuf, kuf_y[M] = kuf_y[:M], y
+    np.matmul(zw, x.T, out=kuf)
+    kuf += (math.log(sf2) - 0.5 * (z * zw).sum(-1))[:, None]
+    kuf += -0.5 * (xs.x_sq @ w)
+    torch.from_numpy(kuf).exp_()  # K_uf (4.16), in place
+    A = Li @ kuf
+    C = A @ A.T
+    b = A @ y
+    B = eye + C / s2
+    LB = _cholesky(B, B_NAME, index)
+    LBi = _inverse_lower(LB, B_NAME.format(index=index))
+    c = LBi @ b / s2
+    yy, cc, trC = float(y @ y), float(c @ c), float(np.trace(C))
+    quad = yy / s2 - cc  # y^T (Q_ff + s2 I)^-1 y (Woodbury)
+    logdet = N * math.log(s2) + 2.0 * float(np.log(np.diagonal(LB)).sum())
+    F = -0.5 * quad - 0.5 * logdet - 0.5 * N * LOG_2PI - 0.5 * (N * sf2 - trC) / s2  # (4.26-4.27)
+    Binv = LBi.T @ LBi
+    v = LBi.T @ c  # B^-1 b / s2
+    vv = np.outer(v, v)
+    H = Li.T @ (eye - Binv - vv) @ Li / s2  # dF/dK_uf = H K_uf + h y^T
+    H = 0.5 * (H + H.T)
+    h = Li.T @ v / s2
+    E = np.hstack([H, h[:, None]]) @ kuf_y
+    E *= kuf  # dF/dK_uf * K_uf
+    dK = Li.T @ (B + Binv - 2.0 * eye + vv) @ Li
+    dK = -0.25 * (dK + dK.T)  # dF/dK
+    Ep = dK * kuu  # jitter excluded: it is sf2-proportional, in dsf2
+    e, f, ep = E.sum(-1), E.sum(0), Ep.sum(-1)
+    EX, EpZ = E @ x, Ep @ z
+    dz = (EX - z * e[:, None] + 2.0 * (EpZ - z * ep[:, None])) * w
+    dls = (((e + 2.0 * ep)[:, None] * z * z).sum(0) - 2.0 * (z * (EX + EpZ)).sum(0) + f @ xs.x_sq) / ls**3
+    dsf2 = (float(e.sum()) + float(ep.sum())) / sf2 + jitter * float(np.trace(dK)) - 0.5 * N / s2
+    vCv, trBC = float(v @ C @ v), float((Binv * C).sum())
+    ds2 = (0.5 * yy - cc * s2 + 0.5 * vCv - 0.5 * N * s2 + 0.5 * trBC + 0.5 * (N * sf2 - trC)) / s2**2
+    return VFEValue(F, dz, dls, dsf2, ds2, Li.T @ v, kuf)
 
 
 class VFEBound(torch.autograd.Function):
-    """F (P,) of (zu (P, M, D), ls (P, D), sf2 (P,), nv (P,)) for fixed xs (N, D), yt (P, N) and relative jitter;
-    ``ctx.mean()`` is not available: use :func:`vfe_bound`, which also returns the predictive mean at xs."""
+    """F (P,) of (zu (P, M, D), ls (P, D), sf2 (P,), nv (P,)) for fixed xs (N, D), yt (P, N) and relative jitter:
+    :func:`vfe_value_and_grad` per output (on the CPU; tensors elsewhere are copied there and back)."""
 
     @staticmethod
     def forward(ctx, zu, ls, sf2, nv, xs, yt, jitter: float, out: dict):  # noqa: D102 (see the class)
-        N, M = xs.shape[0], zu.shape[1]
-        eye = torch.eye(M, dtype=xs.dtype, device=xs.device)
-        kuu = se_ard(zu, zu, ls, sf2)
-        L = robust_cholesky(kuu + (jitter * sf2)[:, None, None] * eye, KUU_NAME)
-        Li = torch.linalg.solve_triangular(L, eye, upper=False)
-        kuf = se_ard_cross(zu, xs, ls, sf2)
-        A = Li @ kuf  # one batched GEMM instead of a triangular solve over N columns
-        C = A @ A.transpose(-1, -2)
-        b = (yt[:, None, :] @ A.transpose(-1, -2)).transpose(-1, -2)  # A y; as y^T A^T: 5x faster batched here
-        B = eye + C / nv[:, None, None]
-        LB = robust_cholesky(B, B_NAME)
-        c = torch.linalg.solve_triangular(LB, b, upper=False) / nv[:, None, None]  # L_B^-1 b / s2
-        yy = (yt * yt).sum(-1)
-        cc = (c * c).sum((-1, -2))
-        quad = yy / nv - cc  # y^T (Q_ff + s2 I)^-1 y (Woodbury)
-        logdet = N * torch.log(nv) + 2.0 * torch.log(torch.diagonal(LB, dim1=-2, dim2=-1)).sum(-1)
-        trC = torch.diagonal(C, dim1=-2, dim2=-1).sum(-1)
-        trace = N * sf2 - trC  # tr(K_ff - Q_ff)
-        obj = -0.5 * quad - 0.5 * logdet - 0.5 * N * math.log(2.0 * math.pi) - 0.5 * trace / nv  # (4.26-4.27)
-        v = torch.linalg.solve_triangular(LB.transpose(-1, -2), c, upper=True)  # B^-1 b / s2 (P, M, 1)
-        w = Li.transpose(-1, -2) @ v  # K^-1 K_uf y-weights: the mean at xs is s2 h^T K_uf = w^T K_uf (4.29)
-        out["mean"] = lambda: (w.transpose(-1, -2) @ kuf)[:, 0, :]
-        ctx.jitter = jitter
-        ctx.save_for_backward(zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, B, LB, v, yy, cc, trC)
-        return obj
+        cpu = lambda t: t.detach().cpu().numpy()  # noqa: E731
+        inputs, y = TrainingInputs.of(cpu(xs)), cpu(yt)
+        z, l, s, n = cpu(zu), cpu(ls), cpu(sf2), cpu(nv)
+        vals = [vfe_value_and_grad(inputs, y[p], z[p], l[p], s[p], n[p], jitter, p) for p in range(z.shape[0])]
+        like = lambda a: torch.as_tensor(np.asarray(a), dtype=zu.dtype, device=zu.device)  # noqa: E731
+        out["mean"] = lambda: like([v.mean() for v in vals])
+        ctx.grads = [like([getattr(v, k) for v in vals]) for k in ("dz", "dls", "dsf2", "ds2")]
+        return like([v.F for v in vals])
 
     @staticmethod
     def backward(ctx, g: torch.Tensor):  # noqa: D102 (see the module docstring)
-        zu, ls, sf2, nv, xs, yt, kuu, Li, kuf, C, B, LB, v, yy, cc, trC = ctx.saved_tensors
-        N, M = xs.shape[0], zu.shape[1]
-        eye = torch.eye(M, dtype=xs.dtype, device=xs.device)
-        s2 = nv[:, None, None]
-        Binv = torch.cholesky_inverse(LB)
-        vvT = v @ v.transpose(-1, -2)
-        LiT = Li.transpose(-1, -2)
-        H = _sym(LiT @ (eye - Binv - vvT) @ Li) / s2  # dF/dK_uf = H K_uf + h y^T
-        h = (LiT @ v) / s2
-        E = torch.bmm(H, kuf).baddbmm_(h, yt[:, None, :]).mul_(kuf)  # dF/dK_uf * K_uf
-        dK = -0.5 * _sym(LiT @ (B + Binv - 2.0 * eye + vvT) @ Li)  # dF/dK
-        Ep = dK * kuu  # dF/dK * K_uu (jitter excluded: it is sf2-proportional, below)
-        e, f, ep = E.sum(-1), E.sum(-2), Ep.sum(-1)  # (P, M), (P, N), (P, M)
-        EX = E @ xs.T.contiguous().T  # (P, M, D); X in column-major layout: ~25 % faster GEMM here
-        w2 = ls.pow(-2)[:, None, :]
-        dzu = (EX - zu * e[..., None]) * w2 + 2.0 * (Ep @ zu - zu * ep[..., None]) * w2
-        diff = zu[:, :, None, :] - zu[:, None, :, :]  # (P, M, M, D)
-        dls = (
-            (e[..., None] * zu * zu).sum(1)
-            - 2.0 * (zu * EX).sum(1)
-            + f @ (xs * xs)
-            + (Ep[..., None] * diff * diff).sum((1, 2))
-        ) / ls.pow(3)
-        trdK = torch.diagonal(dK, dim1=-2, dim2=-1).sum(-1)
-        dsf2 = (E.sum((-1, -2)) + Ep.sum((-1, -2))) / sf2 + ctx.jitter * trdK - 0.5 * N / nv
-        vCv = (v.transpose(-1, -2) @ C @ v)[:, 0, 0]
-        trBC = (Binv * C).sum((-1, -2))
-        dnv = (0.5 * yy - cc * nv + 0.5 * vCv - 0.5 * N * nv + 0.5 * trBC + 0.5 * (N * sf2 - trC)) / nv**2
-        gz, gr = g[:, None, None], g[:, None]
-        return dzu * gz, dls * gr, dsf2 * g, dnv * g, None, None, None, None
+        dz, dls, dsf2, ds2 = ctx.grads
+        return dz * g[:, None, None], dls * g[:, None], dsf2 * g, ds2 * g, None, None, None, None
 
 
 def vfe_bound(
@@ -125,8 +195,7 @@ def vfe_bound(
     jitter: float,
 ) -> tuple[torch.Tensor, Callable[[], torch.Tensor]]:
     """VFE bound (P,) (differentiable in zu, ls, sf2, nv by :class:`VFEBound`) and a callable giving the predictive
-    mean at xs (P, N), detached (formed inside the forward pass, outside the graph). xs (N, D), ys (N, P)
-    standardised; zu (P, M, D); ls (P, D); sf2, nv (P,)."""
+    mean at xs (P, N), detached. xs (N, D), ys (N, P) standardised; zu (P, M, D); ls (P, D); sf2, nv (P,)."""
     out: dict = {}
     obj = VFEBound.apply(zu, ls, sf2, nv, xs, ys.T.contiguous(), float(jitter), out)
     return obj, out["mean"]

@@ -159,6 +159,7 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
         "cv_folds": int(b.folds),
         "cv_train_s_mean": float(np.mean([f["train_s"] for folds in cv for f in folds])),
         "num_threads": resolve_threads(g.get("num_threads")),
+        "output_workers": resolve_threads(g.get("output_workers")) if "output_workers" in g else None,
         "loadavg_before": load0,
         "loadavg_after": _loadavg(),
     }
@@ -249,6 +250,7 @@ MAIN_KEYS = (
     "cv_folds",
     "cv_train_s_mean",
     "num_threads",
+    "output_workers",
     "loadavg_before",
     "loadavg_after",
 )

@@ -99,6 +99,7 @@ class _FitCache:
         if gp.get("optimizer") == "adam":  # L-BFGS-only settings do not affect an Adam fit
             gp = {k: v for k, v in gp.items() if k not in LBFGS_ONLY_KEYS}
         gp = {k: v for k, v in gp.items() if not (k in NEUTRAL_VALUES and v == NEUTRAL_VALUES[k])}
+        gp.pop("output_workers", None)  # the fit is the same for any number of worker processes
         if not gp.get("reinit_rounds"):  # no re-initialisation rounds: its tolerance does not matter
             gp.pop("reinit_tolerance", None)
         if gp.get("lengthscale_prior_std", None) is None:  # no prior (ML-II): as fitted before the prior existed

@@ -62,6 +62,7 @@ OPTIONAL_GP_KEYS = (
     "lengthscale_prior_median",
     "reinit_rounds",
     "reinit_tolerance",
+    "output_workers",
 )
 
 

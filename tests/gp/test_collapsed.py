@@ -156,8 +156,9 @@ def test_adam_warm_start_then_lbfgs_continues_from_the_adam_end_point(small):
 
 @pytest.mark.parametrize("method", ["fitc", "vfe"])
 def test_separate_lbfgs_fits_each_output_as_if_alone(small, method):
-    """lbfgs_outputs="separate": one L-BFGS per output, batched; output p's fit equals fitting output p alone (20
-    iterations: the rounding differences of batched and single GEMMs grow along a non-convex run, ~1e-6 by 60)."""
+    """lbfgs_outputs="separate": one L-BFGS per output; output p's fit equals fitting output p alone (20 iterations:
+    the standardisation of one column rounds differently from that of two, and FITC's batched GEMMs from single
+    ones; such differences grow along a non-convex run, ~1e-6 by 60)."""
     ds, _ = small
     both, hist = fit_gp(ds, method, num_inducing=6, iterations=20, log_every=5, lbfgs_outputs="separate")
     assert both.metadata["lbfgs_outputs"] == "separate"
@@ -170,8 +171,8 @@ def test_separate_lbfgs_fits_each_output_as_if_alone(small, method):
         alone, _ = fit_gp(
             GPDataset(ds.Z, ds.Y[:, [p]]), method, num_inducing=6, iterations=20, lbfgs_outputs="separate"
         )
-        np.testing.assert_allclose(alone.objective(), both.objective()[p], rtol=1e-10)
-        np.testing.assert_allclose(alone.inducing[0], both.inducing[p], rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(alone.objective(), both.objective()[p], rtol=1e-9)
+        np.testing.assert_allclose(alone.inducing[0], both.inducing[p], rtol=1e-8, atol=1e-8)
 
 
 def test_summed_lbfgs_option(small):

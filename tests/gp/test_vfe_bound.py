@@ -106,7 +106,7 @@ def test_ill_conditioned_kuu_long_lengthscales_and_large_signal_variance():
     np.testing.assert_allclose(
         vfe_bound(xs, ys, zu, ls, sf2, nv, 1e-6)[0].detach().numpy(),
         autograd_bound(zu, ls, sf2, nv).detach().numpy(),
-        rtol=1e-12,
+        rtol=1e-10,  # numpy/OpenBLAS against torch/MKL at condition ~1e8: they differed by 3e-12 here
     )
     g_ours = _grads(lambda *a: vfe_bound(xs, ys, *a, 1e-6)[0], (zu, ls, sf2, nv))
     g_ref = _grads(autograd_bound, (zu, ls, sf2, nv))

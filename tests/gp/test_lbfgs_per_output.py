@@ -1,0 +1,86 @@
+"""The per-problem L-BFGS driver (gpmpc/gp/lbfgs_per_output.py): each problem as if alone, the same result for
+any worker count, the batched run's on_step replayed, errors from the workers intact."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from gpmpc.errors import NumericalError
+from gpmpc.gp.lbfgs_batched import minimise_batched
+from gpmpc.gp.lbfgs_per_output import minimise_per_output
+
+SCALES = np.array([1.0, 30.0, 0.01])
+X0 = np.array([[-1.2, 1.0], [0.5, -0.5], [2.0, 2.0]])
+RULES = dict(iterations=400, tolerance=1e-12, tolerance_window=3, history_size=5)
+
+
+@dataclass(frozen=True)
+class Rosenbrock:
+    """l_p(x) = s_p ((1 - x0)^2 + 100 (x1 - x0^2)^2) of problem p (picklable: it goes to the workers); aux = x.
+    ``fail``: the problem whose evaluation raises."""
+
+    scales: np.ndarray
+    fail: int = -1
+
+    def __call__(self, p: int, x: np.ndarray):
+        if p == self.fail:
+            raise NumericalError("problem", f"{p} fails", "none")
+        s, a, b = self.scales[p], x[:, 0], x[:, 1]
+        loss = s * ((1 - a) ** 2 + 100 * (b - a * a) ** 2)
+        grad = np.stack([s * (-2 * (1 - a) - 400 * a * (b - a * a)), s * 200 * (b - a * a)], -1)
+        return loss, grad, x.copy()
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_each_problem_runs_as_if_alone_for_any_worker_count(workers):
+    res = minimise_per_output(Rosenbrock(SCALES), X0, workers=workers, record_every=1, **RULES)
+    for p in range(3):
+        alone = minimise_batched(lambda rows, x, p=p: Rosenbrock(SCALES)(p, x), X0[[p]], **RULES)
+        np.testing.assert_array_equal(res.x[p], alone.x[0])
+        assert res.iterations[p] == alone.iterations[0] and res.reasons[p] == alone.reasons[0]
+    np.testing.assert_allclose(res.x, np.ones((3, 2)), rtol=0, atol=1e-4)
+    assert len(set(res.iterations)) > 1
+
+
+@pytest.mark.parametrize("every", [1, 7])
+def test_on_step_is_replayed_in_iteration_order_with_every_problems_state(every):
+    seen = []
+    res = minimise_per_output(
+        Rosenbrock(SCALES),
+        X0,
+        workers=2,
+        record_every=every,
+        on_step=lambda it, x, loss, aux, last: seen.append((it, x.copy(), loss.copy(), aux.copy(), last)),
+        **RULES,
+    )
+    last = max(res.iterations)
+    assert [s[0] for s in seen] == sorted({*range(0, last + 1, every), last})
+    assert seen[-1][4] and not any(s[4] for s in seen[:-1])
+    np.testing.assert_array_equal(seen[0][1], X0)
+    np.testing.assert_array_equal(seen[-1][1], res.x)  # each problem at its end point, stopped or not
+    for it, x, _, aux, _ in seen:
+        np.testing.assert_array_equal(aux, x)
+        for p in range(3):
+            if it >= res.iterations[p]:  # stopped: its final state
+                np.testing.assert_array_equal(x[p], res.x[p])
+    losses = np.stack([s[2] for s in seen])
+    assert bool((losses[1:] <= losses[:-1]).all())
+
+
+def test_problems_left_out_keep_their_start_and_report_their_value():
+    only = np.array([True, False, True])
+    res = minimise_per_output(Rosenbrock(SCALES), X0, workers=2, record_every=1, only=only, **RULES)
+    np.testing.assert_array_equal(res.x[1], X0[1])
+    assert res.iterations[1] == 0 and res.reasons[1] == "not run"
+    np.testing.assert_array_equal(res.loss[1], Rosenbrock(SCALES)(1, X0[[1]])[0][0])
+    assert res.iterations[0] > 0 and res.iterations[2] > 0
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_error_in_a_worker_arrives_whole(workers):
+    with pytest.raises(NumericalError, match="1 fails") as info:
+        minimise_per_output(Rosenbrock(SCALES, fail=1), X0, workers=workers, record_every=1, **RULES)
+    assert info.value.what == "problem" and info.value.fix == "none"
