@@ -67,9 +67,10 @@ def train_collapsed(
     per-sample loss is <= ``grad_tolerance`` (0: off), or at the ``iterations`` cap; see
     :mod:`gpmpc.gp.optimise`) or "adam" (exactly ``iterations`` steps of size ``learning_rate``).
     ``lbfgs_outputs``: "summed" (one L-BFGS on the sum of the P objectives, torch's strong-Wolfe line search) or
-    "separate" (one L-BFGS per output, each with its own memory, line search and stopping rule, all evaluated in
-    one batched call: :mod:`gpmpc.gp.lbfgs_batched`; its relative tolerance is per output, on the per-sample
-    objective). ``lengthscale_prior`` (:mod:`gpmpc.gp.hyperprior`; None: maximum likelihood): maximise
+    "separate" (one L-BFGS per output, each with its own memory, line search and stopping rule: VFE each output
+    alone, FITC all outputs evaluated in one batched call; :mod:`gpmpc.gp.separate_lbfgs`; its relative tolerance
+    is per output, on the per-sample objective). ``lengthscale_prior`` (:mod:`gpmpc.gp.hyperprior`; None: maximum
+    likelihood): maximise
     objective + log prior instead (the logged objective is that sum; ``objective()`` of the result is not).
     ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
     iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads

@@ -3,8 +3,8 @@
 Every problem runs :func:`gpmpc.gp.lbfgs_batched.minimise_batched` on its own (a batch of one), so its iterates do
 not depend on which other problems run, on how many workers run them or in which order: batched products round
 differently with the batch size, a run of one does not. The BLAS is held at one thread meanwhile (OpenBLAS'
-GEMMs round differently with its thread count). Workers are forked processes (where the OS has fork; elsewhere, or
-with ``workers`` 1, the problems run one after another in this process): threads do not overlap here, the
+GEMMs round differently with its thread count). Workers are forked processes, which the kernel ends with this one
+(on Linux; elsewhere, or with ``workers`` 1, the problems run one after another in this process). Not threads: the
 evaluation's many small numpy calls hold the GIL (measured on the 2-core machine: two threads ran the VFE bound
 1.14x as fast as one, two processes 2x). ``on_step`` is replayed afterwards, in iteration order, with the state
 of all problems, as the batched run calls it: at iteration 0, every ``record_every`` iterations and at the last.
@@ -13,7 +13,11 @@ of all problems, as the batched run calls it: at iteration 0, every ``record_eve
 from __future__ import annotations
 
 import bisect
+import ctypes
 import multiprocessing
+import os
+import signal
+import sys
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -24,6 +28,7 @@ from threadpoolctl import threadpool_limits
 
 from gpmpc.gp.lbfgs_batched import BatchedResult, OnStep, minimise_batched
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 #: (problem p, x (1, n)) -> loss (1,), gradient (1, n), aux (1, ...) or None (as BatchedEvaluate, for one problem);
 #: picklable (it is sent to the worker processes)
 EvaluateOne = Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
@@ -67,10 +72,25 @@ class _InProcess(Executor):
         return map(fn, *iterables)
 
 
+def _die_with_parent(parent: int) -> None:
+    """Worker initialiser: the kernel kills this worker when its parent ends, however it ends (SIGKILL included), so
+    an interrupted training leaves no process behind (Linux: prctl PR_SET_PDEATHSIG)."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent ended before the line above
+        os._exit(1)
+
+
 def _executor(workers: int, jobs: int) -> Executor:
-    if workers <= 1 or jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+    """Forked workers on Linux (fork elsewhere is unsafe with the system's BLAS or cannot tie the workers' life to
+    ours), else the problems one after another in this process."""
+    if workers <= 1 or jobs <= 1 or not sys.platform.startswith("linux"):
         return _InProcess()
-    return ProcessPoolExecutor(max_workers=min(workers, jobs), mp_context=multiprocessing.get_context("fork"))
+    return ProcessPoolExecutor(
+        max_workers=min(workers, jobs),
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_die_with_parent,
+        initargs=(os.getpid(),),
+    )
 
 
 def minimise_per_output(

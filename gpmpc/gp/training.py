@@ -111,7 +111,7 @@ def fit_gp(
     ``warm_start_steps`` / ``warm_start_learning_rate``: full-batch Adam steps before L-BFGS; ``restarts``: fits
     from ``init_inducing`` and from restarts - 1 further seeded random subsets (seeds seed+1, ...), keeping per
     output the fit with the highest objective (log marginal likelihood / bound); the history is the first fit's.
-    ``lbfgs_outputs``: "summed" (one L-BFGS on the summed objective) or "separate" (one L-BFGS per output, batched;
+    ``lbfgs_outputs``: "summed" (one L-BFGS on the summed objective) or "separate" (one L-BFGS per output;
     see :func:`gpmpc.gp.collapsed.train_collapsed`). ``lengthscale_prior_std`` (None: type-II maximum likelihood) /
     ``lengthscale_prior_median``: log-normal prior on the standardised lengthscales, type-II MAP
     (:mod:`gpmpc.gp.hyperprior`); restarts are then compared by objective + log prior. ``reinit_rounds`` /

@@ -3,7 +3,11 @@ any worker count, the batched run's on_step replayed, errors from the workers in
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,3 +88,46 @@ def test_an_error_in_a_worker_arrives_whole(workers):
     with pytest.raises(NumericalError, match="1 fails") as info:
         minimise_per_output(Rosenbrock(SCALES, fail=1), X0, workers=workers, record_every=1, **RULES)
     assert info.value.what == "problem" and info.value.fix == "none"
+
+
+WORKER_SCRIPT = """
+import time, numpy as np
+from gpmpc.gp.lbfgs_per_output import minimise_per_output
+
+class Slow:
+    def __call__(self, p, x):
+        time.sleep(0.05)
+        return (x * x).sum(-1), 2 * x, None
+
+minimise_per_output(Slow(), np.ones((2, 3)), workers=2, record_every=1, iterations=10**6, tolerance=0.0)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are Linux-only")
+def test_killing_the_parent_leaves_no_worker_behind():
+    parent = subprocess.Popen([sys.executable, "-c", WORKER_SCRIPT])
+    try:
+        deadline = time.monotonic() + 60
+        while len(children := _children(parent.pid)) < 2:
+            assert parent.poll() is None and time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.1)
+    finally:
+        parent.kill()
+        parent.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in children)
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"  # a zombie has ended (its parent, init here, reaps it)
