@@ -53,6 +53,7 @@ def train_collapsed(
     reinit_rounds: int = 0,
     reinit_tolerance: float = RANK_TOLERANCE,
     output_workers: int | None = None,
+    on_progress: Callable[[int, float], None] | None = None,
 ) -> CollapsedSparseGP:
     """Maximise the summed FITC log marginal likelihood / VFE bound over hyperparameters (and inducing
     inputs if ``train_inducing``).
@@ -73,11 +74,14 @@ def train_collapsed(
     likelihood): maximise
     objective + log prior instead (the logged objective is that sum; ``objective()`` of the result is not).
     ``on_log(it, objective (P,), rmse (P,), lengthscales, signal_var, noise_var)`` (original units) at
-    iteration 0, every ``log_every``, at the stop and at the end. ``num_threads``: torch intra-op threads
+    iteration 0, every ``log_every``, at the stop and at the end (rows the per-output VFE runs record after the
+    fact come with ``at=`` the time.perf_counter() their state was reached). ``num_threads``: torch intra-op threads
     while training (None: all available cores; restored afterwards). ``reinit_rounds`` (separate L-BFGS with
     trained inducing inputs only): after the run, up to that many rounds that replace redundant inducing inputs
     and train the outputs concerned on (:func:`_reinitialise_redundant`; ``reinit_tolerance`` as its tolerance).
-    ``output_workers`` (VFE, separate L-BFGS): worker processes that train the outputs side by side, each output alone
+    ``on_progress(it, summed objective)``: progress of the per-output VFE runs while they run (their ``on_log`` rows
+    are recorded afterwards, with the time each state was reached). ``output_workers`` (VFE, separate L-BFGS):
+    worker processes that train the outputs side by side, each output alone
     (:mod:`gpmpc.gp.separate_lbfgs`; None or 0: all available cores; the result does not depend on it).
     """
     if optimizer not in ("lbfgs", "adam"):
@@ -112,12 +116,14 @@ def train_collapsed(
         with torch.set_grad_enabled(grad):
             return objective_of_raw(model, xs, ys, y_std, *hyp, zu, lengthscale_prior)
 
-    def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+    def emit(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor], at: float | None = None) -> float:
         obj = obj_s.detach().cpu().numpy() - N * log_y_std
         if on_log is not None:
             err = (mean_fn() - ys.T).cpu().numpy() * s.y_std[:, None]
             cur = current()
-            on_log(it, obj, np.sqrt(np.mean(err**2, axis=1)), cur.lengthscales, cur.signal_variance, cur.noise_variance)
+            rmse = np.sqrt(np.mean(err**2, axis=1))
+            extra = {} if at is None else {"at": at}
+            on_log(it, obj, rmse, cur.lengthscales, cur.signal_variance, cur.noise_variance, **extra)
         return float(obj.sum())
 
     shared = dict(
@@ -131,7 +137,7 @@ def train_collapsed(
         tolerance_window=tolerance_window,
         tolerance=tolerance,
     )
-    separate = dict(prior=lengthscale_prior, output_workers=output_workers)
+    separate = dict(prior=lengthscale_prior, output_workers=output_workers, on_progress=on_progress)
     offset = 0
     if optimizer == "lbfgs" and warm_start_steps > 0:
         offset, _, _ = maximise_full_batch(
@@ -145,10 +151,10 @@ def train_collapsed(
             **shared,
         )
 
-    def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor]) -> float:
+    def emit_after(it: int, obj_s: torch.Tensor, mean_fn: Callable[[], torch.Tensor], at: float | None = None) -> float:
         if offset and it == 0:  # the point the Adam steps ended at: already recorded as their last step
             return float("nan")
-        return emit(it + offset, obj_s, mean_fn)
+        return emit(it + offset, obj_s, mean_fn, at)
 
     extra: dict = {}
     if optimizer == "lbfgs" and lbfgs_outputs == "separate":
@@ -246,8 +252,8 @@ def _reinitialise_redundant(
         only = torch.zeros(len(redundant), dtype=torch.bool, device=xs.device)
         only[which] = True
 
-        def emit_round(i, obj_s, mean_fn, base=done):  # iteration 0 is the previous run's last logged point
-            return emit(i + base, obj_s, mean_fn) if i else float("nan")
+        def emit_round(i, obj_s, mean_fn, at=None, base=done):  # iteration 0: the previous run's last logged point
+            return emit(i + base, obj_s, mean_fn, at) if i else float("nan")
 
         it, _, _, iters = separate_lbfgs(model, params, xs, ys, y_std, emit_round, only=only, **lbfgs)
         after = objective()

@@ -19,8 +19,9 @@ import os
 import signal
 import sys
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
+from time import perf_counter
 
 import numpy as np
 import torch
@@ -29,68 +30,98 @@ from threadpoolctl import threadpool_limits
 from gpmpc.gp.lbfgs_batched import BatchedResult, OnStep, minimise_batched
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+PROGRESS_POLL_S = 0.05  # how often the parent reads the workers' progress
 #: (problem p, x (1, n)) -> loss (1,), gradient (1, n), aux (1, ...) or None (as BatchedEvaluate, for one problem);
 #: picklable (it is sent to the worker processes)
 EvaluateOne = Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
 
 
+#: (problem p, iteration, loss): a problem's progress while it runs
+Report = Callable[[int, int, float], None]
+
+
 @dataclass
 class _Trace:
-    """What one problem's run recorded at iteration 0, every ``every`` iterations and at its last."""
+    """What one problem's run recorded at iteration 0, every ``every`` iterations and at its last: iteration, state
+    and the time.perf_counter() it was reached (the same clock in forked workers). ``report``: told at each record."""
 
+    p: int
     every: int
+    report: Report | None = None
     its: list[int] = field(default_factory=list)
-    states: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = field(default_factory=list)
+    states: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, float]] = field(default_factory=list)
 
     def __call__(self, it: int, x: np.ndarray, loss: np.ndarray, aux: np.ndarray | None, last: bool) -> None:
         if it % self.every == 0 or last:
             self.its.append(it)
-            self.states.append((x[0].copy(), loss[0].copy(), None if aux is None else aux[0].copy()))
+            self.states.append((x[0].copy(), loss[0].copy(), None if aux is None else aux[0].copy(), perf_counter()))
+            if self.report is not None:
+                self.report(self.p, it, float(loss[0]))
 
-    def at(self, it: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def at(self, it: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float]:
         """The state at iteration ``it`` (the last recorded one at or before it: its final state after its stop)."""
         return self.states[bisect.bisect_right(self.its, it) - 1]
 
 
-def _solve(evaluate: EvaluateOne, p: int, x0: np.ndarray, run: bool, every: int, lbfgs: dict) -> tuple:
-    """Problem p alone from x0 (1, n): (its BatchedResult, its _Trace). Not run: its value at x0 for the log."""
-    trace = _Trace(every)
-    if multiprocessing.parent_process() is not None:  # a forked worker: torch's OpenMP pool did not survive the fork,
-        torch.set_num_threads(1)  # and with one thread torch never enters it (else its first parallel op hangs)
+#: set only inside a forked worker (by :func:`_start_worker`): the queue its progress goes to the parent by
+_WORKER: dict = {}
+
+
+def _solve(evaluate: EvaluateOne, p: int, x0: np.ndarray, run: bool, every: int, lbfgs: dict, report=None) -> tuple:
+    """Problem p alone from x0 (1, n): (its BatchedResult, its _Trace). Not run: its value at x0 for the log.
+    ``report``: progress here (in a worker: the parent's queue, if it gave one)."""
+    queue = _WORKER.get("queue")
+    if queue is not None:  # a forked worker whose parent follows the progress
+
+        def report(q: int, it: int, loss: float) -> None:
+            queue.put((q, it, loss))
+
+    trace = _Trace(p, every, report)
     with threadpool_limits(limits=1, user_api="blas"):
-        if not run:
+        if run:
+            res = minimise_batched(lambda rows, x: evaluate(p, x), x0, on_step=trace, **lbfgs)
+        else:
             loss, _, aux = evaluate(p, x0)
             trace(0, x0, loss, aux, True)
-            return BatchedResult(x0.copy(), loss, [0], ["not run"], 1), trace
-        return minimise_batched(lambda rows, x: evaluate(p, x), x0, on_step=trace, **lbfgs), trace
+            res = BatchedResult(x0.copy(), loss, [0], ["not run"], 1)
+    trace.report = None  # it goes back to the parent without its way of reporting
+    return res, trace
 
 
-class _InProcess(Executor):
-    """The problems one after another here (one worker, or no fork)."""
-
-    def map(self, fn, *iterables, **_):  # noqa: D102
-        return map(fn, *iterables)
-
-
-def _die_with_parent(parent: int) -> None:
-    """Worker initialiser: the kernel kills this worker when its parent ends, however it ends (SIGKILL included), so
-    an interrupted training leaves no process behind (Linux: prctl PR_SET_PDEATHSIG)."""
+def _start_worker(parent: int, queue) -> None:
+    """Worker initialiser. The kernel kills this worker when its parent ends, however it ends (SIGKILL included), so
+    an interrupted training leaves no process behind (Linux: prctl PR_SET_PDEATHSIG). torch's OpenMP pool did not
+    survive the fork: with one thread torch never enters it (its first parallel op would hang)."""
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() != parent:  # the parent ended before the line above
         os._exit(1)
+    torch.set_num_threads(1)
+    _WORKER["queue"] = queue
 
 
-def _executor(workers: int, jobs: int) -> Executor:
+def _forked(workers: int, jobs: int) -> bool:
     """Forked workers on Linux (fork elsewhere is unsafe with the system's BLAS or cannot tie the workers' life to
     ours), else the problems one after another in this process."""
-    if workers <= 1 or jobs <= 1 or not sys.platform.startswith("linux"):
-        return _InProcess()
-    return ProcessPoolExecutor(
-        max_workers=min(workers, jobs),
-        mp_context=multiprocessing.get_context("fork"),
-        initializer=_die_with_parent,
-        initargs=(os.getpid(),),
-    )
+    return workers > 1 and jobs > 1 and sys.platform.startswith("linux")
+
+
+def _run_forked(jobs: list, workers: int, report: Report | None) -> list:
+    """The jobs in forked workers; their progress (``report``) while they run, the results once all are done."""
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.SimpleQueue() if report is not None else None  # put() writes at once: nothing is left in flight
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(os.getpid(), queue))
+    with pool:
+        futures = [pool.submit(_solve, *job) for job in jobs]
+        pending = futures
+        while pending:
+            done, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when=FIRST_EXCEPTION)
+            while queue is not None and not queue.empty():
+                report(*queue.get())
+            failed = [f for f in done if f.exception() is not None]
+            if failed:  # the first error, not the cancellation of the jobs queued behind it
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise failed[0].exception()
+        return [f.result() for f in futures]
 
 
 def minimise_per_output(
@@ -101,27 +132,45 @@ def minimise_per_output(
     record_every: int,
     offset: np.ndarray | None = None,
     on_step: OnStep | None = None,
+    on_progress: Callable[[int, np.ndarray], None] | None = None,
     only: np.ndarray | None = None,
     **lbfgs,
 ) -> BatchedResult:
     """As :func:`gpmpc.gp.lbfgs_batched.minimise_batched` (same rules, keyword arguments ``lbfgs`` and result), each
-    problem run alone, ``workers`` of them at a time; ``on_step`` is replayed at the end (module docstring)."""
+    problem run alone, ``workers`` of them at a time. ``on_step`` is replayed at the end (module docstring), with
+    ``at=`` the time.perf_counter() the state of all problems was reached; ``on_progress(iteration, losses (P,))``
+    while they run: the mean over the problems of the iteration each has reached (it grows whichever runs, and a
+    problem that stopped counts with its last one) and each problem's latest loss."""
     x0 = np.array(x0, dtype=np.float64)
     P = x0.shape[0]
     offset = np.zeros(P) if offset is None else np.asarray(offset, dtype=np.float64)
     run = np.ones(P, dtype=bool) if only is None else np.asarray(only, dtype=bool)
     every = max(1, int(record_every))
     jobs = [(evaluate, p, x0[p : p + 1], bool(run[p]), every, {**lbfgs, "offset": offset[p : p + 1]}) for p in range(P)]
-    with _executor(int(workers), int(run.sum())) as pool:
-        done = list(pool.map(_solve, *zip(*jobs, strict=True)))
+    report = None
+    if on_progress is not None:
+        latest = np.array([evaluate(p, x0[p : p + 1])[0][0] for p in range(P)])  # the problems not started yet
+        reached, shown = np.zeros(P, dtype=np.int64), [0]
+
+        def report(p: int, it: int, loss: float) -> None:
+            latest[p], reached[p] = loss, it
+            mean = int(reached.sum()) // P
+            if mean > shown[0]:
+                shown[0] = mean
+                on_progress(mean, latest.copy())
+
+    if _forked(int(workers), int(run.sum())):
+        done = _run_forked(jobs, min(int(workers), P), report)
+    else:
+        done = [_solve(*job, report=report) for job in jobs]
     results, traces = [r for r, _ in done], [t for _, t in done]
     iterations = [r.iterations[0] for r in results]
     if on_step is not None:
         last = max(iterations)
         for it in sorted({*range(0, last + 1, every), last}):
-            states = [t.at(it) for t in traces]
-            aux = None if states[0][2] is None else np.stack([s[2] for s in states])
-            on_step(it, np.stack([s[0] for s in states]), np.stack([s[1] for s in states]), aux, it == last)
+            x, loss, aux, at = zip(*(t.at(it) for t in traces), strict=True)
+            aux = None if aux[0] is None else np.stack(aux)
+            on_step(it, np.stack(x), np.stack(loss), aux, it == last, max(at))
     return BatchedResult(
         x=np.concatenate([r.x for r in results]),
         loss=np.concatenate([r.loss for r in results]),

@@ -8,6 +8,8 @@ worker count). FITC: the outputs batched in one torch evaluation per trial point
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -53,13 +55,15 @@ def separate_lbfgs(
     what,
     prior,
     output_workers: int | None = 1,
+    on_progress: Callable[[int, float], None] | None = None,
     only: torch.Tensor | None = None,
 ) -> tuple[int, float, str, list[int]]:
     """One L-BFGS per output (module docstring).
 
     ``params`` (raw lengthscale (P, D), raw signal variance (P,), raw noise std (P,)[, inducing (P, M, D)]) are
     flattened per output into x (P, n) and written back at the end; ``only`` (P,) bool: train only these outputs;
-    ``output_workers``: worker processes for the VFE outputs (None or 0: all cores).
+    ``output_workers``: worker processes for the VFE outputs (None or 0: all cores); ``on_progress(iteration,
+    summed objective in original units)``: their progress while they run (``emit`` records their rows afterwards).
     Returns (iterations of the longest run,
     summed objective in original units, the stop reason shared by all outputs or the per-output reasons joined
     by commas, the iterations of each output)."""
@@ -87,13 +91,17 @@ def separate_lbfgs(
             for p, part in zip(params, unpack(xt, torch.arange(P, device=xs.device)), strict=False):
                 p.copy_(part)
 
-    def on_step(it: int, x: np.ndarray, loss: np.ndarray, mean: np.ndarray, last: bool) -> None:
+    def original_units(loss: np.ndarray) -> float:  # summed objective
+        return float((-loss * n_samples).sum() - n_samples * np.sum(log_y_std))
+
+    def on_step(it: int, x: np.ndarray, loss: np.ndarray, mean: np.ndarray, last: bool, at: float | None = None):
         if it % log_every == 0 or last:
             write_back(x)
             emit(
                 it,
                 torch.as_tensor(-n_samples * loss, device=xs.device),
                 lambda: torch.as_tensor(mean, device=xs.device),
+                at,
             )
 
     x0 = _np(torch.cat([p.detach().reshape(P, -1) for p in params], dim=1))
@@ -122,13 +130,14 @@ def separate_lbfgs(
                 None if fixed_zu is None else _np(fixed_zu),
             )
             workers = resolve_threads(output_workers)
-            res = minimise_per_output(loss, x0, workers=workers, record_every=log_every, **rules)
+            progress = None if on_progress is None else lambda it, losses: on_progress(it, original_units(losses))
+            res = minimise_per_output(loss, x0, workers=workers, record_every=log_every, on_progress=progress, **rules)
         else:
             res = minimise_batched(evaluate, x0, **rules)
     except ValueError as exc:
         raise NumericalError(f"{what} training objective", str(exc), "raise gp.noise_std_floor or gp.jitter") from exc
     write_back(res.x)
-    f = float((-res.loss * n_samples).sum() - n_samples * np.sum(log_y_std))
+    f = original_units(res.loss)
     reason = res.reasons[0] if len(set(res.reasons)) == 1 else ",".join(res.reasons)
     return max(res.iterations), f, reason, res.iterations
 

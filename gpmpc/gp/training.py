@@ -243,6 +243,7 @@ def fit_gp(
                         device=dev,
                         num_threads=num_threads,
                         on_log=rec if r == 0 else None,
+                        on_progress=rec.live if r == 0 else None,
                         warm_start_steps=int(warm_start_steps),
                         warm_start_learning_rate=float(warm_start_learning_rate),
                         lbfgs_outputs=str(lbfgs_outputs),

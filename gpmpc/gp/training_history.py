@@ -58,11 +58,26 @@ class _Recorder:
         self.t0 = time.perf_counter()
 
     def __call__(
-        self, it: int, obj: np.ndarray, rmse: np.ndarray, ls: np.ndarray, sf2: np.ndarray, nv: np.ndarray
+        self,
+        it: int,
+        obj: np.ndarray,
+        rmse: np.ndarray,
+        ls: np.ndarray,
+        sf2: np.ndarray,
+        nv: np.ndarray,
+        at: float | None = None,
     ) -> None:
-        self.rows.append((it, obj.copy(), rmse.copy(), nv.copy(), sf2.copy(), ls.copy(), time.perf_counter() - self.t0))
-        if self.progress is not None:
+        """One row; ``at``: the time.perf_counter() the state was reached, for a row recorded after the fact (the
+        per-output VFE runs, whose progress :meth:`live` reported while they ran), else now (and progress)."""
+        wall = (time.perf_counter() if at is None else at) - self.t0
+        self.rows.append((it, obj.copy(), rmse.copy(), nv.copy(), sf2.copy(), ls.copy(), wall))
+        if self.progress is not None and at is None:
             self.progress(it, self.total, float(obj.sum()))
+
+    def live(self, it: int, objective: float) -> None:
+        """Progress of a run whose rows are recorded afterwards (iteration, summed objective)."""
+        if self.progress is not None:
+            self.progress(it, self.total, objective)
 
     def history(self) -> TrainingHistory:
         cols = list(zip(*self.rows, strict=True))

@@ -57,7 +57,7 @@ def test_on_step_is_replayed_in_iteration_order_with_every_problems_state(every)
         X0,
         workers=2,
         record_every=every,
-        on_step=lambda it, x, loss, aux, last: seen.append((it, x.copy(), loss.copy(), aux.copy(), last)),
+        on_step=lambda it, x, loss, aux, last, at: seen.append((it, x.copy(), loss.copy(), aux.copy(), last, at)),
         **RULES,
     )
     last = max(res.iterations)
@@ -65,7 +65,8 @@ def test_on_step_is_replayed_in_iteration_order_with_every_problems_state(every)
     assert seen[-1][4] and not any(s[4] for s in seen[:-1])
     np.testing.assert_array_equal(seen[0][1], X0)
     np.testing.assert_array_equal(seen[-1][1], res.x)  # each problem at its end point, stopped or not
-    for it, x, _, aux, _ in seen:
+    assert all(a <= b for a, b in zip([s[5] for s in seen], [s[5] for s in seen][1:], strict=False))
+    for it, x, _, aux, _, _ in seen:
         np.testing.assert_array_equal(aux, x)
         for p in range(3):
             if it >= res.iterations[p]:  # stopped: its final state
@@ -84,9 +85,10 @@ def test_problems_left_out_keep_their_start_and_report_their_value():
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_an_error_in_a_worker_arrives_whole(workers):
-    with pytest.raises(NumericalError, match="1 fails") as info:
-        minimise_per_output(Rosenbrock(SCALES, fail=1), X0, workers=workers, record_every=1, **RULES)
+@pytest.mark.parametrize("fail", [0, 1, 2])
+def test_an_error_in_a_worker_arrives_whole(workers, fail):
+    with pytest.raises(NumericalError, match=f"{fail} fails") as info:
+        minimise_per_output(Rosenbrock(SCALES, fail=fail), X0, workers=workers, record_every=1, **RULES)
     assert info.value.what == "problem" and info.value.fix == "none"
 
 
@@ -131,3 +133,22 @@ def _alive(pid: int) -> bool:
     except (FileNotFoundError, ProcessLookupError):
         return False
     return state != "Z"  # a zombie has ended (its parent, init here, reaps it)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_while_running_is_the_mean_iteration(workers):
+    seen = []
+    res = minimise_per_output(
+        Rosenbrock(SCALES),
+        X0,
+        workers=workers,
+        record_every=5,
+        on_progress=lambda it, losses: seen.append((it, losses)),
+        **RULES,
+    )
+    its = [s[0] for s in seen]
+    assert its == sorted(set(its)) and its[0] > 0  # increasing, once per new value
+    assert its[-1] == sum(res.iterations) // 3  # each problem's last iteration is recorded, so the end is exact
+    assert all(s[1].shape == (3,) and np.isfinite(s[1]).all() for s in seen)
+    if workers == 1:  # in order: the last report is the end of the last problem, all others long done
+        np.testing.assert_array_equal(seen[-1][1], res.loss)
