@@ -70,7 +70,8 @@ restarts: 1             # fits from init_inducing and restarts-1 more seeded ran
 log_every: 5            # record the training curve (objective, training RMSE, hyperparameters) every this many
                         # iterations (and at the stop); the RMSE needs an extra pass, so not every iteration
 num_threads: 1          # torch intra-op threads (null = all cores). 1: on a shared 2-core machine 2 threads ran 26x slower (spinning)
-device: cpu             # torch device (cpu; cuda only where available)
+                        # (VFE's bound itself is numpy; torch only forms exp(K_uf), and in the output workers on one thread)
+device: cpu             # torch device (cpu; cuda only where available); VFE's bound is computed on the CPU (numpy) on any device
 output_workers: null    # worker processes (forked; where the OS has no fork, one after another) that train the outputs
                         # side by side with separate L-BFGS, each output alone over the numpy bound
                         # (gpmpc/gp/separate_lbfgs.py); null = all cores, 1 = in this process. The result is the same
