@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from gpmpc.errors import ConfigError
 from gpmpc.gp.base import GPModel, InducingPointGP
@@ -324,7 +325,10 @@ def fit_gp(
                 init_inducing=init_inducing if isinstance(init_inducing, str) else "array",
             )
     if isinstance(model, InducingPointGP):  # jitter used, effective rank, bound with and without jitter
-        settings["conditioning"] = model.conditioning()
+        # with the training's threads and the BLAS on one: the same values on any core count, and on the 2-core
+        # machine the VFE bound's two evaluations took 52-60 ms each with 2 spinning threads instead of ~6
+        with torch_threads(num_threads), threadpool_limits(limits=1, user_api="blas"):
+            settings["conditioning"] = model.conditioning()
         log.info(
             "%s inducing set: effective rank %s of %d, jitter used %s",
             method,
