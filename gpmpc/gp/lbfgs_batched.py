@@ -5,7 +5,8 @@ them: one line-search step length, one curvature memory mixing all outputs, one 
 outputs with the largest |f_p|. Here every problem p keeps its own
 
 * curvature memory: the last m pairs (s_i, y_i), used in the compact form of Byrd, Nocedal & Schnabel (1994)
-  (:class:`CurvatureMemory`), so the search direction is a few batched GEMMs and two triangular solves;
+  (:class:`CurvatureMemory`), so the search direction is two matrix-vector products with the pair arrays and two
+  triangular solves per problem;
 * backtracking line search: Armijo sufficient decrease from the step 1 (the first step of a fresh memory:
   ``learning_rate * min(1, 1 / ||g||_1)``, as torch's L-BFGS), shrunk by safeguarded quadratic interpolation;
   a pair enters the memory only when s^T y > 0, so the inverse-Hessian estimate stays positive definite;

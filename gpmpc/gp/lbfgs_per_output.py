@@ -149,7 +149,8 @@ def minimise_per_output(
     jobs = [(evaluate, p, x0[p : p + 1], bool(run[p]), every, {**lbfgs, "offset": offset[p : p + 1]}) for p in range(P)]
     report = None
     if on_progress is not None:
-        latest = np.array([evaluate(p, x0[p : p + 1])[0][0] for p in range(P)])  # the problems not started yet
+        with threadpool_limits(limits=1, user_api="blas"):  # as in the runs: the problems not started yet
+            latest = np.array([evaluate(p, x0[p : p + 1])[0][0] for p in range(P)])
         reached, shown = np.zeros(P, dtype=np.int64), [0]
 
         def report(p: int, it: int, loss: float) -> None:

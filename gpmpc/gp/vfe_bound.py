@@ -88,20 +88,16 @@ class VFEValue:
         return self.mean_weights @ self.kuf
 
 
-def _cholesky(a: np.ndarray, what: str, index: int) -> np.ndarray:
-    """Lower factor of a; where LAPACK fails, robust_cholesky's deterministic jitter escalation (the one rule)."""
-    if np.isfinite(a).all():
-        L, info = dpotrf(a, lower=1, clean=1)
-        if info == 0:
-            return L
-    return robust_cholesky(torch.from_numpy(a)[None], what.replace("{index}", str(index))).numpy()[0]
-
-
-def _inverse_lower(L: np.ndarray, what: str) -> np.ndarray:
+def _factor(a: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Lower Cholesky factor L of a and L^-1; where LAPACK fails, robust_cholesky's deterministic jitter escalation
+    (the one rule). ``what``: the matrix, for errors."""
+    L, info = dpotrf(a, lower=1, clean=1) if np.isfinite(a).all() else (a, -1)
+    if info != 0:
+        L = robust_cholesky(torch.from_numpy(a)[None], what).numpy()[0]
     Li, info = dtrtri(L, lower=1)
     if info != 0:
         raise NumericalError(what, f"triangular inverse failed (LAPACK info {info})", "raise gp.jitter")
-    return Li
+    return L, Li
 
 
 def vfe_value_and_grad(
@@ -124,8 +120,7 @@ def vfe_value_and_grad(
     zs = z / ls  # K_uu as se_ard forms it (4.16)
     zz_s = (zs * zs).sum(-1)
     kuu = sf2 * np.exp(-0.5 * np.maximum(zz_s[:, None] + zz_s[None, :] - 2.0 * zs @ zs.T, 0.0))
-    L = _cholesky(kuu + jitter * sf2 * eye, KUU_NAME, index)
-    Li = _inverse_lower(L, KUU_NAME.format(index=index))
+    L, Li = _factor(kuu + jitter * sf2 * eye, KUU_NAME.format(index=index))
     kuf_y = np.empty((M + 1, N))  # [K_uf; y^T]: dF/dK_uf = [H, h] [K_uf; y^T] in one GEMM
     kuf, kuf_y[M] = kuf_y[:M], y
     np.matmul(zw, x.T, out=kuf)
@@ -136,8 +131,7 @@ def vfe_value_and_grad(
     C = A @ A.T
     b = A @ y
     B = eye + C / s2
-    LB = _cholesky(B, B_NAME, index)
-    LBi = _inverse_lower(LB, B_NAME.format(index=index))
+    LB, LBi = _factor(B, B_NAME.format(index=index))
     c = LBi @ b / s2
     yy, cc, trC = float(y @ y), float(c @ c), float(np.trace(C))
     quad = yy / s2 - cc  # y^T (Q_ff + s2 I)^-1 y (Woodbury)
