@@ -29,7 +29,7 @@ class Buffered:
     """A casadi.Function called through its zero-copy buffer interface on fixed numpy arrays."""
 
     def __init__(self, fn: ca.Function, args: list[np.ndarray], results: list[np.ndarray]) -> None:
-        self._keep = (args, results)  # the memory must outlive the buffer
+        self.args, self.results = args, results  # the memory must outlive the buffer
         self._buf, self._trigger = fn.buffer()
         for k, a in enumerate(args):
             self._buf.set_arg(k, memoryview(a))

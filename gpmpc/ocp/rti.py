@@ -9,7 +9,9 @@ equals taking the full Newton step of Algorithm 2.
 Where the parts live: the QP layout (variables, rows, shift maps, back-end choice) in :mod:`gpmpc.ocp.qp_layout`,
 the QP data built from the OCP in :mod:`gpmpc.ocp.qp_assembly`, the CasADi calls of the preparation phase in
 :mod:`gpmpc.ocp.linearisation`, the reference solvers (SQP to convergence, IPOPT) in
-:mod:`gpmpc.ocp.reference_solvers`, statuses / results / the phase profile in :mod:`gpmpc.ocp.rti_results`.
+:mod:`gpmpc.ocp.reference_solvers`, statuses / results / the phase profile in :mod:`gpmpc.ocp.rti_results`. With
+generated C for the linearisation and a native QP back end (riccati, hpipm) the whole preparation after the reference
+checks is one C call, :mod:`gpmpc.ocp.native_prepare` (the same operations; ``RTISolver._native`` is None otherwise).
 
 QP failures (status other than ``solved``; ``solved_inaccurate`` is accepted when
 ``accept_inaccurate``) and non-finite linearisations never raise: the shifted previous plan is kept
@@ -34,6 +36,7 @@ from gpmpc.control.base import StepResult
 from gpmpc.errors import NonFiniteDataError, SolverError
 from gpmpc.ocp.codegen import codegen_settings
 from gpmpc.ocp.eq_presolve import EqualityPresolve
+from gpmpc.ocp.native_prepare import native_prepare
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, QPResult, make_qp_backend
 from gpmpc.ocp.qp_layout import backend_settings
@@ -116,6 +119,7 @@ class RTISolver(RTIStructure):
         self.presolve: EqualityPresolve | None = None
         if unconstrained_first and self._fixed_qp_matrices():
             self.presolve = EqualityPresolve(P_qp, A_qp, self._nX + self._nU, (self.N + 1) * self.nx)
+        self._native = native_prepare(self, self._qp_changes(), self._libraries)
         self.reset(np.zeros(self.nx))
 
     @property
@@ -201,6 +205,14 @@ class RTISolver(RTIStructure):
             raise NonFiniteDataError("reference", tuple(np.argwhere(~np.isfinite(ref))[0].tolist()))
         if params is not None:
             self.set_params(params)
+        if self._native is not None:  # the same operations in one C call (gpmpc.ocp.native_prepare)
+            np.copyto(self._native.ref, ref)
+            t_c = perf_counter_ns()
+            self._nonfinite = self._native(shift)
+            t1 = perf_counter_ns()
+            if not self._nonfinite:
+                self.qp.mark_gathered(self._qp_changes())
+            return self._prepared_in(t0, t1, t1 - t_c)
         if shift:
             self._z.take(self._perm_z, out=self._zb, mode="clip")  # indices valid by construction
             self._y.take(self._perm_y, out=self._yb, mode="clip")
@@ -245,15 +257,25 @@ class RTISolver(RTIStructure):
             self._nonfinite = True  # linearised path constraints
         t_qp = perf_counter_ns()
         if not self._nonfinite:
-            if self._gn is not None and self.presolve is None:  # fixed QP matrices: the Hessian is unchanged
-                self.qp.update_bound(q=True, Px=True, Ax=True)
-            elif self.ocp.affine and self._hcall is None:
-                self.qp.update_bound(q=True)
-            else:
-                self.qp.update_bound(q=True, Ax=True)
-        self._prepared = True
+            which = self._qp_changes()
+            self.qp.update_bound(q=True, Px=bool(which & 2), Ax=bool(which & 4))
         t1 = perf_counter_ns()
-        self.profile.prep_qp_ns, self.profile.prep_ns = t1 - t_qp, t1 - t0
+        self.profile.prep_qp_ns = t1 - t_qp
+        return self._prepared_in(t0, t1, 0)
+
+    def _qp_changes(self) -> int:
+        """The QP data a prepare() changes: bit 0 q, bit 1 the Hessian values, bit 2 the constraint values."""
+        if self._gn is not None and self.presolve is None:  # Gauss-Newton blocks (with fixed matrices: unchanged)
+            return 7
+        return 1 if self.ocp.affine and self._hcall is None else 5
+
+    def _prepared_in(self, t0: int, t1: int, native_ns: int) -> float:
+        """Mark the QP prepared and record the phase's time (t0, t1: perf_counter_ns at its start and end); ms."""
+        self._prepared = True
+        prof = self.profile
+        prof.prep_ns, prof.prep_native_ns = t1 - t0, native_ns
+        if native_ns:
+            prof.prep_qp_ns = 0
         self._t_prep = (t1 - t0) * 1e-6
         return self._t_prep
 

@@ -40,19 +40,22 @@ class SQPResult:
 class PhaseProfile:
     """Timing breakdown of the last prepare() and feedback() [ns, perf_counter_ns], overwritten in place per call.
 
-    prep_ns: the whole prepare(); prep_qp_ns: its QP back-end update (matrix/vector transfer and, for OSQP, the
-    KKT refactorisation). feedback_ns: the whole feedback(); qp_ns: the back end's solve() calls (the solver
-    itself plus the adapter's solution mapping); qp_data_ns: the feedback's back-end update and warm start (bound
-    vectors, primal/dual guess; 0 on the native back ends riccati and hpipm, whose one C call per feedback moves the
-    data inside qp_ns, :mod:`gpmpc.ocp.qp.native_glue`); qp_core_ms: the back end's own solve time (its
-    ``QPResult.solve_ms``: the C call for HPIPM, OSQP's solve_time); qp_calls: solver calls (0: no solver call,
-    e.g. the equality presolve or a non-finite linearisation; 2: retried without margins); qp_iterations: solver
-    iterations of the step; presolved: the equality presolve gave the QP solution. The Python overhead of a phase
-    is its total minus its QP part.
+    prep_ns: the whole prepare(); prep_qp_ns: its QP back-end update (matrix/vector transfer and, for OSQP, the KKT
+    refactorisation); prep_native_ns: the one C call that does the whole preparation after the reference checks when
+    it runs in C (:mod:`gpmpc.ocp.native_prepare`; then prep_qp_ns is 0, the update being inside it), else 0.
+    feedback_ns: the whole feedback(); qp_ns: the back end's solve() calls (the solver itself plus the adapter's
+    solution mapping); qp_data_ns: the feedback's back-end update and warm start (bound vectors, primal/dual guess;
+    0 on the native back ends riccati and hpipm, whose one C call per feedback moves the data inside qp_ns,
+    :mod:`gpmpc.ocp.qp.native_glue`); qp_core_ms: the back end's own solve time (its ``QPResult.solve_ms``: the C
+    call for HPIPM, OSQP's solve_time); qp_calls: solver calls (0: no solver call, e.g. the equality presolve or a
+    non-finite linearisation; 2: retried without margins); qp_iterations: solver iterations of the step; presolved:
+    the equality presolve gave the QP solution. The Python overhead of a phase is its total minus its QP part and its
+    C call.
     """
 
     prep_ns: int = 0
     prep_qp_ns: int = 0
+    prep_native_ns: int = 0
     feedback_ns: int = 0
     qp_ns: int = 0
     qp_data_ns: int = 0

@@ -57,6 +57,7 @@ class RTIStructure:
     def _init_stage_calls(self) -> None:
         """The preparation-output buffer and the (fused, compiled when enabled) CasADi calls writing it."""
         B = PrepBuffers.of(self.ocp)
+        self._libraries: dict = {}  # name -> library of each generated function (gpmpc.ocp.native_prepare)
         self._prep, self._linbuf, self._lin_c, self._lin_jac = B.prep, B.linbuf, B.lin_c, B.lin_jac
         self._margins = B.margins
         self._gn_Hall, self._gn_g, self._gn_gN = B.gn_Hall, B.gn_g, B.gn_gN
@@ -110,6 +111,8 @@ class RTIStructure:
         out = compile_function(fn, self.codegen)
         self.compile_s += out.compile_s
         self.compiled = self.compiled or out.compiled
+        if out.compiled:
+            self._libraries[fn.name()] = out.path
         return out.fn
 
     def _check_x0(self, x0: np.ndarray) -> np.ndarray:

@@ -54,6 +54,7 @@ class _Recorder:
                 (
                     prof.prep_ns,
                     prof.prep_qp_ns,
+                    prof.prep_native_ns,
                     prof.feedback_ns,
                     prof.qp_ns,
                     prof.qp_data_ns,
@@ -230,7 +231,7 @@ def _profile_fields(rec: _Recorder) -> dict[str, Any]:
     if not rec.profiles:
         return {}
     p = np.array(rec.profiles, dtype=float)
-    prep, prep_qp, fb, qp, qp_data, core, calls, iters, pre = p.T
+    prep, prep_qp, prep_c, fb, qp, qp_data, core, calls, iters, pre = p.T
     med = lambda v: float(np.median(v))  # noqa: E731
     return {
         "t_qp_median_ms": med(qp) * 1e-6,  # the back end's solve() calls (0 on steps without a solver call)
@@ -239,7 +240,10 @@ def _profile_fields(rec: _Recorder) -> dict[str, Any]:
         "t_qp_data_median_ms": med(qp_data) * 1e-6,
         "t_python_overhead_median_ms": med(fb - qp) * 1e-6,  # feedback total minus the solve() calls
         "t_prep_qp_median_ms": med(prep_qp) * 1e-6,  # prepare's back-end update (matrices, q; OSQP: refactorisation)
-        "t_prep_python_overhead_median_ms": med(prep - prep_qp) * 1e-6,  # prepare total minus that update
+        # the one C call of the whole preparation after the reference checks (0 where it runs in numpy)
+        "t_prep_native_median_ms": med(prep_c) * 1e-6,
+        # prepare total minus that update and that C call
+        "t_prep_python_overhead_median_ms": med(prep - prep_qp - prep_c) * 1e-6,
         "qp_iterations_median": med(iters),
         "qp_calls_mean": float(np.mean(calls)),
         "share_steps_presolved": float(np.mean(pre)),  # QP solved by the equality presolve, no solver call

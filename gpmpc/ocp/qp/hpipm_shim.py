@@ -17,8 +17,9 @@ from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain, verifi
 
 BUILD_KEYS = ("cache_dir", "compiler", "flags")  # shim build (from RTISolver's codegen settings)
 _SHIM = Path(__file__).with_name("hpipm_shim.c")
-#: the one-call feedback phase (gpmpc.ocp.qp.native_glue), compiled into this layer and into the riccati solver
-GLUE_SOURCE = Path(__file__).with_name("native_glue.c")
+#: the one-call RTI phases (gpmpc.ocp.qp.native_glue: the feedback and the QP gather; gpmpc.ocp.native_prepare: the
+#: whole preparation), compiled into this layer and into the riccati solver
+GLUE_SOURCES = (Path(__file__).with_name("native_glue.c"), Path(__file__).with_name("prepare_glue.c"))
 
 
 def native_available(build: Mapping | None = None) -> bool:
@@ -49,7 +50,7 @@ def library_key(*parts: str) -> str:
 
 def _library_path(cfg: dict) -> Path:
     flags = " ".join(cfg["flags"])
-    sources = _SHIM.read_text() + GLUE_SOURCE.read_text()
+    sources = _SHIM.read_text() + "".join(f.read_text() for f in GLUE_SOURCES)
     key = library_key(sources, ca.__version__, str(cfg["compiler"]), flags, str(_casadi_lib_dir()))
     return cache_dir(cfg["cache_dir"]) / f"hpipm_shim_{key}.so"
 
@@ -100,7 +101,7 @@ def load_shim(build: Mapping | None = None) -> tuple[ctypes.CDLL, float]:
             "-fPIC",
             "-shared",
             str(_SHIM),
-            str(GLUE_SOURCE),
+            *[str(f) for f in GLUE_SOURCES],
             "-o",
             str(tmp / "out.so"),
             f"-L{libdir}",

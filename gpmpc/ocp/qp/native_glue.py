@@ -112,9 +112,15 @@ class GlueFeedbackMixin:
         if self._glue is None:
             return super().update_bound(q=q, Px=Px, Ax=Ax)
         t0 = time.perf_counter()
-        self._glue.prepare(4 * bool(Ax) | 2 * bool(Px) | bool(q))
-        self._fields |= (_AX_BITS if Ax else 0) | (_PX_BITS if Px else 0) | (_Q_BITS if q else 0)
+        which = 4 * bool(Ax) | 2 * bool(Px) | bool(q)
+        self._glue.prepare(which)
+        self.mark_gathered(which)
         return (time.perf_counter() - t0) * 1e3
+
+    def mark_gathered(self, which: int) -> None:
+        """Record that the stage blocks named by ``which`` (bit 0 q, bit 1 Px, bit 2 Ax) were gathered in C (here or
+        by :class:`gpmpc.ocp.native_prepare.NativePrepare`), so the next solve sends them to the solver."""
+        self._fields |= (_AX_BITS if which & 4 else 0) | (_PX_BITS if which & 2 else 0) | (_Q_BITS if which & 1 else 0)
 
     def solve_feedback(self):
         if self._glue is None:

@@ -30,10 +30,10 @@ from gpmpc.ocp import qp as _qp
 from gpmpc.ocp.build_cache import cache_dir, check_toolchain, native_target
 from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
-from gpmpc.ocp.qp.hpipm_shim import GLUE_SOURCE, dptr, iptr, library_key, load_solver_library
+from gpmpc.ocp.qp.hpipm_shim import GLUE_SOURCES, dptr, iptr, library_key, load_solver_library
 
 _DIR = Path(__file__).parent
-_SOURCES = (*(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c")), GLUE_SOURCE)  # compiled together
+_SOURCES = (*(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c")), *GLUE_SOURCES)  # compiled together
 _HEADERS = (_DIR / "riccati_ipm.h",)
 
 #: options of the riccati back end: HPIPM's (hpipm_options.DEFAULT_NATIVE_SETTINGS) plus
