@@ -62,10 +62,14 @@ class CurvatureMemory:
         self.YY = np.zeros((P, m, m))
         self.count = np.zeros(P, dtype=np.int64)
         self.head = np.zeros(P, dtype=np.int64)  # ring position of the next pair
+        self._ring = np.arange(2 * m) % m  # ring slots of the pairs oldest .. newest: a slice of it
 
     def push(self, rows: np.ndarray, s: np.ndarray, y: np.ndarray) -> None:
         """Add the pair (s, y) (k, n) to the memories of ``rows`` (overwriting their oldest pair when full)."""
         if rows.size == 0:
+            return
+        if rows.size == 1 == self.S.shape[0]:  # one problem (gpmpc.gp.lbfgs_one): the same products, no masks
+            self._push_only(s, y)
             return
         h = self.head[rows]
         self.S[rows, h], self.Y[rows, h] = s, y
@@ -77,6 +81,18 @@ class CurvatureMemory:
         self.YY[rows, h], self.YY[rows, :, h] = yy, yy
         self.head[rows] = (h + 1) % self.m
         self.count[rows] = np.minimum(self.count[rows] + 1, self.m)
+
+    def _push_only(self, s: np.ndarray, y: np.ndarray) -> None:
+        """push() of the memory of one problem (P = 1): the same batched products on the (1, m, n) arrays."""
+        h = int(self.head[0])
+        self.S[0, h], self.Y[0, h] = s[0], y[0]
+        sy_row = (self.Y @ s[:, :, None])[0, :, 0]  # s_new^T y_j
+        sy_col = (self.S @ y[:, :, None])[0, :, 0]  # s_i^T y_new
+        yy = (self.Y @ y[:, :, None])[0, :, 0]
+        self.SY[0, h], self.SY[0, :, h] = sy_row, sy_col
+        self.YY[0, h], self.YY[0, :, h] = yy, yy
+        self.head[0] = (h + 1) % self.m
+        self.count[0] = min(int(self.count[0]) + 1, self.m)
 
     def _spread(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
         """v (k, n) placed at ``rows`` of a (P, n) array of zeros: products with all P memories at once cost less
@@ -108,7 +124,8 @@ class CurvatureMemory:
         count = int(self.count[p])
         if count == 0:
             return v.copy()
-        used = (self.head[p] + np.arange(self.m - count, self.m)) % self.m  # ring slots, oldest .. newest
+        head = int(self.head[p])
+        used = self._ring[head + self.m - count : head + self.m]  # ring slots, oldest .. newest
         a, b = self.S[p] @ v, self.Y[p] @ v  # S^T v, Y^T v at ring positions
         SY, YY = self.SY[p].take(used, 0).take(used, 1), self.YY[p].take(used, 0).take(used, 1)
         gamma = SY[-1, -1] / YY[-1, -1]
@@ -140,6 +157,84 @@ def _backtrack_factor(alpha: np.ndarray, f0: np.ndarray, f1: np.ndarray, slope: 
         fits = (curv > 0) & np.isfinite(f1)
     q = -slope * alpha / (2.0 * np.where(fits, curv, 1.0))
     return np.clip(np.where(fits, q, SHRINK_MIN), SHRINK_MIN, SHRINK_MAX)
+
+
+def _iteration(
+    evaluate: BatchedEvaluate,
+    rows: np.ndarray,
+    x: np.ndarray,
+    loss: np.ndarray,
+    g: np.ndarray,
+    aux: np.ndarray | None,
+    memory: CurvatureMemory,
+    learning_rate: float,
+    max_line_search: int,
+    stalled: list,
+) -> int:
+    """One iteration of the problems ``rows``: direction, backtracking line search, memory update; x, loss, g, aux
+    updated in place for the problems that moved. Appends the rows without an acceptable step to ``stalled``
+    (nothing when all moved). Returns the evaluate calls made."""
+    whole = rows.size == x.shape[0]
+    g_r = g.copy() if whole else g[rows]
+    d = -memory.apply(rows, g_r)
+    slope = (g_r * d).sum(-1)
+    uphill = ~(slope < 0)  # not a descent direction (or NaN): forget the memory, go along -g
+    if uphill.any():
+        memory.clear(rows[uphill])
+        d[uphill] = -g_r[uphill]
+        slope = (g_r * d).sum(-1)
+    fresh = memory.count[rows] == 0
+    first = learning_rate * np.minimum(1.0 / np.abs(g_r).sum(-1), 1.0)
+    alpha = np.where(fresh, first, learning_rate)
+    f_start = loss.copy() if whole else loss[rows]
+    new_loss, new_g = f_start.copy(), g_r.copy()
+    accepted = np.zeros(rows.size, dtype=bool)
+    pending = None  # all rows
+    calls = 0
+    for _ in range(max_line_search):
+        if pending is None:
+            lt, gt, at = evaluate(rows, (x if whole else x[rows]) + alpha[:, None] * d)
+            f0, sl, a0 = f_start, slope, alpha
+        else:
+            lt, gt, at = evaluate(rows[pending], x[rows[pending]] + alpha[pending, None] * d[pending])
+            f0, sl, a0 = f_start[pending], slope[pending], alpha[pending]
+        calls += 1
+        ok = np.isfinite(lt) & (lt <= f0 + ARMIJO_C1 * a0 * sl)
+        if pending is None and ok.all():  # the usual case: every first trial accepted
+            accepted[:], new_loss[:], new_g[:] = True, lt, gt
+            if aux is not None:
+                aux[rows] = at
+            break
+        idx = np.arange(rows.size) if pending is None else pending
+        done = idx[ok]
+        accepted[done], new_loss[done], new_g[done] = True, lt[ok], gt[ok]
+        if aux is not None:
+            aux[rows[done]] = at[ok]
+        if ok.all():
+            break
+        alpha[idx[~ok]] *= _backtrack_factor(a0[~ok], f0[~ok], lt[~ok], sl[~ok])
+        pending = idx[~ok]
+    if whole and accepted.all():  # the usual case, without the masks (the same values)
+        s = alpha[:, None] * d
+        y = new_g - g_r
+        curved = (s * y).sum(-1) > 0
+        if curved.all():
+            memory.push(rows, s, y)
+        else:
+            memory.push(rows[curved], s[curved], y[curved])
+        np.add(x, s, out=x)
+        loss[:], g[:] = new_loss, new_g
+        return calls
+    moved = rows[accepted]
+    s = alpha[accepted, None] * d[accepted]
+    y = new_g[accepted] - g_r[accepted]
+    curved = (s * y).sum(-1) > 0
+    memory.push(moved[curved], s[curved], y[curved])
+    x[moved] = x[moved] + s
+    loss[moved], g[moved] = new_loss[accepted], new_g[accepted]
+    if not accepted.all():
+        stalled.append(rows[~accepted])
+    return calls
 
 
 def minimise_batched(
@@ -180,6 +275,8 @@ def minimise_batched(
     iters, reasons = [0] * P, ["iterations" if a else "not run" for a in active]
 
     def stop(mask: np.ndarray, reason: str) -> None:
+        if not mask.any():
+            return
         for p in np.flatnonzero(mask & active):
             reasons[p] = reason
         active[mask] = False
@@ -188,61 +285,29 @@ def minimise_batched(
         stop(np.abs(g).max(-1) <= grad_tolerance, "grad_tolerance")
     if on_step is not None:
         on_step(0, x, loss, aux, not active.any())
-    for it in range(1, iterations + 1):
-        rows = np.flatnonzero(active)
-        if rows.size == 0:
-            break
-        g_r = g[rows]
-        d = -memory.apply(rows, g_r)
-        slope = (g_r * d).sum(-1)
-        uphill = ~(slope < 0)  # not a descent direction (or NaN): forget the memory, go along -g
-        if uphill.any():
-            memory.clear(rows[uphill])
-            d[uphill] = -g_r[uphill]
-            slope = (g_r * d).sum(-1)
-        fresh = memory.count[rows] == 0
-        with np.errstate(divide="ignore"):
-            first = learning_rate * np.minimum(1.0 / np.abs(g_r).sum(-1), 1.0)
-        alpha = np.where(fresh, first, learning_rate)
-        accepted = np.zeros(rows.size, dtype=bool)
-        new_loss, new_g = loss[rows].copy(), g_r.copy()
-        pending = np.arange(rows.size)
-        for _ in range(max_line_search):
-            lt, gt, at = evaluate(rows[pending], x[rows[pending]] + alpha[pending, None] * d[pending])
-            calls += 1
-            f0, sl = loss[rows[pending]], slope[pending]
-            with np.errstate(invalid="ignore"):
-                ok = np.isfinite(lt) & (lt <= f0 + ARMIJO_C1 * alpha[pending] * sl)
-            done = pending[ok]
-            accepted[done], new_loss[done], new_g[done] = True, lt[ok], gt[ok]
-            if aux is not None:
-                aux[rows[done]] = at[ok]
-            if ok.all():
+    with np.errstate(divide="ignore", invalid="ignore"):  # 1 / |g| = inf and comparisons with nan are expected
+        for it in range(1, iterations + 1):
+            rows = np.flatnonzero(active)
+            if rows.size == 0:
                 break
-            alpha[pending[~ok]] *= _backtrack_factor(alpha[pending[~ok]], f0[~ok], lt[~ok], sl[~ok])
-            pending = pending[~ok]
-        moved = rows[accepted]
-        s = alpha[accepted, None] * d[accepted]
-        y = new_g[accepted] - g_r[accepted]
-        curved = (s * y).sum(-1) > 0
-        memory.push(moved[curved], s[curved], y[curved])
-        x[moved] = x[moved] + s
-        loss[moved], g[moved] = new_loss[accepted], new_g[accepted]
-        stalled = np.zeros(P, dtype=bool)
-        if not accepted.all():  # no acceptable step: restart from -g once; a second time in a row ends the run
-            stuck = rows[~accepted]
-            memory.clear(stuck)
-            stalled[stuck] = True
-            stop(stalled & restarted, "tolerance")
-        restarted = stalled
-        for p in rows:
-            iters[p] = it
-        recent.append(loss.copy())
-        if len(recent) == w + 1:
-            change = np.abs(recent[-1] - recent[0])
-            stop(change <= w * tolerance * np.maximum(np.abs(loss + offset), 1.0), "tolerance")
-        if grad_tolerance > 0:
-            stop(np.abs(g).max(-1) <= grad_tolerance, "grad_tolerance")
-        if on_step is not None:
-            on_step(it, x, loss, aux, not active.any() or it == iterations)
+            stalled: list[np.ndarray] = []
+            calls += _iteration(evaluate, rows, x, loss, g, aux, memory, learning_rate, max_line_search, stalled)
+            if stalled:  # no acceptable step: restart from -g once; a second time in a row ends the run
+                stuck = np.zeros(P, dtype=bool)
+                stuck[stalled[0]] = True
+                memory.clear(stalled[0])
+                stop(stuck & restarted, "tolerance")
+                restarted = stuck
+            else:
+                restarted[:] = False
+            for p in rows:
+                iters[p] = it
+            recent.append(loss.copy())
+            if len(recent) == w + 1:
+                change = np.abs(recent[-1] - recent[0])
+                stop(change <= w * tolerance * np.maximum(np.abs(loss + offset), 1.0), "tolerance")
+            if grad_tolerance > 0:
+                stop(np.abs(g).max(-1) <= grad_tolerance, "grad_tolerance")
+            if on_step is not None:
+                on_step(it, x, loss, aux, not active.any() or it == iterations)
     return BatchedResult(x=x, loss=loss, iterations=iters, reasons=reasons, evaluations=calls)

@@ -1,13 +1,14 @@
 """P independent L-BFGS runs, one per problem (GP output), side by side in worker processes.
 
-Every problem runs :func:`gpmpc.gp.lbfgs_batched.minimise_batched` on its own (a batch of one), so its iterates do
-not depend on which other problems run, on how many workers run them or in which order: batched products round
-differently with the batch size, a run of one does not. The BLAS is held at one thread meanwhile (OpenBLAS'
-GEMMs round differently with its thread count). Workers are forked processes, which the kernel ends with this one
-(on Linux; elsewhere, or with ``workers`` 1, the problems run one after another in this process). Not threads: the
-evaluation's many small numpy calls hold the GIL (measured on the 2-core machine: two threads ran the VFE bound
-1.14x as fast as one, two processes 2x). ``on_step`` is replayed afterwards, in iteration order, with the state
-of all problems, as the batched run calls it: at iteration 0, every ``record_every`` iterations and at the last.
+Every problem runs on its own (:func:`gpmpc.gp.lbfgs_one.minimise_one`: the batched driver's rules and arithmetic
+for a batch of one), so its iterates do not depend on which other problems run, on how many workers run them or in
+which order: batched products round differently with the batch size, a run of one does not. The BLAS is held at one
+thread meanwhile (OpenBLAS' GEMMs round differently with its thread count). Workers are forked processes, which the
+kernel ends with this one (on Linux; elsewhere, or with ``workers`` 1, the problems run one after another in this
+process). Not threads: the evaluation's many small numpy calls hold the GIL (measured on the 2-core machine: two
+threads ran the VFE bound 1.14x as fast as one, two processes 2x). ``on_step`` is replayed afterwards, in iteration
+order, with the state of all problems, as the batched run calls it: at iteration 0, every ``record_every``
+iterations and at the last.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
-from gpmpc.gp.lbfgs_batched import BatchedResult, OnStep, minimise_batched
+from gpmpc.gp.lbfgs_batched import BatchedResult, OnStep
+from gpmpc.gp.lbfgs_one import minimise_one
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 PROGRESS_POLL_S = 0.05  # how often the parent reads the workers' progress
@@ -79,7 +81,7 @@ def _solve(evaluate: EvaluateOne, p: int, x0: np.ndarray, run: bool, every: int,
     trace = _Trace(p, every, report)
     with threadpool_limits(limits=1, user_api="blas"):
         if run:
-            res = minimise_batched(lambda rows, x: evaluate(p, x), x0, on_step=trace, **lbfgs)
+            res = minimise_one(lambda rows, x: evaluate(p, x), x0, on_step=trace, **lbfgs)
         else:
             loss, _, aux = evaluate(p, x0)
             trace(0, x0, loss, aux, True)
