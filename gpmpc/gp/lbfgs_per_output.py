@@ -14,6 +14,7 @@ iterations and at the last.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -79,7 +80,9 @@ def _solve(evaluate: EvaluateOne, p: int, x0: np.ndarray, run: bool, every: int,
             queue.put((q, it, loss))
 
     trace = _Trace(p, every, report)
-    with threadpool_limits(limits=1, user_api="blas"):
+    # a forked worker has the one BLAS thread it was forked with (_run_forked); setting it again would start
+    # OpenBLAS' thread pool anew there, whose idle threads spin beside the runs (measured: ~0.1 s per worker)
+    with contextlib.nullcontext() if "jobs" in _WORKER else threadpool_limits(limits=1, user_api="blas"):
         if run:
             res = minimise_one(lambda rows, x: evaluate(p, x), x0, on_step=trace, **lbfgs)
         else:
@@ -90,15 +93,22 @@ def _solve(evaluate: EvaluateOne, p: int, x0: np.ndarray, run: bool, every: int,
     return res, trace
 
 
-def _start_worker(parent: int, queue) -> None:
+def _start_worker(parent: int, queue, jobs: list) -> None:
     """Worker initialiser. The kernel kills this worker when its parent ends, however it ends (SIGKILL included), so
     an interrupted training leaves no process behind (Linux: prctl PR_SET_PDEATHSIG). torch's OpenMP pool did not
-    survive the fork: with one thread torch never enters it (its first parallel op would hang)."""
+    survive the fork: with one thread torch never enters it (its first parallel op would hang). ``jobs`` come with
+    the fork (the arguments of a forked worker are its copy of the parent's memory, nothing is pickled), so a job is
+    sent as its index: the training data are not pickled once per output while the first outputs run."""
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() != parent:  # the parent ended before the line above
         os._exit(1)
     torch.set_num_threads(1)
-    _WORKER["queue"] = queue
+    _WORKER["queue"], _WORKER["jobs"] = queue, jobs
+
+
+def _solve_job(k: int) -> tuple:
+    """Job ``k`` of the list this worker was started with (:func:`_start_worker`)."""
+    return _solve(*_WORKER["jobs"][k])
 
 
 def _forked(workers: int, jobs: int) -> bool:
@@ -111,9 +121,9 @@ def _run_forked(jobs: list, workers: int, report: Report | None) -> list:
     """The jobs in forked workers; their progress (``report``) while they run, the results once all are done."""
     ctx = multiprocessing.get_context("fork")
     queue = ctx.SimpleQueue() if report is not None else None  # put() writes at once: nothing is left in flight
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(os.getpid(), queue))
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker, initargs=(os.getpid(), queue, jobs))
     with pool:
-        futures = [pool.submit(_solve, *job) for job in jobs]
+        futures = [pool.submit(_solve_job, k) for k in range(len(jobs))]
         pending = futures
         while pending:
             done, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when=FIRST_EXCEPTION)
@@ -163,7 +173,8 @@ def minimise_per_output(
                 on_progress(mean, latest.copy())
 
     if _forked(int(workers), int(run.sum())):
-        done = _run_forked(jobs, min(int(workers), P), report)
+        with threadpool_limits(limits=1, user_api="blas"):  # forked with one BLAS thread: no idle BLAS threads
+            done = _run_forked(jobs, min(int(workers), P), report)  # spinning beside the workers
     else:
         done = [_solve(*job, report=report) for job in jobs]
     results, traces = [r for r, _ in done], [t for _, t in done]

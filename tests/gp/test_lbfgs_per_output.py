@@ -152,3 +152,23 @@ def test_progress_while_running_is_the_mean_iteration(workers):
     assert all(s[1].shape == (3,) and np.isfinite(s[1]).all() for s in seen)
     if workers == 1:  # in order: the last report is the end of the last problem, all others long done
         np.testing.assert_array_equal(seen[-1][1], res.loss)
+
+
+@dataclass(frozen=True)
+class OneBlasThread(Rosenbrock):
+    """Rosenbrock that raises unless every BLAS library runs on one thread where it is evaluated."""
+
+    def __call__(self, p: int, x: np.ndarray):
+        from threadpoolctl import threadpool_info
+
+        threads = {lib["internal_api"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+        if any(n != 1 for n in threads.values()):
+            raise NumericalError("problem", f"BLAS threads {threads}", "hold the BLAS at one thread")
+        return super().__call__(p, x)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_every_run_has_one_blas_thread(workers):
+    rules = {**RULES, "iterations": 5}
+    res = minimise_per_output(OneBlasThread(SCALES), X0, workers=workers, record_every=1, **rules)
+    assert res.iterations == [5, 5, 5]
