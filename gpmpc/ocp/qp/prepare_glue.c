@@ -4,6 +4,7 @@
  * operands; only the finiteness test looks at every entry instead of their sum):
  *   shift:   zb = z[perm_z], yb = y[perm_y]            (or plain copies when shift is 0)
  *   stage:   the fused CasADi stage function on (xb, ub, params) into prep; status 1 when some entry is not finite
+ *            (or the function reports a failure)
  *   lin:     Ax[pos_jac] = lin_jac, l_dyn = u_dyn = c                                   (eq. 3.13)
  *   margin:  m = min(max(m, 0), cap), l_xb = xmin + m[1:], u_xb = xmax - m[1:]
  *   cost:    qx = ref[:N] negQ, qN = negP ref[N]                                        (eq. 3.14)
@@ -127,8 +128,8 @@ int gp_prep_run(prep *p, int shift) {
     }
     int finite = 1;
     if (p->fn) {
-        p->fn(p->arg, p->res, p->iw, p->w, 0);
-        finite = all_finite(d[P_PREP], s[PS_PREP]);
+        /* a failed evaluation (non-zero return) counts as a non-finite linearisation: the step keeps its plan */
+        finite = p->fn(p->arg, p->res, p->iw, p->w, 0) == 0 && all_finite(d[P_PREP], s[PS_PREP]);
     }
     if (finite && s[PS_LIN]) {
         const int *pos = p->i[PI_POSJAC];
