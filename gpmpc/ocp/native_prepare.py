@@ -76,7 +76,7 @@ class NativePrepare:
         hmax = np.ascontiguousarray(np.broadcast_to(s._hhi, (N, s.nh)), dtype=float) if s.nh else None
         lin, margin = not s.ocp.affine, s._margin_call is not None
         gn, path = s._gn is not None, s._hcall is not None
-        g = lambda flag, a: _f64(a) if flag else _f64(None)  # noqa: E731
+        part = lambda present, a: _f64(a) if present else _f64(None)  # noqa: E731
         doubles = [
             _f64(s._z),
             _f64(s._zb),
@@ -90,27 +90,27 @@ class NativePrepare:
             _f64(s._qu),
             _f64(s._prep),
             _f64(s._Ax),
-            g(lin, s._lin_jac),
-            g(lin, s._lin_c),
-            g(lin, s._l_dyn),
-            g(lin, s._u_dyn),
-            g(gn, getattr(s, "_Px", None)),
-            g(gn, getattr(s, "_gn_base", None)),
-            g(gn, s._gn_Hall),
-            g(gn, s._gn_g),
-            g(gn, s._gn_gN),
-            g(margin, s._margins),
-            g(margin, s._margin_cap),
-            g(margin, s._xmin),
-            g(margin, s._xmax),
-            g(margin, s._l_xb),
-            g(margin, s._u_xb),
-            g(path, s._h_d),
-            g(path, s._h_J),
-            g(path, hmin),
-            g(path, hmax),
-            g(path, s._l_h),
-            g(path, s._u_h),
+            part(lin, s._lin_jac),
+            part(lin, s._lin_c),
+            part(lin, s._l_dyn),
+            part(lin, s._u_dyn),
+            part(gn, getattr(s, "_Px", None)),
+            part(gn, getattr(s, "_gn_base", None)),
+            part(gn, s._gn_Hall),
+            part(gn, s._gn_g),
+            part(gn, s._gn_gN),
+            part(margin, s._margins),
+            part(margin, s._margin_cap),
+            part(margin, s._xmin),
+            part(margin, s._xmax),
+            part(margin, s._l_xb),
+            part(margin, s._u_xb),
+            part(path, s._h_d),
+            part(path, s._h_J),
+            part(path, hmin),
+            part(path, hmax),
+            part(path, s._l_h),
+            part(path, s._u_h),
         ]
         if s._negQ.shape != (nx, nx) or s._negP.shape != (nx, nx):
             raise ValueError("cost weights are not nx x nx")
