@@ -29,9 +29,9 @@ def kmeans(X: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 25
         j = rng.choice(N, p=d2 / tot) if tot > 0 else rng.integers(N)
         centres[i] = X[j]
         d2 = np.minimum(d2, ((X - centres[i]) ** 2).sum(1))
+    x_sq = (X * X).sum(1)
     for _ in range(iterations):
-        dist = ((X[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
-        lab = dist.argmin(1)
+        lab = nearest_centre(X, x_sq, centres)
         new = centres.copy()
         for c in range(k):
             members = X[lab == c]
@@ -41,6 +41,34 @@ def kmeans(X: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 25
             break
         centres = new
     return centres
+
+
+#: bound on the rounding of the expanded squared distance |x|^2 + |c|^2 - 2 x.c and of the direct sum, relative to
+#: |x|^2 + |c|^2 + 1: both err by at most ~2 (D + 3) eps of that, 2e-13 at D = 1000 inputs (eps = 1.1e-16)
+NEAREST_MARGIN = 1e-12
+
+
+def squared_distances(X: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """sum_d (x_nd - c_kd)^2 (N, k), summed directly (the exact reference of :func:`nearest_centre`)."""
+    return ((X[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+
+
+def nearest_centre(X: np.ndarray, x_sq: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre of every row of X (N,), exactly argmin over :func:`squared_distances`.
+
+    The distances are expanded (|x|^2 + |c|^2 - 2 x.c, one GEMM) to rank the centres; a row whose best two expanded
+    distances lie within NEAREST_MARGIN (|x|^2 + |c|^2 + 1) of each other, where the expansion's rounding could
+    swap them, gets its distances summed directly, so every row's label is the direct sum's argmin (first on ties)."""
+    if centres.shape[0] == 1:
+        return np.zeros(X.shape[0], dtype=np.int64)
+    c_sq = (centres * centres).sum(1)
+    expanded = x_sq[:, None] + c_sq[None, :] - 2.0 * (X @ centres.T)
+    two = np.partition(expanded, 1, axis=1)[:, :2]
+    close = two[:, 1] - two[:, 0] <= NEAREST_MARGIN * (x_sq + c_sq.max() + 1.0)
+    lab = expanded.argmin(1)
+    if close.any():
+        lab[close] = squared_distances(X[close], centres).argmin(1)
+    return lab
 
 
 def initial_inducing_inputs(
