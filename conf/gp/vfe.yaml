@@ -9,7 +9,7 @@ learning_rate: 1.0      # L-BFGS initial step (use ~0.05 with adam)
 lbfgs_outputs: separate # separate: one L-BFGS per output (its own curvature memory, Armijo line search and stopping
                         # rule), each output alone over the numpy bound, the outputs side by side in `output_workers`
                         # processes (gpmpc/gp/separate_lbfgs.py, gpmpc/gp/lbfgs_one.py; `gpmpc bench gp` on the set
-                        # below: 1.88 s, 1.9-2.1 s in repeated runs on the 2-core machine) |
+                        # below: 1.77 s, 1.7-1.8 s in repeated fits on the 2-core machine) |
                         # summed: one L-BFGS (torch, strong Wolfe) on the sum of the outputs' objectives. On the real
                         # UR10e log (N 2700, D 18, P 6, M~ 20; measured on the 2-core machine, same session) separate
                         # reached a bound of 21 449 nat in 8.4-9.1 s (outputs stopped after 98..635 iterations),
