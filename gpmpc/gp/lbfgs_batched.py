@@ -26,6 +26,7 @@ product S v of (3, 50, 380) took 85 us in torch and 8.7 us in numpy, and one L-B
 from __future__ import annotations
 
 import collections
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -83,7 +84,9 @@ class CurvatureMemory:
         self.count[rows] = np.minimum(self.count[rows] + 1, self.m)
 
     def _push_only(self, s: np.ndarray, y: np.ndarray) -> None:
-        """push() of the memory of one problem (P = 1): the same batched products on the (1, m, n) arrays."""
+        """push() of the memory of one problem (P = 1): the same batched products on the (1, m, n) arrays, with
+        integer instead of fancy indices (measured: the general path with slices where it can cost one
+        minimise_one iteration 181-185 us against 152-165 us, n 380, history 50)."""
         h = int(self.head[0])
         self.S[0, h], self.Y[0, h] = s[0], y[0]
         sy_row = (self.Y @ s[:, :, None])[0, :, 0]  # s_new^T y_j
@@ -149,14 +152,19 @@ class BatchedResult:
     evaluations: int
 
 
-def _backtrack_factor(alpha: np.ndarray, f0: np.ndarray, f1: np.ndarray, slope: np.ndarray) -> np.ndarray:
-    """Next step / current step for failed Armijo trials: minimiser of the quadratic through f(0), f'(0) and
+def backtrack_factor(alpha: float, f0: float, f1: float, slope: float) -> float:
+    """Next step / current step for a failed Armijo trial: minimiser of the quadratic through f(0), f'(0) and
     f(alpha), kept in [SHRINK_MIN, SHRINK_MAX] (SHRINK_MIN for a non-finite trial value)."""
     curv = f1 - f0 - slope * alpha
-    with np.errstate(invalid="ignore"):
-        fits = (curv > 0) & np.isfinite(f1)
-    q = -slope * alpha / (2.0 * np.where(fits, curv, 1.0))
-    return np.clip(np.where(fits, q, SHRINK_MIN), SHRINK_MIN, SHRINK_MAX)
+    if not (curv > 0 and math.isfinite(f1)):
+        return SHRINK_MIN
+    return min(max(-slope * alpha / (2.0 * curv), SHRINK_MIN), SHRINK_MAX)
+
+
+def _backtrack_factor(alpha: np.ndarray, f0: np.ndarray, f1: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """:func:`backtrack_factor` of every failed trial (arrays; few per run, so a loop)."""
+    trials = zip(alpha.tolist(), f0.tolist(), f1.tolist(), slope.tolist(), strict=True)
+    return np.array([backtrack_factor(*t) for t in trials])
 
 
 def _iteration(

@@ -18,25 +18,9 @@ import math
 
 import numpy as np
 
-from gpmpc.gp.lbfgs_batched import (
-    ARMIJO_C1,
-    SHRINK_MAX,
-    SHRINK_MIN,
-    BatchedEvaluate,
-    BatchedResult,
-    CurvatureMemory,
-    OnStep,
-)
+from gpmpc.gp.lbfgs_batched import ARMIJO_C1, BatchedEvaluate, BatchedResult, CurvatureMemory, OnStep, backtrack_factor
 
 _ROW = np.zeros(1, dtype=np.int64)  # the one problem's row, as the batched evaluate and memory take it
-
-
-def backtrack_factor(alpha: float, f0: float, f1: float, slope: float) -> float:
-    """:func:`gpmpc.gp.lbfgs_batched._backtrack_factor` of one trial (the same operations)."""
-    curv = f1 - f0 - slope * alpha
-    if not (curv > 0 and math.isfinite(f1)):
-        return SHRINK_MIN
-    return min(max(-slope * alpha / (2.0 * curv), SHRINK_MIN), SHRINK_MAX)
 
 
 def minimise_one(

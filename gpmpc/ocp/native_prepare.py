@@ -67,7 +67,7 @@ class NativePrepare:
     """The C preparation of one :class:`~gpmpc.ocp.rti.RTISolver` (see the module docstring); ``ref`` is the
     (N+1, nx) buffer the caller copies the reference into before each call."""
 
-    def __init__(self, s: RTISolver, stage: tuple[Path, str] | None, which: int) -> None:
+    def __init__(self, s: RTISolver, stage: tuple[Path, str] | None) -> None:
         N, nx = s.N, s.nx
         self.ref = np.zeros((N + 1, nx))
         qp = s.qp
@@ -125,7 +125,7 @@ class NativePrepare:
         ]
         ints = [np.ascontiguousarray(a, dtype=np.int32) for a in ints]
         sizes = [s._n, s._m, N, nx, s.nu, s._prep.size, s._pos_jac.size, ints[3].size if gn else 0, s.nh]
-        sizes += [len(s._pos_h) if path else 0, which, int(lin), int(margin), int(gn), int(path)]
+        sizes += [len(s._pos_h) if path else 0, s._qp_bits, int(lin), int(margin), int(gn), int(path)]
         sizes = np.array(sizes, dtype=np.int32)
         fn_ptr, stage_keep, sz = None, None, np.zeros(4, dtype=np.int64)
         args: list[np.ndarray] = []
@@ -142,7 +142,6 @@ class NativePrepare:
         create.restype = ctypes.c_void_p
         create.argtypes = [ctypes.POINTER(_DP), ctypes.POINTER(_IP), _IP, ctypes.c_void_p, ctypes.POINTER(_DP)]
         create.argtypes += [ctypes.c_int, ctypes.POINTER(_DP), ctypes.c_int, ctypes.POINTER(_I64), ctypes.c_void_p]
-        glue = qp._glue._handle.ptr if which else None
         ptr = create(
             d,
             i,
@@ -153,7 +152,7 @@ class NativePrepare:
             fr,
             len(res),
             sz.ctypes.data_as(ctypes.POINTER(_I64)),
-            glue,
+            qp._glue._handle.ptr,
         )
         if not ptr:
             raise MemoryError("gp_prep_create")
@@ -176,9 +175,9 @@ class NativePrepare:
             self._ptr = None
 
 
-def native_prepare(s: RTISolver, which: int, compiled: dict[str, Path]) -> NativePrepare | None:
-    """The C preparation of the RTI solver ``s`` when it applies (module docstring), else None. which: the gather
-    bits of the QP back end (bit 0 q, bit 1 Px, bit 2 Ax); compiled: library paths of the generated functions."""
+def native_prepare(s: RTISolver) -> NativePrepare | None:
+    """The C preparation of the RTI solver ``s`` when it applies (module docstring), else None; it gathers the QP
+    data ``s._qp_bits`` names (bit 0 q, bit 1 Px, bit 2 Ax) and finds the generated functions in ``s._libraries``."""
     if getattr(s.qp, "_glue", None) is None or not hasattr(s.qp._so, "gp_prep_run"):
         return None
     if s.ocp.margin_fn is not None and not isinstance(s.ocp.margin_fn, ca.Function):
@@ -186,11 +185,11 @@ def native_prepare(s: RTISolver, which: int, compiled: dict[str, Path]) -> Nativ
     stage = None
     if s._fused is not None:
         name = s.functions["fused"].name()
-        if name not in compiled:
+        if name not in s._libraries:
             return None  # the CasADi VM runs it (no compiler)
-        stage = (compiled[name], name)
+        stage = (s._libraries[name], name)
     try:
-        return NativePrepare(s, stage, which)
+        return NativePrepare(s, stage)
     except (ValueError, AttributeError) as exc:  # an array or symbol C cannot use: the numpy path, same results
         log.debug("native prepare not used: %s", exc)
         return None

@@ -119,7 +119,8 @@ class RTISolver(RTIStructure):
         self.presolve: EqualityPresolve | None = None
         if unconstrained_first and self._fixed_qp_matrices():
             self.presolve = EqualityPresolve(P_qp, A_qp, self._nX + self._nU, (self.N + 1) * self.nx)
-        self._native = native_prepare(self, self._qp_changes(), self._libraries)
+        self._qp_bits = self._qp_changes()  # fixed by the OCP and the presolve choice
+        self._native = native_prepare(self)
         self.reset(np.zeros(self.nx))
 
     @property
@@ -211,7 +212,7 @@ class RTISolver(RTIStructure):
             self._nonfinite = self._native(shift)
             t1 = perf_counter_ns()
             if not self._nonfinite:
-                self.qp.mark_gathered(self._qp_changes())
+                self.qp.mark_gathered(self._qp_bits)
             return self._prepared_in(t0, t1, t1 - t_c)
         if shift:
             self._z.take(self._perm_z, out=self._zb, mode="clip")  # indices valid by construction
@@ -257,8 +258,7 @@ class RTISolver(RTIStructure):
             self._nonfinite = True  # linearised path constraints
         t_qp = perf_counter_ns()
         if not self._nonfinite:
-            which = self._qp_changes()
-            self.qp.update_bound(q=True, Px=bool(which & 2), Ax=bool(which & 4))
+            self.qp.update_bound(q=True, Px=bool(self._qp_bits & 2), Ax=bool(self._qp_bits & 4))
         t1 = perf_counter_ns()
         self.profile.prep_qp_ns = t1 - t_qp
         return self._prepared_in(t0, t1, 0)

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gpmpc.gp.lbfgs_batched import CurvatureMemory, minimise_batched
-from gpmpc.gp.lbfgs_one import backtrack_factor, minimise_one
+from gpmpc.gp.lbfgs_batched import CurvatureMemory, backtrack_factor, minimise_batched
+from gpmpc.gp.lbfgs_one import minimise_one
 
 
 def rosenbrock(rows: np.ndarray, x: np.ndarray):
