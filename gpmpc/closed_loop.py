@@ -21,6 +21,7 @@ import numpy as np
 from gpmpc.control.base import Controller
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.writer import LogWriter
+from gpmpc.loop_gc import DeferredCollection
 from gpmpc.sim.base import Simulator
 
 # Channel names, shared by the stages that read them.
@@ -108,63 +109,65 @@ def run_closed_loop(
     times = np.zeros(steps)
     failures = 0
     statuses: dict[str, int] = {}
-    for k in range(steps):
-        t = k * ts
-        base = sim.base_state() if floating else None
-        rows = reference[k : k + N + 1]
-        if base_params:  # (5.46): the current base pose, constant over the horizon
-            rows = np.hstack([rows, np.tile(base.pose, (N + 1, 1))])
-        controller.prepare(rows)
-        meas = sim.measure()
-        x = meas.x
-        res = controller.feedback(x)
-        u = res.u if excitation is None else res.u + excitation(k)
-        # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque
-        tau = u if torque_input else prior_inverse_dynamics(meas.q, meas.qd, u)
-        # velocity interface (§6.3): send the predicted next joint velocity qd_1*; tau is computed, not applied
-        qd_cmd = res.x_plan[1][nq:] + ts * (u - res.u) if velocity_cmd else None
-        times[k] = res.t_prep_ms + res.t_feedback_ms
-        failures += int(res.failed)
-        statuses[str(res.status)] = statuses.get(str(res.status), 0) + 1
-        if writer is not None:
-            true_x = sim.true_state
-            writer.write(T_MEASURED, t, {"k": k, "q": meas.q, "qd": meas.qd})
-            writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
-            writer.write(T_REFERENCE, t, ref_msg(reference[k]))
-            if base is not None:
-                writer.write(T_BASE, t, _base_message(base))
-            writer.write(T_U, t, {"u": u})
-            if excitation is not None:
-                writer.write(T_U_MPC, t, {"u": res.u})
-            if not velocity_cmd:
-                writer.write(T_TAU, t, {"tau": tau})
-            writer.write(T_PRED, t, {"x": res.x_plan[1]})
-            writer.write(
-                T_SOLVER,
-                t,
-                {
-                    "t_prep_ms": res.t_prep_ms,
-                    "t_feedback_ms": res.t_feedback_ms,
-                    "t_total_ms": res.t_prep_ms + res.t_feedback_ms,
-                    "qp_iter": int(res.qp_iter),
-                    "status": str(res.status),
-                    "failed": bool(res.failed),
-                },
-            )
-            if res.margins is not None:
-                writer.write(T_MARGIN, t, {"q": res.margins[1, :nq], "qd": res.margins[1, nq:]})
-            if gp_eval is not None:
-                mean, var = gp_eval(x, u)
-                writer.write(T_GP, t, {"mean": mean, "var": var})
-        if velocity_cmd:
-            sim.step(qd_cmd)
+    with DeferredCollection() as collector:  # garbage collection outside prepare/feedback (gpmpc.loop_gc)
+        for k in range(steps):
+            t = k * ts
+            base = sim.base_state() if floating else None
+            rows = reference[k : k + N + 1]
+            if base_params:  # (5.46): the current base pose, constant over the horizon
+                rows = np.hstack([rows, np.tile(base.pose, (N + 1, 1))])
+            controller.prepare(rows)
+            meas = sim.measure()
+            x = meas.x
+            res = controller.feedback(x)
+            u = res.u if excitation is None else res.u + excitation(k)
+            # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque
+            tau = u if torque_input else prior_inverse_dynamics(meas.q, meas.qd, u)
+            # velocity interface (§6.3): send the predicted next joint velocity qd_1*; tau is computed, not applied
+            qd_cmd = res.x_plan[1][nq:] + ts * (u - res.u) if velocity_cmd else None
+            times[k] = res.t_prep_ms + res.t_feedback_ms
+            failures += int(res.failed)
+            statuses[str(res.status)] = statuses.get(str(res.status), 0) + 1
             if writer is not None:
-                writer.write(T_QD_COMMAND, t, {"qd": qd_cmd})
-                writer.write(T_TAU, t, {"tau": np.asarray(sim.last_applied_torque, float), "tau_computed": tau})
-        else:
-            sim.step(tau)
-        if progress is not None:
-            progress(k + 1, steps)
+                true_x = sim.true_state
+                writer.write(T_MEASURED, t, {"k": k, "q": meas.q, "qd": meas.qd})
+                writer.write(T_TRUE, t, {"q": true_x[:nq], "qd": true_x[nq:]})
+                writer.write(T_REFERENCE, t, ref_msg(reference[k]))
+                if base is not None:
+                    writer.write(T_BASE, t, _base_message(base))
+                writer.write(T_U, t, {"u": u})
+                if excitation is not None:
+                    writer.write(T_U_MPC, t, {"u": res.u})
+                if not velocity_cmd:
+                    writer.write(T_TAU, t, {"tau": tau})
+                writer.write(T_PRED, t, {"x": res.x_plan[1]})
+                writer.write(
+                    T_SOLVER,
+                    t,
+                    {
+                        "t_prep_ms": res.t_prep_ms,
+                        "t_feedback_ms": res.t_feedback_ms,
+                        "t_total_ms": res.t_prep_ms + res.t_feedback_ms,
+                        "qp_iter": int(res.qp_iter),
+                        "status": str(res.status),
+                        "failed": bool(res.failed),
+                    },
+                )
+                if res.margins is not None:
+                    writer.write(T_MARGIN, t, {"q": res.margins[1, :nq], "qd": res.margins[1, nq:]})
+                if gp_eval is not None:
+                    mean, var = gp_eval(x, u)
+                    writer.write(T_GP, t, {"mean": mean, "var": var})
+            if velocity_cmd:
+                sim.step(qd_cmd)
+                if writer is not None:
+                    writer.write(T_QD_COMMAND, t, {"qd": qd_cmd})
+                    writer.write(T_TAU, t, {"tau": np.asarray(sim.last_applied_torque, float), "tau_computed": tau})
+            else:
+                sim.step(tau)
+            if progress is not None:
+                progress(k + 1, steps)
+            collector.tick()  # after the simulation step: outside the timed phases
     if writer is not None:
         meas = sim.measure()
         true_x = sim.true_state
