@@ -30,8 +30,8 @@ jitter: 1.0e-6          # added to K_uu's diagonal, relative to the signal varia
                         # inducing set and the bound as optimised and jitter-free (metadata.conditioning;
                         # gpmpc/gp/conditioning.py). This jitter is a regulariser: on ur10e_joint (`gpmpc bench gp`,
                         # 2-core machine) 1e-6 gave a jitter-free bound of 20 997 nat, 1e-10 21 138 nat, a fit with
-                        # 1e-10 run to full convergence more on every output. 1e-6 stays the default until the thesis
-                        # tables are regenerated with a smaller value (issue 24)
+                        # 1e-10 run to full convergence more on every output. 1e-6 stays the default for the reason
+                        # measured in conf/gp/vfe.yaml (the exported variance cannot match predict() to 1e-9 at 1e-10)
 reinit_rounds: 0        # after L-BFGS, rounds that replace the redundant inducing inputs (conditional variance given
                         # the others <= reinit_tolerance sf2: beyond the effective rank) by the training inputs of
                         # largest conditional variance and train those outputs on (fresh memory, each round up to

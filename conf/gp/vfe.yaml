@@ -40,8 +40,13 @@ jitter: 1.0e-6          # added to K_uu's diagonal, relative to the signal varia
                         # inducing set and the bound as optimised and jitter-free (metadata.conditioning;
                         # gpmpc/gp/conditioning.py). This jitter is a regulariser: on ur10e_joint (`gpmpc bench gp`,
                         # 2-core machine) 1e-6 gave a jitter-free bound of 20 997 nat, 1e-10 21 138 nat, a fit with
-                        # 1e-10 run to full convergence more on every output. 1e-6 stays the default until the thesis
-                        # tables are regenerated with a smaller value (issue 24)
+                        # 1e-10 run to full convergence more on every output. Why 1e-6 stays the default (measured,
+                        # same command, bench data): with 1e-10 the exported variance differs from predict() by 5.5e-9
+                        # (1e-6: 2.7e-10; issue 24 asks <= 1e-9). At the training inputs the variance is ~5e-7 sf2
+                        # there (output 6), so a change of the kernel values by their rounding (6.7e-16) moves it by up
+                        # to 2e-9 in any implementation (numpy's two-term form against predict()'s own: 2.1e-9; a
+                        # 40-digit evaluation: predict() 0.4-7.5e-10 off, the export 1.6-3.3e-9): two correct codes
+                        # cannot agree to 1e-9 at that conditioning. 1e-10 trains in 2.18 s (1e-6: 1.61 s)
 reinit_rounds: 0        # after L-BFGS, rounds that replace the redundant inducing inputs (conditional variance given
                         # the others <= reinit_tolerance sf2: beyond the effective rank) by the training inputs of
                         # largest conditional variance and train those outputs on (fresh memory, each round up to
