@@ -28,6 +28,10 @@ def solve_sqp(
     params: np.ndarray | None = None,
 ) -> SQPResult:
     """Full SQP: RTI steps without shift until max|z_k+1 - z_k| < tol or max_iter (the "sqp" mode)."""
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+        raise SolverError("sqp", f"max_iter must be an integer >= 1, got {max_iter!r}", "pass max_iter >= 1")
+    if not (isinstance(tol, int | float | np.floating) and np.isfinite(tol) and tol > 0):
+        raise SolverError("sqp", f"tol must be a positive number, got {tol!r}", "e.g. tol=1e-9")
     step_norm = np.inf
     res = None
     if params is not None:

@@ -107,13 +107,24 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         )
     if not isinstance(b.get("controllers"), DictConfig) or not b.controllers:
         raise ConfigError("bench.controllers", "must map names to controller configs", "see conf/bench/solver.yaml")
+    _check_settings(b)
     records = []
     skip = {str(n) for n in (b.get("skip") or [])}
     systems = b.get("systems") or {}
     scales = b.get("reference_scale") or {}
-    for name, ctrl_cfg in b.controllers.items():
-        if str(name) in skip or (name in systems and str(b.system) not in [str(v) for v in systems[name]]):
-            continue
+    runs = [
+        (name, ctrl_cfg)
+        for name, ctrl_cfg in b.controllers.items()
+        if str(name) not in skip and not (name in systems and str(b.system) not in [str(v) for v in systems[name]])
+    ]
+    if not runs:
+        raise ConfigError(
+            "bench.skip",
+            f"no controller left to run on system '{b.system}' (bench.skip and bench.systems exclude all of "
+            f"{sorted(map(str, b.controllers))})",
+            "skip fewer controllers or list this system under bench.systems",
+        )
+    for name, ctrl_cfg in runs:
         scale = float(scales.get(name, 1.0))
         if not (np.isfinite(scale) and scale > 0):
             raise ConfigError(f"bench.reference_scale.{name}", f"must be a positive number, got {scale}", "e.g. 1.6")
@@ -210,6 +221,28 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
     common.progress(f"[bench] wrote {out}.json ({len(records)} new of {len(merged)} records)")
     return {"records": records}
+
+
+def _check_settings(b: DictConfig) -> None:
+    """The run-count settings are positive and every controller named in skip / systems / reference_scale /
+    baselines is one of bench.controllers (a misspelt name would otherwise be ignored)."""
+    for key in ("repeats", "sqp_max_iter"):
+        value = b.get(key, 1)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"bench.{key}", f"must be an integer >= 1, got {value!r}", f"e.g. bench.{key}=1")
+    tol = b.get("sqp_tol", 1e-8)
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (np.isfinite(tol) and tol > 0):
+        raise ConfigError("bench.sqp_tol", f"must be a positive number, got {tol!r}", "e.g. bench.sqp_tol=1e-8")
+    known = sorted(str(n) for n in b.controllers)
+    named = [("skip", n) for n in (b.get("skip") or [])]
+    for field in ("systems", "reference_scale", "baselines"):
+        named += [(field, n) for n in (b.get(field) or {})]
+    named += [("baselines", v) for v in (b.get("baselines") or {}).values()]
+    for field, name in named:
+        if str(name) not in known:
+            raise ConfigError(
+                f"bench.{field}", f"names controller '{name}', which is not in bench.controllers", f"use one of {known}"
+            )
 
 
 def _add_baseline_ratios(records: list[dict], baselines) -> None:

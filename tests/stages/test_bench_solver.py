@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+import pytest
+
+from gpmpc.errors import ConfigError, SolverError
 from gpmpc.stages import bench
 from tests.conftest import compose_cfg
 
@@ -53,3 +57,36 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
 def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
     out = bench.run(compose_cfg([*BASE, "controller.mpc.codegen.enabled=false"], tmp_path))
     assert [r["controller"] for r in out["records"]] == ["linear_mpc"]
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("bench.repeats=0", "bench.repeats"),
+        ("bench.repeats=-2", "bench.repeats"),
+        ("bench.sqp_max_iter=0", "bench.sqp_max_iter"),
+        ("bench.sqp_tol=0.0", "bench.sqp_tol"),
+        ("bench.skip=[nmcp]", "bench.skip"),
+        ("+bench.systems.nmcp=[planar2]", "bench.systems"),
+        ("+bench.reference_scale.linear=2.0", "bench.reference_scale"),
+        ("bench.baselines.nmpc=nmpc_hpimp", "bench.baselines"),
+        (
+            "bench.skip=[linear_mpc,gp_mpc,nmpc,linear_mpc_eq_off,gp_mpc_hpipm,nmpc_hpipm,linear_mpc_eq_off_hpipm]",
+            "bench.skip",
+        ),
+    ],
+)
+def test_bad_settings_name_their_field_before_anything_runs(tmp_path, override, field):
+    with pytest.raises(ConfigError) as err:
+        bench.run(compose_cfg(["experiment=planar2_train", override], tmp_path))
+    assert err.value.field == field
+    assert not (tmp_path / "results/bench").exists()
+
+
+def test_sqp_reference_rejects_a_zero_iteration_budget():
+    from gpmpc.ocp.reference_solvers import solve_sqp
+
+    with pytest.raises(SolverError, match="max_iter"):
+        solve_sqp(None, np.zeros(2), np.zeros((2, 2)), max_iter=0)
+    with pytest.raises(SolverError, match="tol"):
+        solve_sqp(None, np.zeros(2), np.zeros((2, 2)), max_iter=3, tol=float("nan"))
