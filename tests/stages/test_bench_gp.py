@@ -151,6 +151,27 @@ def test_cv_seeds_below_one_is_a_config_error(tmp_path):
         bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.cv_seeds=0"], tmp_path))
 
 
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("bench.compare=[vfee]", "bench.compare"),
+        ("bench.datasets=[]", "bench.datasets"),
+        ("bench.folds=1", "bench.folds"),
+        ("bench.num_inducing=0", "bench.num_inducing"),
+        ("bench.baseline_iterations=-5", "bench.baseline_iterations"),
+        ("bench.max_samples=-3", "bench.max_samples"),
+        ("bench.max_samples=1", "bench.max_samples"),  # fewer samples than the 2 folds
+        ("bench.noise_sems=-1", "bench.noise_sems"),
+        ("bench.baseline_learning_rate=0", "bench.baseline_learning_rate"),
+    ],
+)
+def test_bad_settings_name_their_field_before_any_fit(tmp_path, override, field):
+    with pytest.raises(ConfigError) as err:
+        bench.run(compose_cfg([*TINY, override], tmp_path))
+    assert err.value.field == field
+    assert not (tmp_path / "results/bench").exists()
+
+
 def test_unknown_baseline_part_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="baseline_parts"):
         bench.run(compose_cfg([*TINY, "bench.compare=[vfe]", "bench.baseline_parts=[7]"], tmp_path))
