@@ -73,6 +73,25 @@ def test_stage_level_settings_are_typed_at_composition(override, field):
     assert err.value.field == field
 
 
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("seed=-1", "seed"),
+        ("max_qp_failure_share=1.5", "max_qp_failure_share"),
+        ("max_qp_failure_share=-0.1", "max_qp_failure_share"),
+        ("progress_every=-0.25", "progress_every"),
+        ("progress_every=2", "progress_every"),
+    ],
+)
+def test_stage_level_settings_out_of_range_are_config_errors(override, field):
+    from gpmpc.stages.config_check import check_root_values
+
+    check_root_values(compose_cfg(["experiment=planar2_train"]))  # the defaults pass
+    with pytest.raises(ConfigError) as err:
+        check_root_values(compose_cfg(["experiment=planar2_train", override]))
+    assert err.value.field == field
+
+
 def test_an_added_unknown_top_level_key_is_refused_by_the_command_line_check():
     from gpmpc.stages.command_line import check_command_line
 

@@ -137,9 +137,21 @@ def _interpolation(value: Any) -> bool:
     return isinstance(value, str) and "${" in value
 
 
+def check_root_values(cfg: DictConfig) -> None:
+    """The ranges of conf/config.yaml's stage-level settings (their types are the schema's): ``seed`` a
+    non-negative integer (numpy's seeds are), ``max_qp_failure_share`` and ``progress_every`` in [0, 1]."""
+    seed = cfg.get("seed")
+    if isinstance(seed, int) and not isinstance(seed, bool) and seed < 0:
+        raise ConfigError("seed", f"must be a non-negative integer, got {seed}", "e.g. seed=0")
+    for key, meaning in (("max_qp_failure_share", "1.0 accepts every run"), ("progress_every", "0 disables")):
+        value = cfg.get(key)
+        if isinstance(value, int | float) and not isinstance(value, bool) and not 0.0 <= value <= 1.0:
+            raise ConfigError(key, f"must lie in [0, 1], got {value}", f"a share of the run ({meaning})")
+
+
 def check_cli_config(cfg: DictConfig) -> None:
     """:func:`check_against_defaults` against the composition of this Hydra run's config-group choices (a no-op
-    outside a Hydra app)."""
+    outside a Hydra app), then :func:`check_root_values`."""
     from hydra.core.hydra_config import HydraConfig
 
     if not HydraConfig.initialized():
@@ -151,3 +163,4 @@ def check_cli_config(cfg: DictConfig) -> None:
         if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
     )
     check_against_defaults(cfg, compose_config(overrides))
+    check_root_values(cfg)
