@@ -166,9 +166,10 @@ def fit_gp(
     ):
         _positive(f"gp.{name}", val)
     dev = resolve_device(device)
-    if num_threads is not None:
-        _positive("gp.num_threads", num_threads, integer=True, allow_zero=True)
-    elif method == "svgp":
+    for name, val in (("output_workers", output_workers), ("num_threads", num_threads)):  # None or 0: all cores
+        if val is not None:
+            _positive(f"gp.{name}", val, integer=True, allow_zero=True)
+    if num_threads is None and method == "svgp":
         num_threads = 1  # minibatch ops: a second thread only adds synchronisation (and spins on a busy machine)
     torch.manual_seed(seed)
     rec = _Recorder(int(iterations), progress)

@@ -37,6 +37,9 @@ def test_unknown_method_and_bad_arguments(ds):
         ({"q_update": "sgd"}, "gp.q_update"),
         ({"final_q": "x"}, "gp.final_q"),
         ({"natgrad_step": 1.5}, "gp.natgrad_step"),
+        ({"num_threads": -2}, "gp.num_threads"),
+        ({"output_workers": -3}, "gp.output_workers"),
+        ({"output_workers": 1.5}, "gp.output_workers"),
     ):
         with pytest.raises(ConfigError) as exc:
             fit_gp(ds, "svgp", **{"iterations": 2, **kw})
