@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from gpmpc.errors import ConfigError
 from gpmpc.stages import common, rollout
 from tests.conftest import EXPERIMENTS, compose_cfg
 
@@ -78,3 +79,15 @@ def test_collapsed_gp_configs_set_every_lbfgs_knob(method):
     missing = [k for k in lbfgs_keys if k not in g]
     assert not missing, f"conf/gp/{method}.yaml lacks {missing}"
     assert 0 < g.tolerance < 1e-3 and g.tolerance_window > 1 and g.lbfgs_outputs in ("separate", "summed")
+
+
+def test_a_controller_sampling_time_other_than_the_control_period_is_refused():
+    """RTI shifts its plan by one stage per control period: a plan in other steps would be shifted wrongly."""
+    cfg = compose_cfg(["experiment=planar2_train", "controller=linear_mpc", "controller.mpc.ts=0.02"])
+    robot = common.build_robot(cfg)
+    with pytest.raises(ConfigError) as err:
+        rollout.build_controller(cfg, robot)
+    assert err.value.field == "controller.mpc.ts" and "sim.control_period" in err.value.fix
+    slower = compose_cfg(["experiment=planar2_train", "controller=linear_mpc", "sim.control_period=0.02"])
+    ctrl, _ = rollout.build_controller(slower, common.build_robot(slower))  # the period itself may change
+    assert ctrl.horizon == common.horizon(slower)

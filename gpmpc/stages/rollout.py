@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,6 +36,13 @@ def build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
 def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     if "mpc" not in cfg.controller or "_target_" not in cfg.controller.mpc:
         raise ConfigError("controller.mpc._target_", "missing", "see conf/controller/*.yaml")
+    ts, period = cfg.controller.mpc.get("ts"), cfg.sim.get("control_period")
+    if isinstance(ts, int | float) and isinstance(period, int | float) and not math.isclose(ts, period, rel_tol=1e-9):
+        raise ConfigError(  # RTI shifts the plan by one stage per control period (Algorithm 2)
+            "controller.mpc.ts",
+            f"{ts} s differs from sim.control_period = {period} s: the plan is shifted by one stage per period",
+            "leave ts at ${sim.control_period} (set the period with sim.control_period)",
+        )
     # _partial_: objects (limits, CasADi functions) are passed to the constructor as they are, not via OmegaConf
     make = instantiate(cfg.controller.mpc, _partial_=True)
     model_kwargs = {"limits": robot.limits, "field_prefix": "controller.mpc"}

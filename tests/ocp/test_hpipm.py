@@ -103,6 +103,11 @@ def test_bad_knobs_and_structure():
         make_qp_backend("hpipm", {**layout, "hpipm": {"mode": "fastest"}})
     with pytest.raises(ConfigError, match="hpipm.eps_abs"):
         make_qp_backend("hpipm", {**layout, "hpipm": {"eps_abs": 1e-3}})
+    for bad in (-1.0, 0.0, float("inf"), "big"):  # every back end refuses a bad inf, also those that do not use it
+        with pytest.raises(ConfigError, match="hpipm.inf"):
+            make_qp_backend("hpipm", {**layout, "inf": bad})
+        with pytest.raises(ConfigError, match="hpipm.inf"):
+            hpipm_settings({"inf": bad})
     with pytest.raises(SolverError, match="layout"):  # a QP not of RTISolver's layout
         make_qp_backend("hpipm", layout).setup(
             sp.csc_matrix(np.eye(2)), np.zeros(2), sp.csc_matrix(np.eye(2)), -np.ones(2), np.ones(2)

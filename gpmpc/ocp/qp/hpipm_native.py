@@ -39,7 +39,7 @@ from gpmpc.ocp.qp.hpipm_fields import (
     _OUT,
     _PRIMAL_ONLY_BIT,
 )
-from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS, check_warm_start, ipm_options, shim_options
+from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS, check_inf, check_warm_start, ipm_options, shim_options
 from gpmpc.ocp.qp.hpipm_shim import BUILD_KEYS, Handle, dptr, iptr, load_shim, native_available
 from gpmpc.ocp.qp.hpipm_solution import NativeSolutionMixin
 from gpmpc.ocp.qp.native_glue import GlueFeedbackMixin
@@ -65,7 +65,8 @@ class HPIPMNativeBackend(GlueFeedbackMixin, NativeSolutionMixin, _qp.QPBackend):
         s = dict(settings or {})
         self.options = ipm_options(self.defaults, s.pop("hpipm", {}), self.name)
         self._check_options()
-        s.pop("inf", None)
+        if "inf" in s:  # unused here (infinite bounds are masked out), but a bad value is still refused
+            check_inf(s.pop("inf"))
         self.build = {k: s.pop(k) for k in BUILD_KEYS if k in s}
         missing = [k for k in _STRUCTURE if k not in s]
         if missing:

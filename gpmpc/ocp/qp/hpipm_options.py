@@ -69,6 +69,14 @@ def check_warm_start(options: Mapping) -> None:
         )
 
 
+def check_inf(value: object) -> None:
+    """The ``inf`` setting (bounds at or beyond it count as infinite) is a positive finite number."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (np.isfinite(value) and value > 0):
+        raise ConfigError(
+            "hpipm.inf", f"must be a positive number above every finite bound, got {value!r}", "e.g. inf: 1.0e4"
+        )
+
+
 def shim_options(options: Mapping) -> tuple[np.ndarray, np.ndarray]:
     """The option arrays of ``gp_hpipm_create`` (hpipm_shim.c): ints mode, iter_max, warm_start, pred_corr, ric_alg,
     warm_iter_max; doubles res_g_max, res_b_max, res_d_max, res_m_max."""
@@ -114,6 +122,7 @@ def hpipm_settings(settings: Mapping | None, field: str = "qp") -> dict:
                 "use N, nx, nu, slack_stage, inf or hpipm: {mode: speed, iter_max: 100, res_g_max: 1e-8, ...}",
             )
     check_warm_start(out["hpipm"])
+    check_inf(out["inf"])
     if int(out["hpipm"].get("warm_start", 0)) == 2:  # CasADi's interface passes no multiplier guess
         log.warning(
             "hpipm_casadi: warm_start 2 needs the previous multipliers, which CasADi's interface does not "
