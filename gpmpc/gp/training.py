@@ -159,12 +159,6 @@ def fit_gp(
     _positive("gp.grad_tolerance", grad_tolerance, allow_zero=True)
     _positive("gp.batch_size", batch_size, integer=True)
     _positive("gp.noise_std_floor", noise_std_floor)
-    for name, val in (
-        ("init_lengthscale", init_lengthscale),
-        ("init_signal_var", init_signal_var),
-        ("init_noise_var", init_noise_var),
-    ):
-        _positive(f"gp.{name}", val)
     dev = resolve_device(device)
     for name, val in (("output_workers", output_workers), ("num_threads", num_threads)):  # None or 0: all cores
         if val is not None:
@@ -174,14 +168,10 @@ def fit_gp(
     torch.manual_seed(seed)
     rec = _Recorder(int(iterations), progress)
     t0 = time.perf_counter()
-    inits = {
-        "init_lengthscale": init_lengthscale,
-        "init_signal_var": init_signal_var,
-        "init_noise_var": init_noise_var,
-        "noise_std_floor": noise_std_floor,
-        "normalise": normalise,
-        "std_floor": std_floor,
-    }
+    inits = {"init_lengthscale": init_lengthscale, "init_signal_var": init_signal_var, "init_noise_var": init_noise_var}
+    for name, val in inits.items():
+        _positive(f"gp.{name}", val)
+    inits.update(noise_std_floor=noise_std_floor, normalise=normalise, std_floor=std_floor)
     settings: dict = {
         "method": method,
         "iterations": int(iterations),
