@@ -8,8 +8,6 @@ machine, and each record carries its ratio to the first controller listed (the b
 from __future__ import annotations
 
 import json
-import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,7 @@ from gpmpc.atomic import atomic_write_text
 from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
+from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine
 from gpmpc.stages.rollout import build_controller
 
 
@@ -147,6 +146,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 )
             ref = ref * scale  # [q, qd] scaled together: still a consistent trajectory
         rec = _Recorder(ctrl)
+        load0, cpu0 = loadavg(), cpu_sample()  # how busy the machine was meanwhile (gpmpc.stages.bench_machine)
         for _ in range(int(b.repeats)):
             sim = common.build_simulator(ccfg, robot)
             run_closed_loop(
@@ -159,6 +159,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 steps=steps,
                 writer=None,
             )
+        quiet = {"loadavg_before": load0, "loadavg_after": loadavg(), **cpu_shares(cpu0, cpu_sample())}
         res = rec.results
         extra = {}
         if b.get("suboptimality", False):
@@ -203,7 +204,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 "failures": int(sum(r.failed for r in res)),
                 "reference_scale": scale,
                 **_profile_fields(rec),
-                "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip(),
+                "machine": machine(),
+                **quiet,
                 **extra,
             }
         )

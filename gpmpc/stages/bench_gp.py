@@ -10,8 +10,6 @@ Writes a list of records to ``<bench.out>.json`` and ``.csv``.
 from __future__ import annotations
 
 import json
-import os
-import platform
 from pathlib import Path
 from typing import Any
 
@@ -27,18 +25,7 @@ from gpmpc.stages.bench_gp_data import NEUTRAL_VALUES as NEUTRAL_VALUES
 from gpmpc.stages.bench_gp_data import PRIOR_KEYS as PRIOR_KEYS
 from gpmpc.stages.bench_gp_data import _baseline_config, _bench_dataset, _FitCache, _parts
 from gpmpc.stages.bench_gp_numerics import NUMERICS_KEYS, numerics_figures, reference_figures
-
-
-def _machine() -> str:
-    return f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip()
-
-
-def _loadavg() -> list[float] | None:
-    """1, 5 and 15 min load averages (None where the OS has none): other processes skew the timings."""
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:  # pragma: no cover
-        return None
+from gpmpc.stages.bench_machine import loadavg, machine
 
 
 def _objective(model) -> list[float] | None:
@@ -115,7 +102,7 @@ def _baseline(
         if hit is None and part in allowed:
             common.progress(
                 f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: seed {seed} "
-                f"fit '{part}' (load {_loadavg()})"
+                f"fit '{part}' (load {loadavg()})"
             )
             if part == "full":
                 model, secs = fit_from_config(data, base, seed)
@@ -127,7 +114,7 @@ def _baseline(
             else:
                 row = cross_validate_fold(data, base, folds[int(part)], seed)
                 hit = {"train_s": row["train_s"], "rmse": np.asarray(row["rmse"]).tolist()}
-            hit.update(loadavg=_loadavg(), machine=_machine())
+            hit.update(loadavg=loadavg(), machine=machine())
             cache.put(path, hit)
         if hit is not None:
             got[(seed, part)] = hit
@@ -172,9 +159,9 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
     from gpmpc.gp.kernels import resolve_threads
     from gpmpc.stages.cv import cross_validate, fit_from_config
 
-    load0 = _loadavg()
+    load0 = loadavg()
     model, train_s = fit_from_config(data, g, seeds[0])
-    load1 = _loadavg()
+    load1 = loadavg()
     numerics = numerics_figures(model, data)
     ref = b.get("reference", {}).get(str(g.method)) if b.get("reference") is not None else None
     numerics.update(reference_figures(data, g, ref, seeds[0], numerics))
@@ -193,7 +180,7 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
         "num_threads": resolve_threads(g.get("num_threads")),
         "output_workers": resolve_threads(g.get("output_workers")) if "output_workers" in g else None,
         "loadavg_before": load0,
-        "loadavg_after": _loadavg(),
+        "loadavg_after": loadavg(),
     }
 
 
@@ -243,7 +230,7 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
                 baseline_optimizer="adam",
                 baseline_iterations=int(b.baseline_iterations),
                 baseline_learning_rate=float(b.baseline_learning_rate),
-                machine=_machine(),
+                machine=machine(),
             )
             if int(b.baseline_iterations) > 0:
                 rec.update(

@@ -49,6 +49,9 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
         assert r["t_python_overhead_median_ms"] <= r["t_feedback_median_ms"]
         assert r["t_prep_qp_median_ms"] <= r["t_prep_median_ms"]
         assert r["qp_iterations_median"] == r["qp_iter_median"]
+        for key in ("cpu_other_share", "cpu_steal_share"):  # how quiet the machine was (None off Linux)
+            assert r[key] is None or 0.0 <= r[key] <= 1.0, key
+        assert r["loadavg_before"] is None or len(r["loadavg_after"]) == 3
     assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
     assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
     assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0

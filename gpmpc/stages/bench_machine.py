@@ -1,0 +1,73 @@
+"""What a benchmark record says about the machine it ran on: its name, the load averages, and how busy the other
+processes (and, on a virtual machine, the host) kept the CPUs while it ran.
+
+Timings are only comparable on a quiet machine; these fields let a record show whether it was one. From
+``/proc/stat`` (Linux; None elsewhere): ``cpu_other_share`` is the CPU time all cores spent on anything but this
+process (busy time minus this process's own user and system time), and ``cpu_steal_share`` the time the hypervisor
+gave to other guests, each as a share of the cores' wall time over the interval.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from dataclasses import dataclass
+
+
+def machine() -> str:
+    """Architecture, processor and core count, e.g. ``x86_64 2 cpus``."""
+    return f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip()
+
+
+def loadavg() -> list[float] | None:
+    """1, 5 and 15 min load averages (None where the OS has none): other processes skew the timings."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:  # pragma: no cover
+        return None
+
+
+@dataclass(frozen=True)
+class CpuSample:
+    """Cumulative CPU times [s] of all cores (busy, stolen), of this process (own), and the wall clock."""
+
+    wall: float
+    busy: float
+    steal: float
+    own: float
+    cores: int
+
+
+def cpu_sample(stat: str = "/proc/stat") -> CpuSample | None:
+    """The counters now; None where ``stat`` cannot be read or parsed (not Linux)."""
+    try:
+        with open(stat, encoding="ascii") as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    try:
+        user, nice, system, _idle, _iowait, irq, softirq, steal = (int(v) for v in fields[1:9])
+    except ValueError:
+        return None
+    hz = os.sysconf("SC_CLK_TCK")
+    t = os.times()
+    return CpuSample(
+        wall=time.monotonic(),
+        busy=(user + nice + system + irq + softirq) / hz,
+        steal=steal / hz,
+        own=t.user + t.system,
+        cores=os.cpu_count() or 1,
+    )
+
+
+def cpu_shares(before: CpuSample | None, after: CpuSample | None) -> dict[str, float | None]:
+    """``cpu_other_share`` and ``cpu_steal_share`` between two samples (module docstring), clipped to [0, 1]."""
+    if before is None or after is None or after.wall <= before.wall:
+        return {"cpu_other_share": None, "cpu_steal_share": None}
+    span = (after.wall - before.wall) * after.cores
+    other = (after.busy - before.busy) - (after.own - before.own)
+    clip = lambda v: round(min(1.0, max(0.0, v / span)), 4)  # noqa: E731
+    return {"cpu_other_share": clip(other), "cpu_steal_share": clip(after.steal - before.steal)}
