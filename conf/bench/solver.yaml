@@ -55,4 +55,9 @@ suboptimality: false
 sqp_max_iter: 30
 sqp_tol: 1.0e-8
 repeats: 1                  # closed-loop runs per controller; statistics pool all steps
+# After every step's feedback (outside the timed phases) a fixed piece of CPU-bound work of this many interpreter
+# multiply-adds is timed (gpmpc/stages/bench_machine.py; 0 = off): its p99 / median over the run
+# (noise_probe_p99_ratio, near 1 on a quiet machine) is the machine's own timing noise while the controller ran, so a
+# record shows whether its p99 is the controller's or the machine's. 300 take ~10 us here.
+noise_probe_iterations: 300
 out: ${paths.results_dir}/bench/solver  # writes <out>.json and <out>.csv

@@ -20,7 +20,7 @@ from gpmpc.atomic import atomic_write_text
 from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
-from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine
+from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine, probe_figures, probe_ns
 from gpmpc.stages.rollout import build_controller
 
 
@@ -28,8 +28,9 @@ class _Recorder:
     """Collects per-step solver results by wrapping a controller's feedback(), with the RTI solver's phase profile
     (:class:`gpmpc.ocp.rti_results.PhaseProfile`, read after the timed call) and whether the plan touches a bound."""
 
-    def __init__(self, ctrl: Any) -> None:
+    def __init__(self, ctrl: Any, probe_iterations: int = 0) -> None:
         self.ctrl, self.results, self.profiles, self.active = ctrl, [], [], []
+        self.probe_iterations, self.probe_times = int(probe_iterations), []
         self._solver = getattr(ctrl, "solver", None)
         self.input_kind = getattr(ctrl, "input_kind", "acceleration")
         self.horizon, self.nx, self.nu = ctrl.horizon, getattr(ctrl, "nx", None), getattr(ctrl, "nu", None)
@@ -66,6 +67,8 @@ class _Recorder:
             self.active.append(self._solver.bounds_active())
         e = x0 - self._r0
         self.cost += float(e @ self.ctrl.Q @ e + res.u @ self.ctrl.R @ res.u)
+        if self.probe_iterations:  # after the timed feedback: the machine's timing noise at this step
+            self.probe_times.append(probe_ns(self.probe_iterations))
         return res
 
 
@@ -145,7 +148,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                     "drop it for task-space controllers",
                 )
             ref = ref * scale  # [q, qd] scaled together: still a consistent trajectory
-        rec = _Recorder(ctrl)
+        rec = _Recorder(ctrl, b.get("noise_probe_iterations", 0))
         load0, cpu0 = loadavg(), cpu_sample()  # how busy the machine was meanwhile (gpmpc.stages.bench_machine)
         for _ in range(int(b.repeats)):
             sim = common.build_simulator(ccfg, robot)
@@ -206,6 +209,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 **_profile_fields(rec),
                 "machine": machine(),
                 **quiet,
+                **probe_figures(rec.probe_times),
                 **extra,
             }
         )

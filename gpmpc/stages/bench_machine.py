@@ -1,7 +1,10 @@
 """What a benchmark record says about the machine it ran on: its name, the load averages, and how busy the other
 processes (and, on a virtual machine, the host) kept the CPUs while it ran.
 
-Timings are only comparable on a quiet machine; these fields let a record show whether it was one. From
+Timings are only comparable on a quiet machine; these fields let a record show whether it was one. :func:`probe_ns`
+times a fixed piece of CPU-bound work; run once per closed-loop step (outside the controller's timed phases), the
+spread of its times over the run (``noise_probe_p99_ratio``: p99 / median) measures the machine's own timing noise
+during the run, which the counters below cannot see where the host does not report stolen time. From
 ``/proc/stat`` (Linux; None elsewhere): ``cpu_other_share`` is the CPU time all cores spent on anything but this
 process (busy time minus this process's own user and system time), and ``cpu_steal_share`` the time the hypervisor
 gave to other guests, each as a share of the cores' wall time over the interval.
@@ -13,6 +16,8 @@ import os
 import platform
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 
 def machine() -> str:
@@ -71,3 +76,21 @@ def cpu_shares(before: CpuSample | None, after: CpuSample | None) -> dict[str, f
     other = (after.busy - before.busy) - (after.own - before.own)
     clip = lambda v: round(min(1.0, max(0.0, v / span)), 4)  # noqa: E731
     return {"cpu_other_share": clip(other), "cpu_steal_share": clip(after.steal - before.steal)}
+
+
+def probe_ns(iterations: int) -> int:
+    """Wall time [ns] of ``iterations`` multiply-adds in the interpreter (fixed work, no allocation that survives)."""
+    t0 = time.perf_counter_ns()
+    acc = 0
+    for i in range(iterations):
+        acc += i * i
+    return time.perf_counter_ns() - t0
+
+
+def probe_figures(times_ns: list[int]) -> dict[str, float | None]:
+    """``noise_probe_median_us`` and ``noise_probe_p99_ratio`` (p99 / median) of the probe's times over a run."""
+    if not times_ns:
+        return {"noise_probe_median_us": None, "noise_probe_p99_ratio": None}
+    t = np.asarray(times_ns, dtype=float)
+    med = float(np.median(t))
+    return {"noise_probe_median_us": med * 1e-3, "noise_probe_p99_ratio": float(np.percentile(t, 99)) / med}

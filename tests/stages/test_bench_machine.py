@@ -43,3 +43,14 @@ def test_a_busy_other_process_shows_in_the_other_share():
     assert busy is not None and busy > 0.1 / (busy0.cores / 2), busy  # one spinning core of the machine's
     assert quiet0.cores >= 1 and isinstance(machine(), str)
     assert loadavg() is None or len(loadavg()) == 3
+
+
+def test_probe_figures():
+    from gpmpc.stages.bench_machine import probe_figures, probe_ns
+
+    assert probe_ns(0) >= 0 and probe_ns(1000) > 0
+    times = [1000] * 99 + [3000]
+    fig = probe_figures(times)
+    assert fig["noise_probe_median_us"] == 1.0
+    assert fig["noise_probe_p99_ratio"] == pytest.approx((0.99 * 1000 + 0.01 * 3000) / 1000)
+    assert probe_figures([]) == {"noise_probe_median_us": None, "noise_probe_p99_ratio": None}

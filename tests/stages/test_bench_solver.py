@@ -52,14 +52,18 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
         for key in ("cpu_other_share", "cpu_steal_share"):  # how quiet the machine was (None off Linux)
             assert r[key] is None or 0.0 <= r[key] <= 1.0, key
         assert r["loadavg_before"] is None or len(r["loadavg_after"]) == 3
+        assert r["noise_probe_median_us"] > 0.0 and r["noise_probe_p99_ratio"] >= 1.0  # timed once per step
     assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
     assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
     assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0
 
 
 def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
-    out = bench.run(compose_cfg([*BASE, "controller.mpc.codegen.enabled=false"], tmp_path))
+    out = bench.run(
+        compose_cfg([*BASE, "controller.mpc.codegen.enabled=false", "bench.noise_probe_iterations=0"], tmp_path)
+    )
     assert [r["controller"] for r in out["records"]] == ["linear_mpc"]
+    assert out["records"][0]["noise_probe_p99_ratio"] is None  # the probe switched off
 
 
 @pytest.mark.parametrize(
