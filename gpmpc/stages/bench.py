@@ -232,10 +232,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 def _check_settings(b: DictConfig) -> None:
     """The run-count settings are positive and every controller named in skip / systems / reference_scale /
     baselines is one of bench.controllers (a misspelt name would otherwise be ignored)."""
-    for key in ("repeats", "sqp_max_iter"):
-        value = b.get(key, 1)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f"bench.{key}", f"must be an integer >= 1, got {value!r}", f"e.g. bench.{key}=1")
+    for key, low in (("repeats", 1), ("sqp_max_iter", 1), ("noise_probe_iterations", 0)):
+        value = b.get(key, low)
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ConfigError(f"bench.{key}", f"must be an integer >= {low}, got {value!r}", f"e.g. bench.{key}=1")
     tol = b.get("sqp_tol", 1e-8)
     if isinstance(tol, bool) or not isinstance(tol, int | float) or not (np.isfinite(tol) and tol > 0):
         raise ConfigError("bench.sqp_tol", f"must be a positive number, got {tol!r}", "e.g. bench.sqp_tol=1e-8")

@@ -73,6 +73,7 @@ def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
         ("bench.repeats=-2", "bench.repeats"),
         ("bench.sqp_max_iter=0", "bench.sqp_max_iter"),
         ("bench.sqp_tol=0.0", "bench.sqp_tol"),
+        ("bench.noise_probe_iterations=-1", "bench.noise_probe_iterations"),
         ("bench.skip=[nmcp]", "bench.skip"),
         ("+bench.systems.nmcp=[planar2]", "bench.systems"),
         ("+bench.reference_scale.linear=2.0", "bench.reference_scale"),
