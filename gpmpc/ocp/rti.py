@@ -298,15 +298,15 @@ class RTISolver(RTIStructure):
             self.profile.presolved = True
             return self._result(SOLVED, False, 0, t0)  # no inequality active: the QP solution, no solver call
         res = self._solve_qp()
-        status = res.status
-        if not self._usable(res) and self.ocp.margin_fn is not None and np.any(self._margins[1:] > 0):
+        status, usable = res.status, self._usable(res)
+        if not usable and self.ocp.margin_fn is not None and np.any(self._margins[1:] > 0):
             iters = res.iterations  # the tightened set is empty or too small: the nominal box for this step
             self._l_xb[:] = self._xmin
             self._u_xb[:] = self._xmax
             res = self._solve_qp()
             res.iterations += iters
-            status = SOLVED_UNTIGHTENED
-        if not self._usable(res):
+            status, usable = SOLVED_UNTIGHTENED, self._usable(res)
+        if not usable:
             log.debug("RTI QP failed with status %s; keeping the shifted plan", res.status)
             return self._fallback(res.status, res.iterations, t0)
         np.copyto(self._z, res.x)
