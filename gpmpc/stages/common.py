@@ -63,7 +63,9 @@ def gp_source_path(cfg: DictConfig) -> Path:
     fixed = cfg.experiment.get("gp_variant")
     if fixed is None:
         return gp_artifact_path(cfg, source)
-    return Path(cfg.paths.data_dir) / source / f"gp_{cfg.gp.method}{fixed}.npz"
+    from gpmpc.stages.variants import checked_suffix
+
+    return Path(cfg.paths.data_dir) / source / f"gp_{cfg.gp.method}{checked_suffix(fixed, 'experiment.gp_variant')}.npz"
 
 
 def gp_training_log_path(cfg: DictConfig, experiment: str | None = None) -> Path:

@@ -55,21 +55,27 @@ def heldout_metrics(model: GPModel, data: GPDataset) -> dict[str, Any]:
     }
 
 
-def evaluate_on(cfg: DictConfig, model: GPModel, other: str) -> dict[str, Any]:
-    """Evaluate ``model`` on data/<other>/collect.mcap: writes the CSV (:func:`eval_csv_path`) and the Fig. 6.13
-    figure to results/figures/; returns {"experiment", "n", "rmse", "mae", "coverage_2sigma", "csv", "figure"}."""
-    from gpmpc.stages.figures import gp_heldout
+def heldout_data(cfg: DictConfig, other: str):
+    """The residual data set of data/<other>/collect.mcap, read and checked (``gpmpc train`` reads it before it
+    trains, so a missing or foreign log fails at once)."""
     from gpmpc.stages.train import dataset_from_log
 
-    src = common.collect_log_path(cfg, other)
     log = read_log(
-        src,
+        common.collect_log_path(cfg, other),
         producer=common.producer(cfg, "collect", f"gpmpc collect experiment={other}"),
         require_topics=("/state/measured", "/control/u"),
     )
     check_collect_log(cfg, log, other)
-    ts = float(cfg.sim.control_period)
-    data = dataset_from_log(log, ts)
+    return dataset_from_log(log, float(cfg.sim.control_period))
+
+
+def evaluate_on(cfg: DictConfig, model: GPModel, other: str, data=None) -> dict[str, Any]:
+    """Evaluate ``model`` on data/<other>/collect.mcap (``data``: its :func:`heldout_data`, read when None): writes
+    the CSV (:func:`eval_csv_path`) and the Fig. 6.13 figure to results/figures/; returns {"experiment", "n", "rmse",
+    "mae", "coverage_2sigma", "csv", "figure"}."""
+    from gpmpc.stages.figures import gp_heldout
+
+    data = heldout_data(cfg, other) if data is None else data
     res = heldout_metrics(model, data)
     mean, std = res.pop("_mean"), res.pop("_std")
     table = pd.DataFrame(
@@ -89,7 +95,7 @@ def evaluate_on(cfg: DictConfig, model: GPModel, other: str) -> dict[str, Any]:
     atomic_write_text(csv, table.to_csv(index=False))
     fig_dir = Path(cfg.paths.results_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
-    t = np.arange(data.num_samples) * ts
+    t = np.arange(data.num_samples) * float(cfg.sim.control_period)
     fig = gp_heldout(
         str(cfg.experiment.name),
         other,

@@ -15,6 +15,7 @@ from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
 from gpmpc.stages.cv import fit_with_history
 from gpmpc.stages.provenance import check_collect_log
+from gpmpc.stages.variants import checked_suffix
 
 T_TRAINING = "/gp/training"
 
@@ -88,7 +89,9 @@ def training_data(cfg: DictConfig, exp: str) -> tuple[GPDataset, list[str]]:
         raise ConfigError(
             "train_collect_variants", "is an empty list", 'use null (this run\'s collect log) or e.g. ["", _x100]'
         )
-    logs = [_collect_log(cfg, exp, None)] if variants is None else [_collect_log(cfg, exp, str(v)) for v in variants]
+    if variants is not None:
+        variants = [checked_suffix(v, "train_collect_variants") for v in variants]
+    logs = [_collect_log(cfg, exp, None)] if variants is None else [_collect_log(cfg, exp, v) for v in variants]
     parts = [dataset_from_log(log, float(cfg.sim.control_period)) for log in logs]
     first = parts[0]
     data = GPDataset(
@@ -101,8 +104,12 @@ def training_data(cfg: DictConfig, exp: str) -> tuple[GPDataset, list[str]]:
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
+    from gpmpc.stages.gp_eval import evaluate_on, heldout_data
+
     exp = str(cfg.experiment.name)
     data, sources = training_data(cfg, exp)
+    other = cfg.get("eval_on")
+    held = None if other is None else heldout_data(cfg, str(other))  # before training: a bad eval_on fails at once
     src = sources[0] if len(sources) == 1 else sources
     g = cfg.gp
     label = f"[train {exp} {g.method}]"
@@ -126,12 +133,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     model.metadata.update(
         {"experiment": exp, "source_log": src, "train_s": train_s, "seed": int(cfg.seed), "train_rmse": rmse.tolist()}
     )
-    other = cfg.get("eval_on")
     heldout = None
     if other is not None:
-        from gpmpc.stages.gp_eval import evaluate_on
-
-        heldout = evaluate_on(cfg, model, str(other))
+        heldout = evaluate_on(cfg, model, str(other), held)
         model.metadata["heldout"] = {k: heldout[k] for k in ("experiment", "n", "rmse", "mae", "coverage_2sigma")}
         common.progress(
             f"{label} held-out RMSE per output on {other}: {np.round(heldout['rmse'], 5).tolist()} "

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from functools import lru_cache
 from typing import Any
 
@@ -165,9 +166,26 @@ def variant_of(diff: dict[str, Any]) -> str:
     return f"_cfg{digest[:8]}"
 
 
+#: characters a file-stem suffix (a path variant) may hold: no path separator, so no file lands outside its folder
+_SUFFIX = re.compile(r"[A-Za-z0-9_.=+,-]*")
+
+
+def checked_suffix(value: object, field: str) -> str:
+    """``value`` as a file-stem suffix, or ConfigError naming ``field`` when it could leave its folder (a path
+    separator, "..") or holds other characters."""
+    text = str(value)
+    if not _SUFFIX.fullmatch(text) or ".." in text:
+        raise ConfigError(
+            field,
+            f"{text!r} is not a file-name suffix (letters, digits and _ . = + , - only; no '..')",
+            f"e.g. {field}=_s0",
+        )
+    return text
+
+
 def explicit_variant(cfg: DictConfig) -> str:
-    """``paths.variant`` as the user set it ("" when unset)."""
-    return str(OmegaConf.select(cfg, "paths.variant", default="") or "")
+    """``paths.variant`` as the user set it ("" when unset), checked (:func:`checked_suffix`)."""
+    return checked_suffix(OmegaConf.select(cfg, "paths.variant", default="") or "", "paths.variant")
 
 
 def stage_variant(cfg: DictConfig, stage: str) -> str:

@@ -140,8 +140,13 @@ def test_heldout_figure_is_keyed_by_variant(tmp_path):
     assert a.exists() and b.exists()
 
 
-def test_eval_on_missing_experiment_fails_clearly(collected):
+def test_eval_on_missing_experiment_fails_clearly_before_training(collected, monkeypatch):
     cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", "eval_on=planar2_nowhere", *TINY, *TINY_GP], collected)
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained before the held-out log was checked")
+
+    monkeypatch.setattr(train, "fit_with_history", no_training)
     with pytest.raises(MissingInputError, match="gpmpc collect experiment=planar2_nowhere"):
         train.run(cfg)
 

@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
 from gpmpc.stages import common, report, rollout, tabulate
-from gpmpc.stages.variants import check_collect_controller, stage_diff
+from gpmpc.stages.variants import check_collect_controller, checked_suffix, stage_diff
 from tests.conftest import EXPERIMENTS, compose_cfg, tabulate_only
 
 from .test_known_answers import T, _write_run
@@ -139,3 +139,18 @@ def test_a_knob_added_later_with_a_null_default_leaves_earlier_runs_valid():
     assert leaf_diff({"a": 1, "new_knob": None}, {"a": 1}) == {}
     assert leaf_diff({"a": 1}, {"a": 1, "new_knob": 0.5}) == {"new_knob": ABSENT}
     assert leaf_diff({"a": [1, 2]}, {"a": [1, 3]}) == {"a": [1, 2]}
+
+
+@pytest.mark.parametrize("bad", ["/../../../tmp/escape", "_a/b", "_a\\b", "..", "_r..1", "_a b", "_ü"])
+def test_a_variant_that_could_leave_its_folder_is_refused(bad, tmp_path):
+    with pytest.raises(ConfigError) as err:
+        checked_suffix(bad, "paths.variant")
+    assert err.value.field == "paths.variant"
+    cfg = compose_cfg(["experiment=planar2_train", f"paths.variant={bad!r}".replace("'", '"')], tmp_path)
+    with pytest.raises(ConfigError):
+        common.collect_log_path(cfg)
+
+
+@pytest.mark.parametrize("good", ["", "_s0", "_multi_online_r3", "_lr0.01", "_a=1,b=-2", "_x+1"])
+def test_ordinary_variants_pass(good):
+    assert checked_suffix(good, "paths.variant") == good
