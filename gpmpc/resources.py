@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib.metadata
 from pathlib import Path, PurePosixPath
 
-from gpmpc.errors import MissingInputError
+from gpmpc.errors import ConfigError, MissingInputError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: (folder in an installed wheel, folder in a checkout) of each shipped resource; the wheel's copy wins if present.
@@ -30,6 +30,20 @@ def _first_dir(candidates: tuple[Path, ...], what: str) -> Path:
 def conf_dir() -> Path:
     """The Hydra configuration folder (``conf/`` of the checkout, or the installed package's copy)."""
     return _first_dir(CONF_DIRS, "conf/")
+
+
+def experiment_names() -> set[str]:
+    """The experiments there are (the files of ``conf/experiment/``)."""
+    return {p.stem for p in (conf_dir() / "experiment").glob("*.yaml")}
+
+
+def known_experiment(name: object, field: str) -> str:
+    """``name`` when it is an experiment of ``conf/experiment/``, else ConfigError naming ``field`` (a name is also
+    a folder of the data and results trees: no other text may reach a path)."""
+    known = experiment_names()
+    if str(name) not in known:
+        raise ConfigError(field, f"unknown experiment '{name}'", f"choose one of {sorted(known)}")
+    return str(name)
 
 
 def robots_dir() -> Path:

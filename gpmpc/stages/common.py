@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import gpmpc
 from gpmpc.errors import ConfigError
+from gpmpc.resources import known_experiment
 from gpmpc.robots.planar2 import Planar2Arm
 from gpmpc.sim.erk4 import ERK4Simulator
 from gpmpc.trajectories.planar import curve_from_config, joint_reference
@@ -59,7 +60,7 @@ def gp_source_path(cfg: DictConfig) -> Path:
     """The GP artifact controller=gp_mpc loads: that of ``experiment.gp_source`` at this run's train variant, or at
     ``experiment.gp_variant`` when set (e.g. "" for the GP of the source's default run, used by every seed of a
     study: its runs are keyed by ``paths.variant`` but share one GP)."""
-    source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
+    source = known_experiment(cfg.experiment.get("gp_source", cfg.experiment.name), "experiment.gp_source")
     fixed = cfg.experiment.get("gp_variant")
     if fixed is None:
         return gp_artifact_path(cfg, source)

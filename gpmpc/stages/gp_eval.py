@@ -17,6 +17,7 @@ from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError
 from gpmpc.gp import GPDataset, GPModel
 from gpmpc.logs.reader import read_log
+from gpmpc.resources import known_experiment
 from gpmpc.stages import common
 from gpmpc.stages.provenance import check_collect_log
 
@@ -61,7 +62,7 @@ def heldout_data(cfg: DictConfig, other: str):
     from gpmpc.stages.train import dataset_from_log
 
     log = read_log(
-        common.collect_log_path(cfg, other),
+        common.collect_log_path(cfg, known_experiment(other, "eval_on")),
         producer=common.producer(cfg, "collect", f"gpmpc collect experiment={other}"),
         require_topics=("/state/measured", "/control/u"),
     )

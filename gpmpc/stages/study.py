@@ -27,7 +27,7 @@ from gpmpc import closed_loop as ch
 from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.reader import LogData, read_log
-from gpmpc.resources import conf_dir
+from gpmpc.resources import experiment_names
 from gpmpc.stages import common
 
 NEEDED = (ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER, ch.T_TAU)
@@ -113,7 +113,7 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
                 "null (every system) or e.g. study.include=[planar2]",
             )
         systems = {k: v for k, v in systems.items() if k in {str(i) for i in include}}
-    known = {p.stem for p in (conf_dir() / "experiment").glob("*.yaml")}
+    known = experiment_names()
     for label, exp in systems.items():
         if exp not in known:
             raise ConfigError(

@@ -141,14 +141,17 @@ def test_heldout_figure_is_keyed_by_variant(tmp_path):
 
 
 def test_eval_on_missing_experiment_fails_clearly_before_training(collected, monkeypatch):
-    cfg = compose_cfg(["experiment=planar2_train", "gp=vfe", "eval_on=planar2_nowhere", *TINY, *TINY_GP], collected)
-
     def no_training(*args, **kwargs):
         raise AssertionError("trained before the held-out log was checked")
 
     monkeypatch.setattr(train, "fit_with_history", no_training)
-    with pytest.raises(MissingInputError, match="gpmpc collect experiment=planar2_nowhere"):
-        train.run(cfg)
+    base = ["experiment=planar2_train", "gp=vfe", *TINY, *TINY_GP]
+    with pytest.raises(MissingInputError, match="gpmpc collect experiment=ur10e_lab_joint"):  # known, not collected
+        train.run(compose_cfg([*base, "eval_on=ur10e_lab_joint"], collected))
+    for name in ("planar2_nowhere", "../../tmp"):  # not an experiment: never a path
+        with pytest.raises(ConfigError) as err:
+            train.run(compose_cfg([*base, f"eval_on={name}"], collected))
+        assert err.value.field == "eval_on"
 
 
 def test_default_train_has_no_heldout_evaluation(collected):
