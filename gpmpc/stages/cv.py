@@ -183,6 +183,23 @@ def _as_list(value: Any, field: str) -> list:
     return list(value)
 
 
+def _check_studies(cfg: DictConfig, studies: list, n_train: int) -> None:
+    """Every method and M~ of the chosen studies before any fit (each fold trains on at least ``n_train``)."""
+    c = cfg.cv
+    if "methods" in studies:
+        for name in _as_list(c.compare, "cv.compare"):
+            _method_cfg(cfg, str(name))
+    if "inducing" in studies:
+        _method_cfg(cfg, str(c.sweep_method))
+        for m in _as_list(c.sweep_num_inducing, "cv.sweep_num_inducing"):
+            if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= n_train:
+                raise ConfigError(
+                    "cv.sweep_num_inducing",
+                    f"{m!r} is not an integer in [1, {n_train}] (the smallest fold's training samples)",
+                    "e.g. cv.sweep_num_inducing=[5,10,20]",
+                )
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     from gpmpc.stages.figures import cv_inducing, cv_methods
     from gpmpc.stages.train import dataset_from_log
@@ -203,6 +220,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     data = dataset_from_log(log, float(cfg.sim.control_period))
     k, seed = int(c.folds), int(cfg.seed)
     time_block_folds(data.num_samples, k)  # validate K before any training
+    _check_studies(cfg, studies, data.num_samples - -(-data.num_samples // k))  # the smallest training set
     exp_dir = Path(cfg.paths.results_dir) / exp
     fig_dir = Path(cfg.paths.results_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)

@@ -209,3 +209,22 @@ def test_bench_gp_writes_records_with_the_issue_keys(collected):
         assert r["train_s"] > 0 and r["baseline_train_s"] > 0
     assert (recs[2]["n_train"], recs[2]["n_inputs"], recs[2]["n_outputs"]) == (60, 18, 6)
     assert recs[0]["optimizer"] == "lbfgs" and recs[0]["n_train"] == 40
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["cv.sweep_num_inducing=[5,0]"],
+        ["cv.sweep_num_inducing=[5,100000]"],
+        ["cv.studies=[inducing]", "cv.sweep_method=fitcc"],
+        ["cv.compare=[vfe,svgpp]"],
+    ],
+)
+def test_bad_study_settings_fail_before_any_fit(collected, monkeypatch, overrides):
+    def no_fit(*args, **kwargs):
+        raise AssertionError("a fold was fitted before the study settings were checked")
+
+    monkeypatch.setattr(cv, "cross_validate", no_fit)
+    with pytest.raises(ConfigError) as err:
+        cv.run(compose_cfg(["experiment=planar2_train", *TINY, *overrides], collected))
+    assert err.value.field in ("cv.sweep_num_inducing", "cv.methods")
