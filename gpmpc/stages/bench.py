@@ -20,6 +20,7 @@ from gpmpc.atomic import atomic_write_text
 from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
+from gpmpc.stages.bench_checks import check_solver_settings
 from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine, probe_figures, probe_ns
 from gpmpc.stages.rollout import build_controller
 
@@ -109,7 +110,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         )
     if not isinstance(b.get("controllers"), DictConfig) or not b.controllers:
         raise ConfigError("bench.controllers", "must map names to controller configs", "see conf/bench/solver.yaml")
-    _check_settings(b)
+    check_solver_settings(b)
     records = []
     skip = {str(n) for n in (b.get("skip") or [])}
     systems = b.get("systems") or {}
@@ -227,28 +228,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
     common.progress(f"[bench] wrote {out}.json ({len(records)} new of {len(merged)} records)")
     return {"records": records}
-
-
-def _check_settings(b: DictConfig) -> None:
-    """The run-count settings are positive and every controller named in skip / systems / reference_scale /
-    baselines is one of bench.controllers (a misspelt name would otherwise be ignored)."""
-    for key, low in (("repeats", 1), ("sqp_max_iter", 1), ("noise_probe_iterations", 0)):
-        value = b.get(key, low)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ConfigError(f"bench.{key}", f"must be an integer >= {low}, got {value!r}", f"e.g. bench.{key}=1")
-    tol = b.get("sqp_tol", 1e-8)
-    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (np.isfinite(tol) and tol > 0):
-        raise ConfigError("bench.sqp_tol", f"must be a positive number, got {tol!r}", "e.g. bench.sqp_tol=1e-8")
-    known = sorted(str(n) for n in b.controllers)
-    named = [("skip", n) for n in (b.get("skip") or [])]
-    for field in ("systems", "reference_scale", "baselines"):
-        named += [(field, n) for n in (b.get(field) or {})]
-    named += [("baselines", v) for v in (b.get("baselines") or {}).values()]
-    for field, name in named:
-        if str(name) not in known:
-            raise ConfigError(
-                f"bench.{field}", f"names controller '{name}', which is not in bench.controllers", f"use one of {known}"
-            )
 
 
 def _add_baseline_ratios(records: list[dict], baselines) -> None:

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, open_dict
 from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError
 from gpmpc.stages import common
+from gpmpc.stages.bench_checks import check_gp_settings
 from gpmpc.stages.bench_gp_data import LBFGS_ONLY_KEYS as LBFGS_ONLY_KEYS
 from gpmpc.stages.bench_gp_data import NEUTRAL_VALUES as NEUTRAL_VALUES
 from gpmpc.stages.bench_gp_data import PRIOR_KEYS as PRIOR_KEYS
@@ -40,38 +41,6 @@ def _seeds(b: DictConfig, seed: int) -> list[int]:
     if n < 1:
         raise ConfigError("bench.cv_seeds", f"must be >= 1, got {n}", "set bench.cv_seeds=1 (one seed) or more")
     return [seed + i for i in range(n)]
-
-
-def _check_settings(b: DictConfig) -> None:
-    """The benchmark's own settings, before any data is read or fit run: methods that have a gp config, at least one
-    data set, and counts and tolerances in range (each error names its field)."""
-    for method in b.compare:
-        if str(method) not in b.methods:
-            raise ConfigError(
-                "bench.compare",
-                f"no gp config for method '{method}'",
-                f"use one of {sorted(map(str, b.methods))} or add it to the defaults of conf/bench/gp.yaml",
-            )
-    if not b.datasets:
-        raise ConfigError("bench.datasets", "names no data set", "e.g. bench.datasets=[ur10e_joint]")
-
-    def integer(key: str, low: int, allow_null: bool = False) -> None:
-        value = b.get(key)
-        if value is None and allow_null:
-            return
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ConfigError(f"bench.{key}", f"must be an integer >= {low}, got {value!r}", f"e.g. bench.{key}={low}")
-
-    integer("folds", 2)
-    integer("num_inducing", 1)
-    integer("baseline_iterations", 0)
-    integer("max_samples", int(b.folds), allow_null=True)  # each fold needs a sample
-    for key, positive in (("noise_sems", False), ("baseline_learning_rate", True)):
-        value = b.get(key)
-        number = isinstance(value, int | float) and not isinstance(value, bool) and bool(np.isfinite(value))
-        if not number or value < 0 or (positive and value == 0):
-            what = "a positive number" if positive else "a number >= 0"
-            raise ConfigError(f"bench.{key}", f"must be {what}, got {value!r}", "see conf/bench/gp.yaml")
 
 
 def _cv_summary(rmse: np.ndarray, prefix: str) -> dict:
@@ -187,7 +156,7 @@ def _main_figures(data, g: DictConfig, b: DictConfig, seeds: list[int]) -> dict:
 def run_gp(cfg: DictConfig) -> dict[str, Any]:
     """`gpmpc bench gp`: one record per (dataset, method); see conf/bench/gp.yaml."""
     b = cfg.bench
-    _check_settings(b)
+    check_gp_settings(b)
     cache = _FitCache(b.get("baseline_cache"))
     seeds = _seeds(b, int(cfg.seed))
     _warm_up(b)
