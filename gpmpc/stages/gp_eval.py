@@ -70,13 +70,12 @@ def heldout_data(cfg: DictConfig, other: str):
     return dataset_from_log(log, float(cfg.sim.control_period))
 
 
-def evaluate_on(cfg: DictConfig, model: GPModel, other: str, data=None) -> dict[str, Any]:
-    """Evaluate ``model`` on data/<other>/collect.mcap (``data``: its :func:`heldout_data`, read when None): writes
-    the CSV (:func:`eval_csv_path`) and the Fig. 6.13 figure to results/figures/; returns {"experiment", "n", "rmse",
-    "mae", "coverage_2sigma", "csv", "figure"}."""
+def evaluate_on(cfg: DictConfig, model: GPModel, other: str, data) -> dict[str, Any]:
+    """Evaluate ``model`` on ``data``, the :func:`heldout_data` of experiment ``other``: writes the CSV
+    (:func:`eval_csv_path`) and the Fig. 6.13 figure to results/figures/; returns {"experiment", "n", "rmse", "mae",
+    "coverage_2sigma", "csv", "figure"}."""
     from gpmpc.stages.figures import gp_heldout
 
-    data = heldout_data(cfg, other) if data is None else data
     res = heldout_metrics(model, data)
     mean, std = res.pop("_mean"), res.pop("_std")
     table = pd.DataFrame(
