@@ -53,13 +53,16 @@ mpc:
     # riccati reads the same keys (ric_alg: 0 or -1 only) plus its own, with defaults in gpmpc/ocp/qp/riccati.py
     # (DEFAULT_RICCATI_SETTINGS): mu0, t_min (cold start t * lam and smallest slack), tau (fraction to the boundary,
     # -> 1 as the complementarity falls), sigma (centring without pred_corr), flags (its compiler flags,
-    # default [-O3, -march=native]: this CPU's vector unit; the build cache is keyed by the CPU it was built for).
+    # default [-O3, -march=native]: this CPU's vector unit; the build cache is keyed by the CPU it was built for),
+    # split (true: states and inputs that no stage matrix couples, e.g. the joints of linear_mpc's feedback-linearised
+    # arm, get one small Riccati recursion each; exact, checked against the QP data at every matrix change,
+    # gpmpc/ocp/qp/riccati_blocks.py).
     # res_*_max 1e-5: the thesis' "KKT tolerance 1e-5" (§6.1; acados' qp_tol sets all four). Before: 1e-8. On held-out
     # references (trajectory.seed=999, 4 s; study_ur10e_joint and study_planar2, GP-MPC and NMPC) 1e-5 changed no
     # RMSE by more than 6e-5 relative and cut the UR10e feedback median from 0.41 to 0.33 ms (GP-MPC), 0.31 to 0.22 ms
     # (NMPC). The same values in linear_mpc.yaml and nmpc.yaml.
     hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-5, res_b_max: 1.0e-5, res_d_max: 1.0e-5, res_m_max: 1.0e-5,
-            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native]}  # riccati only
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: true}  # riccati only
   jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

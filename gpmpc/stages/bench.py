@@ -193,6 +193,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 "controller": str(name),
                 "horizon": N,
                 "qp_solver": str(getattr(ctrl, "qp_solver", "osqp")),
+                # independent blocks of the riccati back end's stage variables (hpipm.split; 1: one recursion)
+                "qp_blocks": _qp_blocks(ctrl),
                 "steps": len(res),
                 "t_total_median_ms": float(np.median(tot)),
                 "t_total_p99_ms": float(np.percentile(tot, 99)),
@@ -243,6 +245,12 @@ def _add_baseline_ratios(records: list[dict], baselines) -> None:
         r["p99_ratio_to_baseline"] = r["t_total_p99_ms"] / base["t_total_p99_ms"]
 
 
+def _qp_blocks(ctrl: Any) -> int:
+    """Independent blocks the riccati back end splits the stage variables into (1 on other back ends)."""
+    blocks = getattr(getattr(getattr(ctrl, "solver", None), "qp", None), "blocks", None)
+    return 1 if blocks is None else int(blocks.count)
+
+
 def _profile_fields(rec: _Recorder) -> dict[str, Any]:
     """Per-step breakdown of the RTI phases (medians over the steps, ms): the QP solver call vs the Python around it
     (data movement, crossings, setup), iterations, solver calls, presolved steps and steps touching a bound."""
@@ -263,6 +271,7 @@ def _profile_fields(rec: _Recorder) -> dict[str, Any]:
         # prepare total minus that update and that C call
         "t_prep_python_overhead_median_ms": med(prep - prep_qp - prep_c) * 1e-6,
         "qp_iterations_median": med(iters),
+        "qp_iterations_p99": float(np.percentile(iters, 99)),  # deterministic, unlike the timings
         "qp_calls_mean": float(np.mean(calls)),
         "share_steps_presolved": float(np.mean(pre)),  # QP solved by the equality presolve, no solver call
         "share_steps_bounds_active": float(np.mean(rec.active)),  # plan on an x or u bound (RTISolver.bounds_active)

@@ -56,6 +56,9 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
     assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
     assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
     assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0
+    assert off["qp_iterations_p99"] >= off["qp_iterations_median"]
+    # the planar arm's feedback-linearised joints: one riccati recursion each; HPIPM has no blocks
+    assert (off["qp_blocks"], base["qp_blocks"]) == (2, 1)
 
 
 def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):

@@ -33,7 +33,7 @@ DEFAULT_NATIVE_SETTINGS: dict = {
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 #: options of the riccati back end only (gpmpc.ocp.qp.riccati.DEFAULT_RICCATI_SETTINGS): the controller configs share
 #: one interior-point options mapping between riccati and the HPIPM adapters, which leave these out
-RICCATI_ONLY = ("mu0", "t_min", "tau", "sigma", "flags")
+RICCATI_ONLY = ("mu0", "t_min", "tau", "sigma", "flags", "split")
 
 
 def without_riccati_only(options: Mapping) -> dict:

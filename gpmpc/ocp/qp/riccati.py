@@ -1,7 +1,9 @@
 """Our own interior-point QP core: a Riccati recursion generated for the OCP's dimensions (back end ``riccati``).
 
-The C solver (``riccati_ipm.c``: the interior-point method, ``riccati_lq.c``: the Riccati recursion, ``riccati_io.c``:
-data in and out, ``riccati_ipm.h``: shared definitions and the dense kernels) is a primal-dual interior-point method
+The C solver (``riccati_ipm.c``: the interior-point method, ``riccati_lq.c``: the Riccati recursion,
+``riccati_blocks.c``: the same recursion block by block for QPs whose stage variables split into independent groups
+(option ``split``, :mod:`gpmpc.ocp.qp.riccati_blocks`), ``riccati_io.c``: data in and out, ``riccati_ipm.h``: shared
+definitions and the dense kernels) is a primal-dual interior-point method
 (Mehrotra predictor-corrector) whose Newton systems are solved by the classical Riccati recursion of the
 stage-structured QP, with soft constraints eliminated row by row (the header of ``riccati_ipm.c`` has the equations).
 It is compiled once per OCP shape (N, nx, nu, path rows, soft flags) with the sizes as constants, so every loop has a
@@ -31,15 +33,18 @@ from gpmpc.ocp.build_cache import cache_dir, check_toolchain, native_target
 from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
 from gpmpc.ocp.qp.hpipm_shim import GLUE_SOURCES, dptr, iptr, library_key, load_solver_library
+from gpmpc.ocp.qp.riccati_blocks import StageBlocks, single_block, stage_blocks
 
 _DIR = Path(__file__).parent
-_SOURCES = (*(_DIR / f for f in ("riccati_ipm.c", "riccati_lq.c", "riccati_io.c")), *GLUE_SOURCES)  # compiled together
+_C_FILES = ("riccati_ipm.c", "riccati_lq.c", "riccati_blocks.c", "riccati_io.c")
+_SOURCES = (*(_DIR / f for f in _C_FILES), *GLUE_SOURCES)  # compiled together
 _HEADERS = (_DIR / "riccati_ipm.h",)
 
 #: options of the riccati back end: HPIPM's (hpipm_options.DEFAULT_NATIVE_SETTINGS) plus
 #: mu0: complementarity t * lam of a cold start; t_min: smallest slack of a cold start (in the constraint's units);
 #: tau: fraction of the step to the boundary; sigma: centring factor without pred_corr; flags: compiler flags of
-#: the solver (added to the codegen flags; -march=native: this CPU's vector instructions).
+#: the solver (added to the codegen flags; -march=native: this CPU's vector instructions); split: solve groups of
+#: states and inputs that no stage matrix couples by one small Riccati recursion each (exact; riccati_blocks.py).
 DEFAULT_RICCATI_SETTINGS: dict = {
     **DEFAULT_NATIVE_SETTINGS,
     "mu0": 1.0,
@@ -47,6 +52,7 @@ DEFAULT_RICCATI_SETTINGS: dict = {
     "tau": 0.995,
     "sigma": 0.1,
     "flags": ["-O3", "-march=native"],
+    "split": True,
 }
 
 
@@ -78,9 +84,19 @@ class RiccatiBackend(HPIPMNativeBackend):
                 raise ConfigError(f"hpipm.{key}", f"must be > 0, got {o[key]}", f"e.g. {key}: 1.0")
         if int(o["iter_max"]) < 1 or int(o["warm_iter_max"]) < 1:
             raise ConfigError("hpipm.iter_max", "iteration limits must be >= 1", "e.g. iter_max: 100")
+        if not isinstance(o["split"], bool):
+            raise ConfigError("hpipm.split", f"must be true or false, got {o['split']!r}", "e.g. split: true")
+
+    def setup(self, P, q, A, l, u) -> float:
+        """As the HPIPM adapter's, with the independent blocks of the stage variables found first (they shape the
+        compiled solver; :mod:`gpmpc.ocp.qp.riccati_blocks`)."""
+        self.blocks = single_block(self.nx, self.nu)
+        if self.options["split"]:
+            self.blocks = stage_blocks(P, A, N=self.N, nx=self.nx, nu=self.nu, nh=self.nh)
+        return super().setup(P, q, A, l, u)
 
     def _create_native(self, dims: dict) -> tuple[ctypes.CDLL, int, str]:
-        so, self.build_s = _load(self.build, self._shape(), [str(f) for f in self.options["flags"]])
+        so, self.build_s = _load(self.build, self._shape(), [str(f) for f in self.options["flags"]], self.blocks)
         o = self.options
         opts_i = np.array(
             [
@@ -96,7 +112,14 @@ class RiccatiBackend(HPIPMNativeBackend):
             [float(o[k]) for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max", "mu0", "t_min", "tau", "sigma")]
         )
         ptr = so.gp_ric_create(*self._shape(), iptr(opts_i), dptr(opts_d))
+        so.gp_ric_blocked.argtypes, so.gp_ric_blocked.restype = [ctypes.c_void_p], ctypes.c_int
         return so, ptr, "gp_ric"
+
+    @property
+    def split_active(self) -> bool:
+        """True when the last solve ran one Riccati recursion per block (``split``, :attr:`blocks`; False when the
+        QP has one block or its stage matrices coupled two blocks)."""
+        return bool(self._so.gp_ric_blocked(self._h.ptr))
 
     def _shape(self) -> tuple[int, ...]:
         return self.N, self.nx, self.nu, self.nh, int(self.soft_x), int(self.soft_h)
@@ -110,14 +133,17 @@ class RiccatiBackend(HPIPMNativeBackend):
         return res
 
 
-def _load(build: Mapping, shape: tuple[int, ...], own_flags: list[str]) -> tuple[ctypes.CDLL, float]:
-    """The solver compiled for ``shape`` (N, nx, nu, ng, soft_x, soft_g), built into the codegen cache on first use,
-    and the build time [s] (0 when cached)."""
+def _load(
+    build: Mapping, shape: tuple[int, ...], own_flags: list[str], blocks: StageBlocks | None = None
+) -> tuple[ctypes.CDLL, float]:
+    """The solver compiled for ``shape`` (N, nx, nu, ng, soft_x, soft_g) and ``blocks`` (None: one), built into the
+    codegen cache on first use, and the build time [s] (0 when cached)."""
     b = dict(build or {})
     compiler_name = str(b.get("compiler", "gcc"))
     flags = [*[str(f) for f in b.get("flags", [])], *own_flags]
     compiler = check_toolchain(compiler_name, flags)
     macros = [f"-D{k}={v}" for k, v in zip(("NN", "NX", "NU", "NG", "SOFTX", "SOFTG"), shape, strict=True)]
+    macros += blocks.macros() if blocks is not None else []
     native = native_target(compiler, flags)
     texts = [f.read_text() for f in (*_SOURCES, *_HEADERS)]
     key = library_key(*texts, compiler_name, " ".join(flags), " ".join(macros), native)

@@ -49,27 +49,33 @@ static double residuals(solver *s, double *res) {
     for (int k = 0; k <= NN; k++) {
         double *g = s->rs + k * NW, *gu = g, *gx = g + NU; /* [u; x] */
         const double *x = v->x + k * NX, *u = v->u + k * NU;
-        const double *Q = s->in[I_Q] + k * NX * NX, *q = s->in[I_q] + k * NX;
+        const double *q = s->in[I_q] + k * NX, *r = s->in[I_r] + k * NU, *pk = v->pi + k * NX;
+        double *rb = s->rb + k * NX; /* A x + B u + b - x_{k+1} */
         for (int i = 0; i < NX; i++) gx[i] = q[i];
-        gemv(NX, NX, Q, x, gx, 1);
+        for (int i = 0; i < NU; i++) gu[i] = k < NN ? r[i] : 0.0;
         if (k < NN) {
-            const double *S = s->in[I_S] + k * NU * NX, *R = s->in[I_R] + k * NU * NU, *r = s->in[I_r] + k * NU;
-            const double *pk = v->pi + k * NX;
-            for (int i = 0; i < NU; i++) gu[i] = r[i];
-            gemv(NU, NU, R, u, gu, 1);
-            gemv(NU, NX, S, x, gu, 1);
-            gemv(NU, NX, s->BT + k * NU * NX, pk, gu, 1);
-            gemv(NX, NU, s->ST + k * NX * NU, u, gx, 1);
-            gemv(NX, NX, s->AT + k * NX * NX, pk, gx, 1);
-            double *rb = s->rb + k * NX; /* A x + B u + b - x_{k+1} */
             const double *b = s->in[I_b] + k * NX, *x1 = v->x + (k + 1) * NX;
             for (int i = 0; i < NX; i++) rb[i] = b[i] - x1[i];
-            gemv(NX, NX, Ak(s, k), x, rb, 1);
-            gemv(NX, NU, Bk(s, k), u, rb, 1);
-            for (int i = 0; i < NX; i++) req = dmax(req, fabs(rb[i]));
-        } else {
-            for (int i = 0; i < NU; i++) gu[i] = 0.0;
         }
+#if NBK > 1
+        if (s->blocked)
+            ric_stage_products_blocks(s, k, x, u, pk, gx, gu, rb);
+        else
+#endif
+        {
+            gemv(NX, NX, s->in[I_Q] + k * NX * NX, x, gx, 1);
+            if (k < NN) {
+                gemv(NU, NU, s->in[I_R] + k * NU * NU, u, gu, 1);
+                gemv(NU, NX, s->in[I_S] + k * NU * NX, x, gu, 1);
+                gemv(NU, NX, s->BT + k * NU * NX, pk, gu, 1);
+                gemv(NX, NU, s->ST + k * NX * NU, u, gx, 1);
+                gemv(NX, NX, s->AT + k * NX * NX, pk, gx, 1);
+                gemv(NX, NX, Ak(s, k), x, rb, 1);
+                gemv(NX, NU, Bk(s, k), u, rb, 1);
+            }
+        }
+        if (k < NN)
+            for (int i = 0; i < NX; i++) req = dmax(req, fabs(rb[i]));
         if (k > 0)
             for (int i = 0; i < NX; i++) gx[i] -= v->pi[(k - 1) * NX + i];
         /* inequality terms: + a (lam_hi - lam_lo) */
@@ -308,6 +314,16 @@ solver *gp_ric_create(int N, int nx, int nu, int ng, int softx, int softg, const
     return s;
 }
 
+/* 1 when the last solve ran the block recursion of riccati_blocks.c (compiled with blocks, structure held) */
+int gp_ric_blocked(const solver *s) {
+#if NBK > 1
+    return s->blocked;
+#else
+    (void)s;
+    return 0;
+#endif
+}
+
 void gp_ric_bind(solver *s, double **in, int **idx, double **out) {
     for (int k = 0; k < N_IN; k++) s->in[k] = in[k];
     for (int k = 0; k < N_IDX; k++) s->idx[k] = idx[k];
@@ -325,10 +341,17 @@ int gp_ric_solve(solver *s, unsigned int fields, int *iter, double *obj) {
         if (s->in[I_lbx][i] != s->in[I_ubx][i]) return 6;
     ric_load_rows(s);
     const unsigned matrices = (1u << I_A) | (1u << I_B) | (1u << I_S) | (1u << I_C) | (1u << I_D);
-    if ((fields & matrices) || !s->transposed) { /* A', B', S', C', D' only when those changed */
+    const unsigned weights_qr = (1u << I_Q) | (1u << I_R);
+    int changed = (fields & matrices) || !s->transposed;
+    if (changed) { /* A', B', S', C', D' only when those changed */
         ric_transposes(s);
         s->transposed = 1;
     }
+#if NBK > 1
+    if (changed || (fields & weights_qr)) ric_load_blocks(s); /* the block structure holds? (riccati_blocks.c) */
+#else
+    (void)weights_qr;
+#endif
     int guess = s->warm_start >= 1 && (fields & (1u << GUESS_BIT));
     int dual = s->warm_start >= 2 && s->has_iterate && !(fields & (1u << PRIMAL_ONLY_BIT));
     int it = 0, status;

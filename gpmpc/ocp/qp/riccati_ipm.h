@@ -17,6 +17,25 @@
 #define NGP (NG > 0 ? NG : 1) /* array sizes */
 #define MAXD (NW + NX + NG) /* longest accumulator of the dense kernels */
 
+/* independent blocks of the stage variables (gpmpc/ocp/qp/riccati_blocks.py finds them from the QP data): NBK groups
+ * of states and inputs that no stage matrix couples, so every Riccati factor is block diagonal and riccati_blocks.c
+ * runs one small recursion per block. BKX: the states of block 0, then of block 1, ... (block b from BKXO[b] to
+ * BKXO[b + 1], ascending within a block); BKU, BKUO: the same for the inputs; BKXID, BKUID: the block of each state
+ * and input; BKMX, BKMU: the largest block's state and input counts; BKSAME: every block has BKMX states and BKMU
+ * inputs. NBK 1: no blocks. */
+#ifndef NBK
+#define NBK 1
+#endif
+#if NBK > 1
+#if !defined(BKX) || !defined(BKXO) || !defined(BKU) || !defined(BKUO) || !defined(BKXID) || !defined(BKUID) || \
+    !defined(BKMX) || !defined(BKMU)
+#error "compile blocks with -DBKX -DBKXO -DBKU -DBKUO -DBKXID -DBKUID -DBKMX -DBKMU"
+#endif
+#define BKMUP (BKMU > 0 ? BKMU : 1)
+static const int bk_x[NX] = {BKX}, bk_xo[NBK + 1] = {BKXO}, bk_xid[NX] = {BKXID};
+static const int bk_u[NU] = {BKU}, bk_uo[NBK + 1] = {BKUO}, bk_uid[NU] = {BKUID};
+#endif
+
 /* bound arrays: the inputs of hpipm_shim.c, in its order */
 enum { I_A, I_B, I_b, I_Q, I_S, I_R, I_q, I_r, I_lbx, I_ubx, I_lbu, I_ubu, I_C, I_D, I_lg, I_ug, I_Zl, I_Zu, I_zl,
        I_zu, I_lbx_mask, I_ubx_mask, I_lbu_mask, I_ubu_mask, I_lg_mask, I_ug_mask, I_x0, I_u0, N_IN };
@@ -58,6 +77,14 @@ typedef struct {
     double p[(NN + 1) * NX], v[NN * NU];
     double FA[NX * NX], FB[NX * NU];
     int ncomp;
+#if NBK > 1
+    /* per stage and block: the compact A, B, S', Q, R blocks and the factors P, Lr, UT (column-major, leading dimension the
+     * block's size); blocked: the current stage matrices are block diagonal (else the full recursion runs) */
+    double bA[NN][NBK][BKMX * BKMX], bB[NN][NBK][BKMX * BKMUP], bST[NN][NBK][BKMX * BKMUP];
+    double bQ[NN + 1][NBK][BKMX * BKMX], bR[NN][NBK][BKMUP * BKMUP];
+    double bP[NN + 1][NBK][BKMX * BKMX], bL[NN][NBK][BKMUP * BKMUP], bUT[NN][NBK][BKMX * BKMUP];
+    int blocked;
+#endif
 } solver;
 
 SI double dmax(double a, double b) { return a > b ? a : b; }
@@ -136,5 +163,28 @@ void ric_write_solution(solver *s, double *obj);
 void ric_transposes(solver *s);
 int ric_factorise(solver *s);
 void ric_solve_lq(solver *s, iterate *d);
+
+/* riccati_blocks.c (NBK > 1) */
+void ric_load_blocks(solver *s);
+int ric_factorise_blocks(solver *s);
+void ric_solve_blocks(solver *s, iterate *d);
+void ric_stage_products_blocks(const solver *s, int k, const double *x, const double *u, const double *pk,
+                               double *gx, double *gu, double *rb);
+SI int chol(int n, double *M) { /* L L' = M (n x n, column-major lower part); 0 when M is not positive definite */
+    for (int j = 0; j < n; j++) {
+        double d = M[j + j * n];
+        for (int k = 0; k < j; k++) d -= M[j + k * n] * M[j + k * n];
+        if (!(d > 0.0)) return 0;
+        d = sqrt(d);
+        M[j + j * n] = d;
+        double inv = 1.0 / d;
+        for (int i = j + 1; i < n; i++) {
+            double a = M[i + j * n];
+            for (int k = 0; k < j; k++) a -= M[i + k * n] * M[j + k * n];
+            M[i + j * n] = a * inv;
+        }
+    }
+    return 1;
+}
 
 #endif

@@ -15,24 +15,6 @@ void ric_transposes(solver *s) {
     }
 }
 
-/* L L' = M (n x n, column-major lower part); returns 0 when M is not positive definite */
-SI int chol(int n, double *M) {
-    for (int j = 0; j < n; j++) {
-        double d = M[j + j * n];
-        for (int k = 0; k < j; k++) d -= M[j + k * n] * M[j + k * n];
-        if (!(d > 0.0)) return 0;
-        d = sqrt(d);
-        M[j + j * n] = d;
-        double inv = 1.0 / d;
-        for (int i = j + 1; i < n; i++) {
-            double a = M[i + j * n];
-            for (int k = 0; k < j; k++) a -= M[i + k * n] * M[j + k * n];
-            M[i + j * n] = a * inv;
-        }
-    }
-    return 1;
-}
-
 /* the reduced Hessian blocks of stage k (eliminated rows included): R + diag W_u + D' W D (NU x NU),
  * S' + C' W D (NX x NU) and Q + diag W_x + C' W C (NX x NX) */
 static void stage_blocks(const solver *s, int k, double *restrict Rt, double *restrict ST, double *restrict Qt) {
@@ -62,6 +44,9 @@ static void stage_blocks(const solver *s, int k, double *restrict Rt, double *re
  * with Rbar = R~ + B' F B, Sbar' = S~' + A' F B, Qbar = Q~ + A' F A, F = P_{k+1}; A', B' kept for the solves.
  * Returns 0 when an Rbar is not positive definite. */
 int ric_factorise(solver *s) {
+#if NBK > 1
+    if (s->blocked) return ric_factorise_blocks(s);
+#endif
     double Rt[NU * NU], ST[NX * NU];
     stage_blocks(s, NN, Rt, ST, s->P + NN * NX * NX);
     for (int k = NN - 1; k >= 0; k--) {
@@ -97,6 +82,12 @@ int ric_factorise(solver *s) {
 
 /* the Riccati solve of the reduced problem (gradient s->h, dynamics residual s->rb) into d (dx, du, dpi) */
 void ric_solve_lq(solver *s, iterate *d) {
+#if NBK > 1
+    if (s->blocked) {
+        ric_solve_blocks(s, d);
+        return;
+    }
+#endif
     double *p = s->p, *v = s->v;
     for (int i = 0; i < NX; i++) p[NN * NX + i] = s->h[NN * NW + NU + i];
     for (int k = NN - 1; k >= 0; k--) {

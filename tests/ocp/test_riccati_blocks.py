@@ -1,0 +1,174 @@
+"""The riccati back end's block split (``hpipm.split``, gpmpc/ocp/qp/riccati_blocks.py and riccati_blocks.c): the
+blocks found from the QP data, the same solutions and iteration counts as the full recursion on a feedback-linearised
+arm with its bounds active, and the fall-back to the full recursion when later stage matrices couple two blocks."""
+
+from __future__ import annotations
+
+import platform
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from gpmpc.control.linear_mpc import LinearMPC
+from gpmpc.errors import ConfigError
+from gpmpc.ocp.problem import OCP
+from gpmpc.ocp.qp import SOLVED, make_qp_backend
+from gpmpc.ocp.qp.riccati_blocks import StageBlocks, single_block, stage_blocks
+from gpmpc.ocp.rti import RTISolver
+from gpmpc.robots.limits import JointLimits
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+TOL = {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10}
+NQ, N = 3, 12
+
+
+def arm(split: bool, jerk: bool = True, flags: tuple[str, ...] = ("-O3", "-march=native")) -> LinearMPC:
+    """Linear MPC of a 3-joint feedback-linearised arm with soft state bounds and tight acceleration limits."""
+    return LinearMPC(
+        limits=JointLimits.symmetric([1.0, 1.2, 1.5], [0.8, 1.0, 1.2], [2.0, 3.0, 2.5]),
+        ts=0.02,
+        horizon=N,
+        q_weight=[1e3, 5e2, 2e3],
+        qd_weight=[10.0, 20.0, 5.0],
+        r_weight=[0.1, 0.2, 0.05],
+        qp_solver="riccati",
+        hpipm={"hpipm": {**TOL, "split": split, "flags": list(flags)}},
+        soft_state={"l1": 1e3, "l2": 1e4},
+        jerk_weight=[5e-4, 1e-3, 2e-4] if jerk else None,
+        unconstrained_first=False,
+        cost_convention="acados",
+    )
+
+
+def reference(t: float) -> np.ndarray:
+    """(N + 1, 2 NQ) joint reference [q, qd] reaching past the angle and velocity limits."""
+    ts = 0.02 * np.arange(N + 1)[:, None] + t
+    w = np.array([2.0, 3.0, 2.5])
+    return np.hstack([1.4 * np.sin(w * ts), 1.4 * w * np.cos(w * ts)])
+
+
+@pytest.mark.parametrize("jerk", [True, False])
+def test_a_feedback_linearised_arm_splits_into_one_block_per_joint(jerk):
+    c = arm(split=True, jerk=jerk)
+    blocks = c.solver.qp.blocks
+    per_joint = [(j, NQ + j, 2 * NQ + j) if jerk else (j, NQ + j) for j in range(NQ)]
+    assert blocks.x == tuple(per_joint)
+    assert blocks.u == tuple((j,) for j in range(NQ))
+    assert arm(split=False, jerk=jerk).solver.qp.blocks.count == 1
+
+
+X86 = platform.machine().lower() in ("x86_64", "amd64")
+
+
+@pytest.mark.parametrize(
+    "fma", [pytest.param(False, marks=pytest.mark.skipif(not X86, reason="-mno-fma is an x86 flag")), True]
+)
+def test_split_and_full_recursion_give_the_same_closed_loop(fma):
+    """The block recursion adds the same products in the same order as the full one, less its exact zeros: without
+    fused multiply-adds (whose placement the compiler picks per loop) the closed loops are bit-identical, with them
+    equal to rounding; the same iteration counts either way. Bounds are active on a third of the steps."""
+    runs = []
+    flags = ("-O3", "-march=native") if fma else ("-O3", "-march=native", "-mno-fma")
+    for split in (True, False):
+        c = arm(split, flags=flags)
+        x = np.zeros(2 * NQ)
+        c.reset(x)
+        plan, iters, used = [], [], []
+        for k in range(60):
+            c.prepare(reference(0.02 * k))
+            res = c.feedback(x)
+            assert not res.failed
+            plan.append(res.u_plan.copy())
+            iters.append(c.solver.last_qp.iterations)
+            used.append(c.solver.qp.split_active)
+            x = c.A @ x + c.B @ res.u  # the prediction model as the plant
+        runs.append((np.array(plan), np.array(iters), np.array(used)))
+    (pa, ia, ua), (pb, ib, ub) = runs
+    assert ua.all() and not ub.any()
+    np.testing.assert_array_equal(ia, ib)
+    if fma:
+        np.testing.assert_allclose(pa, pb, rtol=0.0, atol=1e-6 * np.abs(pb).max())
+    else:
+        np.testing.assert_array_equal(pa, pb)
+    limits = np.array([2.0, 3.0, 2.5])
+    assert np.mean(np.any(np.abs(pb[:, 0]) > 0.999 * limits, axis=1)) > 0.3  # the acceleration bounds bite
+
+
+def drifting_ocp() -> OCP:
+    """Two decoupled double integrators at the origin whose dynamics couple away from it (x0 * x1 terms)."""
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+    dt = 0.05
+    F = ca.Function(
+        "F",
+        [x, u],
+        [ca.vertcat(x[0] + dt * x[2], x[1] + dt * x[3], x[2] + dt * (u[0] + 2.0 * x[0] * x[1]), x[3] + dt * u[1])],
+    )
+    return OCP(
+        N=10,
+        nx=4,
+        nu=2,
+        F=F,
+        Q=np.diag([10.0, 10.0, 1.0, 1.0]),
+        R=0.1 * np.eye(2),
+        P=np.diag([20.0, 20.0, 2.0, 2.0]),
+        x_min=np.full(4, -2.0),
+        x_max=np.full(4, 2.0),
+        u_min=np.full(2, -1.0),
+        u_max=np.full(2, 1.0),
+    )
+
+
+def test_a_qp_that_couples_the_blocks_later_takes_the_full_recursion():
+    ref = np.tile([1.5, -1.2, 0.0, 0.0], (11, 1))
+    x0 = np.array([0.3, 0.4, 0.0, 0.0])
+    out = []
+    for split in (True, False):
+        s = RTISolver(drifting_ocp(), {"backend": "riccati", "hpipm": {**TOL, "split": split}})
+        assert s.qp.blocks.count == (2 if split else 1)  # found at the origin linearisation
+        s.reset(x0)
+        s.prepare(ref)
+        r = s.feedback(x0)
+        assert r.status == SOLVED and not s.qp.split_active  # x0 * x1 != 0: the blocks are coupled
+        out.append(s._z.copy())
+    np.testing.assert_array_equal(out[0], out[1])  # the same code path: the same numbers
+
+
+def test_blocks_of_coupled_or_path_constrained_qps_are_one():
+    rng = np.random.default_rng(0)
+    nx, nu, N_ = 3, 2, 4
+    P = sp.eye((N_ + 1) * nx + N_ * nu, format="csc")
+    A = sp.random((N_ + 1) * nx, (N_ + 1) * nx + N_ * nu, density=0.6, random_state=rng, format="csc")
+    assert stage_blocks(P, A, N=N_, nx=nx, nu=nu, nh=0).count == 1
+    assert stage_blocks(P, sp.csc_matrix(A.shape), N=N_, nx=nx, nu=nu, nh=1) == single_block(nx, nu)
+    # no coupling at all: every state and input alone (inputs coupled to no state form blocks of their own)
+    b = stage_blocks(P, sp.csc_matrix(A.shape), N=N_, nx=nx, nu=nu, nh=0)
+    assert b.x == ((0,), (1,), (2,), (), ()) and b.u == ((), (), (), (0,), (1,))
+
+
+def test_macros_describe_the_blocks():
+    b = StageBlocks(x=((0, 2), (1, 3)), u=((0,), (1,)))
+    assert b.macros() == [
+        "-DNBK=2",
+        "-DBKX=0,2,1,3",
+        "-DBKXO=0,2,4",
+        "-DBKU=0,1",
+        "-DBKUO=0,1,2",
+        "-DBKXID=0,1,0,1",
+        "-DBKUID=0,1",
+        "-DBKMX=2",
+        "-DBKMU=1",
+        "-DBKSAME=1",
+    ]
+    assert "-DBKSAME=1" not in StageBlocks(x=((0, 2), (1,)), u=((0,), (1,))).macros()
+    assert single_block(4, 2).macros() == []
+
+
+def test_split_must_be_a_boolean():
+    with pytest.raises(ConfigError) as e:
+        make_qp_backend(
+            "riccati", {"N": 2, "nx": 2, "nu": 1, "nh": 0, "soft_x": False, "soft_h": False, "hpipm": {"split": 1}}
+        )
+    assert e.value.field == "hpipm.split"
