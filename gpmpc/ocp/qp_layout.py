@@ -71,10 +71,13 @@ class QPLayout:
         )
 
 
-def backend_settings(ocp: OCP, qp_settings: Mapping | None, build: Mapping) -> tuple[str, dict]:
+def backend_settings(
+    ocp: OCP, qp_settings: Mapping | None, build: Mapping, fixed_matrices: bool = False
+) -> tuple[str, dict]:
     """(back-end name, adapter settings) for ``qp_settings`` (key ``backend``, see :class:`gpmpc.ocp.rti.RTISolver`):
-    the stage-structured adapters (riccati, hpipm, hpipm_casadi) get the OCP layout; ``riccati`` and ``hpipm`` fall back
-    to ``hpipm_casadi`` without a C compiler."""
+    the stage-structured adapters (riccati, hpipm, hpipm_casadi) get the OCP layout, riccati also whether the QP's
+    matrices are the same at every step (``fixed_matrices``); ``riccati`` and ``hpipm`` fall back to ``hpipm_casadi``
+    without a C compiler."""
     N, nx, nu = ocp.N, ocp.nx, ocp.nu
     settings = dict(qp_settings or {})
     backend = str(settings.pop("backend", "osqp"))
@@ -86,6 +89,8 @@ def backend_settings(ocp: OCP, qp_settings: Mapping | None, build: Mapping) -> t
         backend = "hpipm_casadi"  # which leaves riccati's own options out (hpipm_options.hpipm_settings)
     if backend in ("hpipm", "riccati"):  # a C solver on the stage structure, native soft constraints
         settings.update(N=N, nx=nx, nu=nu, soft_x=ocp.soft, nh=ocp.nh, soft_h=ocp.h_soft, **build)
+        if backend == "riccati":
+            settings["fixed_matrices"] = bool(fixed_matrices)
     elif backend == "hpipm_casadi":  # CasADi's conic interface: slacks extend the stage inputs
         slack_stage = np.concatenate(
             [

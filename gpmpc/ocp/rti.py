@@ -101,7 +101,7 @@ class RTISolver(RTIStructure):
         self.accept_inaccurate = bool(accept_inaccurate)
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
         build = {k: self.codegen[k] for k in ("cache_dir", "compiler", "flags")}
-        self.qp = make_qp_backend(*backend_settings(ocp, qp_settings, build))
+        self.qp = make_qp_backend(*backend_settings(ocp, qp_settings, build, self._fixed_qp_matrices()))
         self._init_layout()
         self._init_iterates()
         self._init_vectors()

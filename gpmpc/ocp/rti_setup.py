@@ -101,7 +101,7 @@ class RTIStructure:
     def _fixed_qp_matrices(self) -> bool:
         """True when P and A of the QP are the same at every step (only q, l, u change)."""
         ocp = self.ocp
-        if not ocp.affine or self.nh or ocp.margin_fn is not None:
+        if not ocp.affine or ocp.nh or ocp.margin_fn is not None:
             return False
         return all(fn is None or constant_jacobian(fn) for fn in (ocp.residual, ocp.terminal_residual))
 

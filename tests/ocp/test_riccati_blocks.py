@@ -1,6 +1,7 @@
-"""The riccati back end's block split (``hpipm.split``, gpmpc/ocp/qp/riccati_blocks.py and riccati_blocks.c): the
-blocks found from the QP data, the same solutions and iteration counts as the full recursion on a feedback-linearised
-arm with its bounds active, and the fall-back to the full recursion when later stage matrices couple two blocks."""
+"""The riccati back end's block split (``hpipm.split``; gpmpc/ocp/qp/riccati_blocks.py, riccati_blocks.c,
+riccati_split.py, riccati_split.c) on a feedback-linearised arm with its bounds active: the blocks found from the QP
+data; one QP per block (fixed matrices) solving the whole QP; one Riccati recursion per block (matrices that may change)
+equal to the full recursion, and the full recursion when later stage matrices couple two blocks."""
 
 from __future__ import annotations
 
@@ -13,12 +14,13 @@ import pytest
 import scipy.sparse as sp
 
 from gpmpc.control.linear_mpc import LinearMPC
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, SolverError
 from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, make_qp_backend
 from gpmpc.ocp.qp.riccati_blocks import StageBlocks, single_block, stage_blocks
 from gpmpc.ocp.rti import RTISolver
 from gpmpc.robots.limits import JointLimits
+from tests.ocp.test_riccati import kkt_violation
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
 TOL = {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10}
@@ -63,38 +65,100 @@ def test_a_feedback_linearised_arm_splits_into_one_block_per_joint(jerk):
 X86 = platform.machine().lower() in ("x86_64", "amd64")
 
 
+def closed_loop(c: LinearMPC, steps: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plans, reported IPM iterations and split_active of ``steps`` RTI steps, the prediction model as the plant."""
+    x = np.zeros(2 * NQ)
+    c.reset(x)
+    plan, iters, used = [], [], []
+    for k in range(steps):
+        c.prepare(reference(0.02 * k))
+        res = c.feedback(x)
+        assert not res.failed
+        plan.append(res.u_plan.copy())
+        iters.append(c.solver.last_qp.iterations)
+        used.append(c.solver.qp.split_active)
+        x = c.A @ x + c.B @ res.u
+    return np.array(plan), np.array(iters), np.array(used)
+
+
 @pytest.mark.parametrize(
     "fma", [pytest.param(False, marks=pytest.mark.skipif(not X86, reason="-mno-fma is an x86 flag")), True]
 )
-def test_split_and_full_recursion_give_the_same_closed_loop(fma):
-    """The block recursion adds the same products in the same order as the full one, less its exact zeros: without
-    fused multiply-adds (whose placement the compiler picks per loop) the closed loops are bit-identical, with them
-    equal to rounding; the same iteration counts either way. Bounds are active on a third of the steps."""
-    runs = []
+def test_the_block_recursion_equals_the_full_one(fma, monkeypatch):
+    """One QP, one Riccati recursion per block (split_mode "recursion", the mode of QPs whose matrices may change):
+    the same products in the same order as the full recursion, less its exact zeros. Without fused multiply-adds
+    (whose placement the compiler picks per loop) the closed loops are bit-identical, with them equal to rounding;
+    the same iteration counts either way."""
+    monkeypatch.setattr(RTISolver, "_fixed_qp_matrices", lambda self: False)
     flags = ("-O3", "-march=native") if fma else ("-O3", "-march=native", "-mno-fma")
-    for split in (True, False):
-        c = arm(split, flags=flags)
-        x = np.zeros(2 * NQ)
-        c.reset(x)
-        plan, iters, used = [], [], []
-        for k in range(60):
-            c.prepare(reference(0.02 * k))
-            res = c.feedback(x)
-            assert not res.failed
-            plan.append(res.u_plan.copy())
-            iters.append(c.solver.last_qp.iterations)
-            used.append(c.solver.qp.split_active)
-            x = c.A @ x + c.B @ res.u  # the prediction model as the plant
-        runs.append((np.array(plan), np.array(iters), np.array(used)))
-    (pa, ia, ua), (pb, ib, ub) = runs
+    split, full = arm(True, flags=flags), arm(False, flags=flags)
+    assert (split.solver.qp.split_mode, full.solver.qp.split_mode) == ("recursion", "none")
+    (pa, ia, ua), (pb, ib, ub) = closed_loop(split), closed_loop(full)
     assert ua.all() and not ub.any()
     np.testing.assert_array_equal(ia, ib)
     if fma:
         np.testing.assert_allclose(pa, pb, rtol=0.0, atol=1e-6 * np.abs(pb).max())
     else:
         np.testing.assert_array_equal(pa, pb)
-    limits = np.array([2.0, 3.0, 2.5])
-    assert np.mean(np.any(np.abs(pb[:, 0]) > 0.999 * limits, axis=1)) > 0.3  # the acceleration bounds bite
+
+
+def active_set_reference(d: dict, cache: dict) -> np.ndarray:
+    """The generic QP of ``captured`` solved by qpOASES (an active-set method: exact up to rounding) through CasADi;
+    ``cache`` keeps the solver between calls (the sparsity is the same)."""
+    H = sp.csc_matrix(d["P"] + sp.triu(d["P"], 1).T)
+    A = sp.csc_matrix(d["A"])
+    dm = lambda M: ca.DM(ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist()), M.data)  # noqa: E731
+    if "S" not in cache:
+        opts = {"printLevel": "none", "sparse": True}
+        cache["S"] = ca.conic("S", "qpoases", {"h": dm(H).sparsity(), "a": dm(A).sparsity()}, opts)
+    r = cache["S"](h=dm(H), g=d["q"], a=dm(A), lba=d["l"], uba=d["u"])
+    return np.asarray(r["x"]).ravel()
+
+
+def qp_value(d: dict, z: np.ndarray) -> float:
+    """0.5 z' P z + q' z of the generic QP ``d`` (P: its upper triangle)."""
+    P = d["P"] + sp.triu(d["P"], 1).T
+    return float(0.5 * z @ (P @ z) + d["q"] @ z)
+
+
+def test_separate_block_qps_solve_the_whole_qp(captured):
+    """Fixed stage matrices (linear MPC): one QP per block, each with its own iterations. Every solution meets the whole
+    QP's KKT conditions, is feasible and within 1e-8 (relative) of the optimal value qpOASES finds for the whole QP.
+    These soft-constrained QPs are flat along some directions (objective 1e-9 above the optimum 1e-4 away from
+    qpOASES' minimiser), so values, not minimisers, are compared; the unsplit solver is no closer (measured: on step 29
+    its plan is 4.4e-5 from qpOASES', the split one's 1.4e-8)."""
+    c = arm(True)
+    assert c.solver.qp.split_mode == "qps"
+    x = np.zeros(2 * NQ)
+    c.reset(x)
+    worst, active, cache = 0.0, 0, {}
+    for k in range(40):
+        c.prepare(reference(0.02 * k))
+        res = c.feedback(x)
+        assert not res.failed and c.solver.last_qp.status == SOLVED
+        z, d = c.solver._z, captured
+        worst = max(worst, kkt_violation(d, z, c.solver._y))
+        Az = d["A"] @ z
+        assert max(np.max(d["l"] - Az), np.max(Az - d["u"])) <= 1e-9 * max(1.0, np.abs(z).max())
+        best = qp_value(d, active_set_reference(d, cache))
+        assert qp_value(d, z) - best <= 1e-8 * max(1.0, abs(best))
+        active += bool(np.any(np.abs(res.u_plan[0]) > 0.999 * np.array([2.0, 3.0, 2.5])))
+        x = c.A @ x + c.B @ res.u
+    assert worst < 1e-7  # the unsplit solver: 2.4e-8 on these QPs (their complementarity, scaled by the data)
+    assert active > 10  # the acceleration bounds bite
+
+
+def test_separate_block_qps_refuse_matrices_that_couple_the_blocks():
+    c = arm(True, jerk=False)
+    c.reset(np.zeros(2 * NQ))
+    c.prepare(reference(0.0))
+    c.feedback(np.zeros(2 * NQ))
+    s = c.solver
+    Ax = s._Ax.copy()
+    Ax[s._pos_jac[1]] = 0.5  # A_0[1, 0]: joint 1's angle driven by joint 0's
+    s.qp.update(Ax=Ax)
+    with pytest.raises(SolverError, match="couple"):
+        s.qp.solve()
 
 
 def drifting_ocp() -> OCP:
@@ -128,6 +192,7 @@ def test_a_qp_that_couples_the_blocks_later_takes_the_full_recursion():
     for split in (True, False):
         s = RTISolver(drifting_ocp(), {"backend": "riccati", "hpipm": {**TOL, "split": split}})
         assert s.qp.blocks.count == (2 if split else 1)  # found at the origin linearisation
+        assert s.qp.split_mode == ("recursion" if split else "none")  # its matrices change: one QP
         s.reset(x0)
         s.prepare(ref)
         r = s.feedback(x0)

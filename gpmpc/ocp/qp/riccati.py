@@ -34,9 +34,10 @@ from gpmpc.ocp.qp.hpipm_native import HPIPMNativeBackend
 from gpmpc.ocp.qp.hpipm_options import DEFAULT_NATIVE_SETTINGS
 from gpmpc.ocp.qp.hpipm_shim import GLUE_SOURCES, dptr, iptr, library_key, load_solver_library
 from gpmpc.ocp.qp.riccati_blocks import StageBlocks, single_block, stage_blocks
+from gpmpc.ocp.qp.riccati_split import SplitSolvers
 
 _DIR = Path(__file__).parent
-_C_FILES = ("riccati_ipm.c", "riccati_lq.c", "riccati_blocks.c", "riccati_io.c")
+_C_FILES = ("riccati_ipm.c", "riccati_lq.c", "riccati_blocks.c", "riccati_io.c", "riccati_split.c")
 _SOURCES = (*(_DIR / f for f in _C_FILES), *GLUE_SOURCES)  # compiled together
 _HEADERS = (_DIR / "riccati_ipm.h",)
 
@@ -87,16 +88,26 @@ class RiccatiBackend(HPIPMNativeBackend):
         if not isinstance(o["split"], bool):
             raise ConfigError("hpipm.split", f"must be true or false, got {o['split']!r}", "e.g. split: true")
 
+    def __init__(self, settings: Mapping | None = None) -> None:
+        s = dict(settings or {})
+        #: the QP's stage matrices are the same at every solve (RTISolver: affine dynamics, constant cost Hessian)
+        self.fixed_matrices = bool(s.pop("fixed_matrices", False))
+        super().__init__(s)
+        self.blocks, self.split_mode, self._split = single_block(self.nx, self.nu), "none", None
+
     def setup(self, P, q, A, l, u) -> float:
         """As the HPIPM adapter's, with the independent blocks of the stage variables found first (they shape the
-        compiled solver; :mod:`gpmpc.ocp.qp.riccati_blocks`)."""
-        self.blocks = single_block(self.nx, self.nu)
+        compiled solver; :mod:`gpmpc.ocp.qp.riccati_blocks`). ``split_mode``: "qps" (fixed stage matrices: one QP per
+        block, :mod:`gpmpc.ocp.qp.riccati_split`), "recursion" (one QP, one Riccati recursion per block) or "none"."""
+        self.blocks, self.split_mode = single_block(self.nx, self.nu), "none"
         if self.options["split"]:
             self.blocks = stage_blocks(P, A, N=self.N, nx=self.nx, nu=self.nu, nh=self.nh)
+            if self.blocks.count > 1:
+                self.split_mode = "qps" if self.fixed_matrices else "recursion"
         return super().setup(P, q, A, l, u)
 
-    def _create_native(self, dims: dict) -> tuple[ctypes.CDLL, int, str]:
-        so, self.build_s = _load(self.build, self._shape(), [str(f) for f in self.options["flags"]], self.blocks)
+    def _ipm_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The C solver's integer and double options (gp_ric_create)."""
         o = self.options
         opts_i = np.array(
             [
@@ -111,21 +122,48 @@ class RiccatiBackend(HPIPMNativeBackend):
         opts_d = np.array(
             [float(o[k]) for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max", "mu0", "t_min", "tau", "sigma")]
         )
+        return opts_i, opts_d
+
+    def _create_native(self, dims: dict) -> tuple[ctypes.CDLL, int, str]:
+        opts_i, opts_d = self._ipm_arrays()
+        flags = [str(f) for f in self.options["flags"]]
+        if self.split_mode == "qps":
+            self._split = SplitSolvers(
+                lambda shape: _load(self.build, shape, flags),
+                lambda so, shape: so.gp_ric_create(*shape, iptr(opts_i), dptr(opts_d)),
+                N=self.N,
+                nx=self.nx,
+                nu=self.nu,
+                soft_x=self.soft_x,
+                soft_h=self.soft_h,
+                blocks=self.blocks,
+            )
+            self.build_s = self._split.build_s
+            return self._split.so, self._split.ptr, "gp_split"
+        so, self.build_s = _load(self.build, self._shape(), flags, self.blocks)
         ptr = so.gp_ric_create(*self._shape(), iptr(opts_i), dptr(opts_d))
         so.gp_ric_blocked.argtypes, so.gp_ric_blocked.restype = [ctypes.c_void_p], ctypes.c_int
         return so, ptr, "gp_ric"
 
     @property
     def split_active(self) -> bool:
-        """True when the last solve ran one Riccati recursion per block (``split``, :attr:`blocks`; False when the
-        QP has one block or its stage matrices coupled two blocks)."""
-        return bool(self._so.gp_ric_blocked(self._h.ptr))
+        """True when the last solve split the QP by :attr:`blocks`: one QP per block ("qps"), or one Riccati
+        recursion per block (False there when the stage matrices coupled two blocks, which ran the full one)."""
+        if self.split_mode == "qps":
+            return True
+        return self.split_mode == "recursion" and bool(self._so.gp_ric_blocked(self._h.ptr))
 
     def _shape(self) -> tuple[int, ...]:
         return self.N, self.nx, self.nu, self.nh, int(self.soft_x), int(self.soft_h)
 
     def _finish(self, status: int, wall: float, x: np.ndarray, y: np.ndarray) -> _qp.QPResult:
         res = super()._finish(status, wall, x, y)
+        if res.status_raw == 7:  # riccati_split.c: nothing solved
+            raise SolverError(
+                self.name,
+                "the stage matrices couple blocks that are solved as separate QPs (they were independent at setup)",
+                "set hpipm.split: false, or build the QP with RTISolver (which marks only constant matrices fixed)",
+            )
         if res.status_raw == 6:  # the C solver checks it: nothing solved
             raise SolverError(
                 self.name, "the initial-state rows must have l == u (x_0 fixed)", "build the QP with RTISolver"
