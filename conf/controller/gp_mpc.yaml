@@ -55,8 +55,8 @@ mpc:
     # -> 1 as the complementarity falls), sigma (centring without pred_corr), flags (its compiler flags,
     # default [-O3, -march=native]: this CPU's vector unit; the build cache is keyed by the CPU it was built for),
     # split (true: states and inputs that no stage matrix couples, e.g. the joints of linear_mpc's feedback-linearised
-    # arm, get one small Riccati recursion each; exact, checked against the QP data at every matrix change,
-    # gpmpc/ocp/qp/riccati_blocks.py).
+    # arm, are solved as separate QPs where the QP's matrices are constant, else by one small Riccati recursion each;
+    # gpmpc/ocp/qp/riccati_blocks.py, riccati_split.py; GP-MPC and NMPC couple every joint: one block).
     # res_*_max 1e-5: the thesis' "KKT tolerance 1e-5" (§6.1; acados' qp_tol sets all four). Before: 1e-8. On held-out
     # references (trajectory.seed=999, 4 s; study_ur10e_joint and study_planar2, GP-MPC and NMPC) 1e-5 changed no
     # RMSE by more than 6e-5 relative and cut the UR10e feedback median from 0.41 to 0.33 ms (GP-MPC), 0.31 to 0.22 ms

@@ -15,8 +15,9 @@ mpc:
   terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
   # QP back end: riccati (default; our interior-point method on a Riccati recursion generated for the OCP's sizes,
   # gpmpc/ocp/qp/riccati.py) | hpipm (HPIPM's C API, the QP solver of the thesis' acados set-up) | osqp (ADMM, see
-  # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; UR10e linear MPC
-  # with its bounds active, median per step: riccati 0.25 vs hpipm 0.53 ms (gpmpc bench solver). In joint space
+  # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; riccati splits the
+  # joint-space QP into one QP per joint (hpipm.split). UR10e linear MPC with its bounds active (make bench, one run):
+  # median 0.195 ms, p99 0.316 ms on riccati vs 0.544 / 3.53 ms on hpipm. In joint space
   # unconstrained_first solves the QP exactly without a solver call whenever no bound is active, whichever back end
   # is chosen. In task space the pose-error Hessian changes every step: OSQP refactorises its KKT matrix each time
   # (ur10e_task: 2.27 ms per step over the first 300, p99 of the run ~100 ms) where HPIPM with warm_start 2 took

@@ -201,6 +201,49 @@ def test_a_qp_that_couples_the_blocks_later_takes_the_full_recursion():
     np.testing.assert_array_equal(out[0], out[1])  # the same code path: the same numbers
 
 
+def uneven_ocp() -> OCP:
+    """A double integrator (2 states, 1 input) beside a single integrator (1 state, 1 input): blocks of two sizes,
+    affine (fixed QP matrices), soft state bounds, a reference beyond them."""
+    x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    dt = 0.1
+    F = ca.Function("F", [x, u], [ca.vertcat(x[0] + dt * x[1], x[1] + dt * u[0], x[2] + dt * u[1])])
+    return OCP(
+        N=8,
+        nx=3,
+        nu=2,
+        F=F,
+        affine=True,
+        Q=np.diag([10.0, 1.0, 5.0]),
+        R=np.diag([0.1, 0.2]),
+        P=np.diag([20.0, 2.0, 10.0]),
+        x_min=np.array([-1.0, -0.5, -0.8]),
+        x_max=np.array([1.0, 0.5, 0.8]),
+        u_min=np.full(2, -0.7),
+        u_max=np.full(2, 0.7),
+        slack_l1=np.full(3, 50.0),
+        slack_l2=np.full(3, 5.0),
+    )
+
+
+@pytest.mark.parametrize("fixed", [True, False])
+def test_blocks_of_different_sizes_solve_the_qp_as_hpipm_does(fixed, monkeypatch):
+    if not fixed:
+        monkeypatch.setattr(RTISolver, "_fixed_qp_matrices", lambda self: False)
+    ref = np.tile([2.0, 0.0, -1.5], (9, 1))
+    ours = RTISolver(uneven_ocp(), {"backend": "riccati", "hpipm": TOL})
+    hp = RTISolver(uneven_ocp(), {"backend": "hpipm", "hpipm": TOL})
+    assert ours.qp.blocks.x == ((0, 1), (2,)) and ours.qp.blocks.u == ((0,), (1,))
+    assert ours.qp.split_mode == ("qps" if fixed else "recursion")
+    x0 = np.array([0.2, -0.1, 0.3])
+    for s in (ours, hp):
+        s.reset(x0)
+    for _ in range(5):
+        ra, rb = ((s.prepare(ref), s.feedback(x0))[1] for s in (ours, hp))
+        assert ra.status == rb.status == SOLVED and ours.qp.split_active
+        np.testing.assert_allclose(ours._z, hp._z, atol=1e-6 * max(1.0, np.abs(hp._z).max()))
+        x0 = rb.x_plan[1]
+
+
 def test_blocks_of_coupled_or_path_constrained_qps_are_one():
     rng = np.random.default_rng(0)
     nx, nu, N_ = 3, 2, 4
