@@ -7,6 +7,8 @@ defaults:
   # UR10e linear MPC on the HPIPM path with the equality shortcut (unconstrained_first) off, on a reference that
   # activates its bounds (reference_scale below); runs on the systems listed under `systems` only
   - /controller@controllers.linear_mpc_eq_off: linear_mpc
+  # the same with one QP per joint (hpipm.split: qps, its own iterations and tolerances per joint; see gp_mpc.yaml)
+  - /controller@controllers.linear_mpc_eq_off_qps: linear_mpc
   # the same controllers on HPIPM's C API (the QP solver of the thesis' acados set-up): the baselines of `baselines`
   - /controller@controllers.gp_mpc_hpipm: gp_mpc
   - /controller@controllers.nmpc_hpipm: nmpc
@@ -17,6 +19,10 @@ controllers:
   linear_mpc_eq_off:
     mpc:
       unconstrained_first: false  # no equality presolve: the QP solver (the default, riccati) runs on every step
+  linear_mpc_eq_off_qps:
+    mpc:
+      unconstrained_first: false
+      hpipm: {hpipm: {split: qps}}
   linear_mpc_eq_off_hpipm:
     mpc:
       qp_solver: hpipm
@@ -36,6 +42,7 @@ skip: []
 # system), e.g. `bench.systems.linear_mpc_eq_off=[ur10e,planar2]`.
 systems:
   linear_mpc_eq_off: [ur10e]
+  linear_mpc_eq_off_qps: [ur10e]
   linear_mpc_eq_off_hpipm: [ur10e]
 # Baseline of a controller, run in the same invocation: its record gets `baseline`, `ratio_to_baseline` (median step
 # time / the baseline's) and `p99_ratio_to_baseline`.
@@ -43,11 +50,13 @@ baselines:
   gp_mpc: gp_mpc_hpipm
   nmpc: nmpc_hpipm
   linear_mpc_eq_off: linear_mpc_eq_off_hpipm
+  linear_mpc_eq_off_qps: linear_mpc_eq_off
 # Factor on the joint reference [q, qd] per controller (default 1: the experiment's trajectory). 1.6 drives the
 # UR10e's Fourier trajectory into its velocity/acceleration limits, so box constraints are active on part of the steps
 # (each record's share_steps_bounds_active says how many).
 reference_scale:
   linear_mpc_eq_off: 1.6
+  linear_mpc_eq_off_qps: 1.6
   linear_mpc_eq_off_hpipm: 1.6
 # Also run each controller with converged SQP (shift=False iterations to sqp_tol) on the same closed loop and
 # record the RTI suboptimality (closed-loop tracking cost of RTI vs SQP, §7.2). Off by default (slow).

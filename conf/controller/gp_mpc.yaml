@@ -54,15 +54,18 @@ mpc:
     # (DEFAULT_RICCATI_SETTINGS): mu0, t_min (cold start t * lam and smallest slack), tau (fraction to the boundary,
     # -> 1 as the complementarity falls), sigma (centring without pred_corr), flags (its compiler flags,
     # default [-O3, -march=native]: this CPU's vector unit; the build cache is keyed by the CPU it was built for),
-    # split (true: states and inputs that no stage matrix couples, e.g. the joints of linear_mpc's feedback-linearised
-    # arm, are solved as separate QPs where the QP's matrices are constant, else by one small Riccati recursion each;
-    # gpmpc/ocp/qp/riccati_blocks.py, riccati_split.py; GP-MPC and NMPC couple every joint: one block).
+    # split: states and inputs that no stage matrix couples (e.g. the joints of linear_mpc's feedback-linearised arm;
+    # GP-MPC and NMPC couple every joint: one block; gpmpc/ocp/qp/riccati_blocks.py) get: blocks (default) one small
+    # Riccati recursion each inside the one interior-point method, the same iterates as without (bit-identical without
+    # FMA); qps, where the QP's matrices are constant (joint-space linear MPC), one QP each with its own iterations and
+    # its own tolerances (stricter than the whole QP's, so the closed loop differs at the tolerance; faster tail,
+    # riccati_split.py); none the full recursion.
     # res_*_max 1e-5: the thesis' "KKT tolerance 1e-5" (§6.1; acados' qp_tol sets all four). Before: 1e-8. On held-out
     # references (trajectory.seed=999, 4 s; study_ur10e_joint and study_planar2, GP-MPC and NMPC) 1e-5 changed no
     # RMSE by more than 6e-5 relative and cut the UR10e feedback median from 0.41 to 0.33 ms (GP-MPC), 0.31 to 0.22 ms
     # (NMPC). The same values in linear_mpc.yaml and nmpc.yaml.
     hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-5, res_b_max: 1.0e-5, res_d_max: 1.0e-5, res_m_max: 1.0e-5,
-            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: true}  # riccati only
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: blocks}  # riccati only
   jerk_weight: ${tuning.jerk_weight}  # S of the jerk cost ||(u_i - u_{i-1})/t_s||_S^2 by input-rate augmentation (§5.1.2); null = none
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -15,9 +15,9 @@ mpc:
   terminal: riccati           # terminal weight P from the discrete Riccati equation (3.7)
   # QP back end: riccati (default; our interior-point method on a Riccati recursion generated for the OCP's sizes,
   # gpmpc/ocp/qp/riccati.py) | hpipm (HPIPM's C API, the QP solver of the thesis' acados set-up) | osqp (ADMM, see
-  # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; riccati splits the
-  # joint-space QP into one QP per joint (hpipm.split). UR10e linear MPC with its bounds active (make bench, one run):
-  # median 0.195 ms, p99 0.316 ms on riccati vs 0.544 / 3.53 ms on hpipm. In joint space
+  # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; riccati runs one
+  # Riccati recursion per joint (hpipm.split: blocks; qps: one QP per joint, see gp_mpc.yaml). UR10e linear MPC with
+  # its bounds active: @@EQOFF@@. In joint space
   # unconstrained_first solves the QP exactly without a solver call whenever no bound is active, whichever back end
   # is chosen. In task space the pose-error Hessian changes every step: OSQP refactorises its KKT matrix each time
   # (ur10e_task: 2.27 ms per step over the first 300, p99 of the run ~100 ms) where HPIPM with warm_start 2 took
@@ -26,7 +26,7 @@ mpc:
   hpipm:                      # interior-point settings of riccati, hpipm, hpipm_casadi (gp_mpc.yaml explains them)
     inf: 1.0e4                # infinite bounds are replaced by +-inf (keep it above every finite bound)
     hpipm: {mode: speed, warm_start: 2, warm_iter_max: 20, iter_max: 100, res_g_max: 1.0e-5, res_b_max: 1.0e-5, res_d_max: 1.0e-5, res_m_max: 1.0e-5,
-            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: true}  # riccati only
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: blocks}  # riccati only
   jerk_weight: ${oc.select:tuning.linear_mpc_jerk_weight,null}  # jerk cost S (input-rate augmentation, §5.1.2); the thesis used it for GP-MPC only, except on the space manipulator (conf/tuning/space_*.yaml)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

@@ -33,7 +33,7 @@ mpc:
     # with HPIPM warm_start 2 saves iterations on the UR10e (QP 0.97 -> 0.62 ms) but costs on planar2
     # (0.11 -> 0.16 ms). speed_abs with warm_start 2 is refused (it would return the guess unchanged).
     hpipm: {mode: speed, warm_start: 2, iter_max: 100, res_g_max: 1.0e-5, res_b_max: 1.0e-5, res_d_max: 1.0e-5, res_m_max: 1.0e-5,
-            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: true}  # riccati only
+            mu0: 1.0, t_min: 1.0, tau: 0.995, sigma: 0.1, flags: [-O3, -march=native], split: blocks}  # riccati only
   jerk_weight: null           # input-rate cost on the torque (not used by the thesis' NMPC)
   # Task-space pose-error cost (5.14/5.15) replacing the joint tracking, with the prior kinematics; null = joint
   # space. {pose_weight: (6,), terminal_scale: P = scale Q}, set by conf/tuning/ur10e_task.yaml.

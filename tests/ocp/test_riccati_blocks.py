@@ -1,7 +1,7 @@
 """The riccati back end's block split (``hpipm.split``; gpmpc/ocp/qp/riccati_blocks.py, riccati_blocks.c,
 riccati_split.py, riccati_split.c) on a feedback-linearised arm with its bounds active: the blocks found from the QP
-data; one QP per block (fixed matrices) solving the whole QP; one Riccati recursion per block (matrices that may change)
-equal to the full recursion, and the full recursion when later stage matrices couple two blocks."""
+data; "blocks": one Riccati recursion per block, equal to the full recursion, and the full recursion when later stage
+matrices couple two blocks; "qps" (fixed matrices): one QP per block, solving the whole QP."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ TOL = {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 
 NQ, N = 3, 12
 
 
-def arm(split: bool, jerk: bool = True, flags: tuple[str, ...] = ("-O3", "-march=native")) -> LinearMPC:
+def arm(split: str, jerk: bool = True, flags: tuple[str, ...] = ("-O3", "-march=native")) -> LinearMPC:
     """Linear MPC of a 3-joint feedback-linearised arm with soft state bounds and tight acceleration limits."""
     return LinearMPC(
         limits=JointLimits.symmetric([1.0, 1.2, 1.5], [0.8, 1.0, 1.2], [2.0, 3.0, 2.5]),
@@ -54,12 +54,13 @@ def reference(t: float) -> np.ndarray:
 
 @pytest.mark.parametrize("jerk", [True, False])
 def test_a_feedback_linearised_arm_splits_into_one_block_per_joint(jerk):
-    c = arm(split=True, jerk=jerk)
+    c = arm(split="blocks", jerk=jerk)
     blocks = c.solver.qp.blocks
     per_joint = [(j, NQ + j, 2 * NQ + j) if jerk else (j, NQ + j) for j in range(NQ)]
     assert blocks.x == tuple(per_joint)
     assert blocks.u == tuple((j,) for j in range(NQ))
-    assert arm(split=False, jerk=jerk).solver.qp.blocks.count == 1
+    assert arm(split="none", jerk=jerk).solver.qp.blocks.count == 1
+    assert arm(split="qps", jerk=jerk).solver.qp.split_mode == "qps"  # linear MPC: fixed QP matrices
 
 
 X86 = platform.machine().lower() in ("x86_64", "amd64")
@@ -84,14 +85,13 @@ def closed_loop(c: LinearMPC, steps: int = 60) -> tuple[np.ndarray, np.ndarray, 
 @pytest.mark.parametrize(
     "fma", [pytest.param(False, marks=pytest.mark.skipif(not X86, reason="-mno-fma is an x86 flag")), True]
 )
-def test_the_block_recursion_equals_the_full_one(fma, monkeypatch):
+def test_the_block_recursion_equals_the_full_one(fma):
     """One QP, one Riccati recursion per block (split_mode "recursion", the mode of QPs whose matrices may change):
     the same products in the same order as the full recursion, less its exact zeros. Without fused multiply-adds
     (whose placement the compiler picks per loop) the closed loops are bit-identical, with them equal to rounding;
     the same iteration counts either way."""
-    monkeypatch.setattr(RTISolver, "_fixed_qp_matrices", lambda self: False)
     flags = ("-O3", "-march=native") if fma else ("-O3", "-march=native", "-mno-fma")
-    split, full = arm(True, flags=flags), arm(False, flags=flags)
+    split, full = arm("blocks", flags=flags), arm("none", flags=flags)
     assert (split.solver.qp.split_mode, full.solver.qp.split_mode) == ("recursion", "none")
     (pa, ia, ua), (pb, ib, ub) = closed_loop(split), closed_loop(full)
     assert ua.all() and not ub.any()
@@ -127,7 +127,7 @@ def test_separate_block_qps_solve_the_whole_qp(captured):
     These soft-constrained QPs are flat along some directions (objective 1e-9 above the optimum 1e-4 away from
     qpOASES' minimiser), so values, not minimisers, are compared; the unsplit solver is no closer (measured: on step 29
     its plan is 4.4e-5 from qpOASES', the split one's 1.4e-8)."""
-    c = arm(True)
+    c = arm("qps")
     assert c.solver.qp.split_mode == "qps"
     x = np.zeros(2 * NQ)
     c.reset(x)
@@ -149,7 +149,7 @@ def test_separate_block_qps_solve_the_whole_qp(captured):
 
 
 def test_separate_block_qps_refuse_matrices_that_couple_the_blocks():
-    c = arm(True, jerk=False)
+    c = arm("qps", jerk=False)
     c.reset(np.zeros(2 * NQ))
     c.prepare(reference(0.0))
     c.feedback(np.zeros(2 * NQ))
@@ -189,10 +189,10 @@ def test_a_qp_that_couples_the_blocks_later_takes_the_full_recursion():
     ref = np.tile([1.5, -1.2, 0.0, 0.0], (11, 1))
     x0 = np.array([0.3, 0.4, 0.0, 0.0])
     out = []
-    for split in (True, False):
+    for split in ("qps", "none"):
         s = RTISolver(drifting_ocp(), {"backend": "riccati", "hpipm": {**TOL, "split": split}})
-        assert s.qp.blocks.count == (2 if split else 1)  # found at the origin linearisation
-        assert s.qp.split_mode == ("recursion" if split else "none")  # its matrices change: one QP
+        assert s.qp.blocks.count == (2 if split == "qps" else 1)  # found at the origin linearisation
+        assert s.qp.split_mode == ("recursion" if split == "qps" else "none")  # its matrices change: one QP
         s.reset(x0)
         s.prepare(ref)
         r = s.feedback(x0)
@@ -225,15 +225,13 @@ def uneven_ocp() -> OCP:
     )
 
 
-@pytest.mark.parametrize("fixed", [True, False])
-def test_blocks_of_different_sizes_solve_the_qp_as_hpipm_does(fixed, monkeypatch):
-    if not fixed:
-        monkeypatch.setattr(RTISolver, "_fixed_qp_matrices", lambda self: False)
+@pytest.mark.parametrize("split", ["qps", "blocks"])
+def test_blocks_of_different_sizes_solve_the_qp_as_hpipm_does(split):
     ref = np.tile([2.0, 0.0, -1.5], (9, 1))
-    ours = RTISolver(uneven_ocp(), {"backend": "riccati", "hpipm": TOL})
+    ours = RTISolver(uneven_ocp(), {"backend": "riccati", "hpipm": {**TOL, "split": split}})
     hp = RTISolver(uneven_ocp(), {"backend": "hpipm", "hpipm": TOL})
     assert ours.qp.blocks.x == ((0, 1), (2,)) and ours.qp.blocks.u == ((0,), (1,))
-    assert ours.qp.split_mode == ("qps" if fixed else "recursion")
+    assert ours.qp.split_mode == ("qps" if split == "qps" else "recursion")
     x0 = np.array([0.2, -0.1, 0.3])
     for s in (ours, hp):
         s.reset(x0)
@@ -274,9 +272,9 @@ def test_macros_describe_the_blocks():
     assert single_block(4, 2).macros() == []
 
 
-def test_split_must_be_a_boolean():
+def test_split_must_be_a_known_mode():
     with pytest.raises(ConfigError) as e:
         make_qp_backend(
-            "riccati", {"N": 2, "nx": 2, "nu": 1, "nh": 0, "soft_x": False, "soft_h": False, "hpipm": {"split": 1}}
+            "riccati", {"N": 2, "nx": 2, "nu": 1, "nh": 0, "soft_x": False, "soft_h": False, "hpipm": {"split": True}}
         )
     assert e.value.field == "hpipm.split"

@@ -17,7 +17,11 @@ BASE = [
     "progress_every=0",
     "bench.skip=[gp_mpc,nmpc,gp_mpc_hpipm,nmpc_hpipm]",
 ]
-ON_PLANAR2 = ["bench.systems.linear_mpc_eq_off=[planar2]", "bench.systems.linear_mpc_eq_off_hpipm=[planar2]"]
+ON_PLANAR2 = [
+    "bench.systems.linear_mpc_eq_off=[planar2]",
+    "bench.systems.linear_mpc_eq_off_hpipm=[planar2]",
+    "bench.systems.linear_mpc_eq_off_qps=[planar2]",
+]
 TINY = [*BASE, *ON_PLANAR2, "controller.mpc.codegen.enabled=false"]
 BREAKDOWN = (
     "t_qp_median_ms",
@@ -34,10 +38,10 @@ BREAKDOWN = (
 
 
 def test_records_carry_a_consistent_breakdown(tmp_path):
-    scale = ["bench.reference_scale.linear_mpc_eq_off=3.0", "bench.reference_scale.linear_mpc_eq_off_hpipm=3.0"]
+    scale = [f"bench.reference_scale.linear_mpc_eq_off{s}=3.0" for s in ("", "_hpipm", "_qps")]
     bench.run(compose_cfg([*TINY, *scale], tmp_path))
     recs = {r["controller"]: r for r in json.loads((tmp_path / "results/bench/solver.json").read_text())}
-    assert set(recs) == {"linear_mpc", "linear_mpc_eq_off", "linear_mpc_eq_off_hpipm"}
+    assert set(recs) == {"linear_mpc", "linear_mpc_eq_off", "linear_mpc_eq_off_hpipm", "linear_mpc_eq_off_qps"}
     off, base = recs["linear_mpc_eq_off"], recs["linear_mpc_eq_off_hpipm"]
     assert (off["qp_solver"], base["qp_solver"], off["baseline"]) == ("riccati", "hpipm", "linear_mpc_eq_off_hpipm")
     assert off["ratio_to_baseline"] == off["t_total_median_ms"] / base["t_total_median_ms"]
@@ -59,6 +63,7 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
     assert off["qp_iterations_p99"] >= off["qp_iterations_median"]
     # the planar arm's feedback-linearised joints: one riccati recursion each; HPIPM has no blocks
     assert (off["qp_blocks"], base["qp_blocks"]) == (2, 1)
+    assert recs["linear_mpc_eq_off_qps"]["baseline"] == "linear_mpc_eq_off"  # one QP per joint against the default
 
 
 def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):

@@ -44,8 +44,10 @@ _HEADERS = (_DIR / "riccati_ipm.h",)
 #: options of the riccati back end: HPIPM's (hpipm_options.DEFAULT_NATIVE_SETTINGS) plus
 #: mu0: complementarity t * lam of a cold start; t_min: smallest slack of a cold start (in the constraint's units);
 #: tau: fraction of the step to the boundary; sigma: centring factor without pred_corr; flags: compiler flags of
-#: the solver (added to the codegen flags; -march=native: this CPU's vector instructions); split: solve groups of
-#: states and inputs that no stage matrix couples by one small Riccati recursion each (exact; riccati_blocks.py).
+#: the solver (added to the codegen flags; -march=native: this CPU's vector instructions); split: groups of states
+#: and inputs that no stage matrix couples (riccati_blocks.py): "blocks" one small Riccati recursion each inside the
+#: one interior-point method (the same iterates as without), "qps" where the QP's matrices are fixed one QP per
+#: group with its own iterations (riccati_split.py; elsewhere as "blocks"), "none" the full recursion.
 DEFAULT_RICCATI_SETTINGS: dict = {
     **DEFAULT_NATIVE_SETTINGS,
     "mu0": 1.0,
@@ -53,8 +55,9 @@ DEFAULT_RICCATI_SETTINGS: dict = {
     "tau": 0.995,
     "sigma": 0.1,
     "flags": ["-O3", "-march=native"],
-    "split": True,
+    "split": "blocks",
 }
+SPLIT_MODES = ("blocks", "qps", "none")
 
 
 def riccati_available(build: Mapping | None = None) -> bool:
@@ -85,8 +88,8 @@ class RiccatiBackend(HPIPMNativeBackend):
                 raise ConfigError(f"hpipm.{key}", f"must be > 0, got {o[key]}", f"e.g. {key}: 1.0")
         if int(o["iter_max"]) < 1 or int(o["warm_iter_max"]) < 1:
             raise ConfigError("hpipm.iter_max", "iteration limits must be >= 1", "e.g. iter_max: 100")
-        if not isinstance(o["split"], bool):
-            raise ConfigError("hpipm.split", f"must be true or false, got {o['split']!r}", "e.g. split: true")
+        if o["split"] not in SPLIT_MODES:
+            raise ConfigError("hpipm.split", f"unknown split {o['split']!r}", f"use one of {', '.join(SPLIT_MODES)}")
 
     def __init__(self, settings: Mapping | None = None) -> None:
         s = dict(settings or {})
@@ -97,13 +100,14 @@ class RiccatiBackend(HPIPMNativeBackend):
 
     def setup(self, P, q, A, l, u) -> float:
         """As the HPIPM adapter's, with the independent blocks of the stage variables found first (they shape the
-        compiled solver; :mod:`gpmpc.ocp.qp.riccati_blocks`). ``split_mode``: "qps" (fixed stage matrices: one QP per
-        block, :mod:`gpmpc.ocp.qp.riccati_split`), "recursion" (one QP, one Riccati recursion per block) or "none"."""
+        compiled solver; :mod:`gpmpc.ocp.qp.riccati_blocks`). ``split_mode``: "qps" (option "qps" with fixed stage
+        matrices: one QP per block, :mod:`gpmpc.ocp.qp.riccati_split`), "recursion" (one QP, one Riccati recursion per
+        block) or "none"."""
         self.blocks, self.split_mode = single_block(self.nx, self.nu), "none"
-        if self.options["split"]:
+        if self.options["split"] != "none":
             self.blocks = stage_blocks(P, A, N=self.N, nx=self.nx, nu=self.nu, nh=self.nh)
             if self.blocks.count > 1:
-                self.split_mode = "qps" if self.fixed_matrices else "recursion"
+                self.split_mode = "qps" if self.options["split"] == "qps" and self.fixed_matrices else "recursion"
         return super().setup(P, q, A, l, u)
 
     def _ipm_arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -162,7 +166,7 @@ class RiccatiBackend(HPIPMNativeBackend):
             raise SolverError(
                 self.name,
                 "the stage matrices couple blocks that are solved as separate QPs (they were independent at setup)",
-                "set hpipm.split: false, or build the QP with RTISolver (which marks only constant matrices fixed)",
+                "set hpipm.split: blocks, or build the QP with RTISolver (which marks only constant matrices fixed)",
             )
         if res.status_raw == 6:  # the C solver checks it: nothing solved
             raise SolverError(
