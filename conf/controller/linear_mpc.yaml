@@ -17,7 +17,8 @@ mpc:
   # gpmpc/ocp/qp/riccati.py) | hpipm (HPIPM's C API, the QP solver of the thesis' acados set-up) | osqp (ADMM, see
   # qp:) | hpipm_casadi (CasADi conic). riccati and hpipm solve the same QP to the same tolerances; riccati runs one
   # Riccati recursion per joint (hpipm.split: blocks; qps: one QP per joint, see gp_mpc.yaml). UR10e linear MPC with
-  # its bounds active: @@EQOFF@@. In joint space
+  # its bounds active (make bench, one run, 2 cores): median / p99 0.163 / 0.409 ms (split: blocks), 0.151 / 0.242
+  # ms (qps), HPIPM 0.554 / 4.17 ms. In joint space
   # unconstrained_first solves the QP exactly without a solver call whenever no bound is active, whichever back end
   # is chosen. In task space the pose-error Hessian changes every step: OSQP refactorises its KKT matrix each time
   # (ur10e_task: 2.27 ms per step over the first 300, p99 of the run ~100 ms) where HPIPM with warm_start 2 took
