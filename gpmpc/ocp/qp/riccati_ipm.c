@@ -341,16 +341,13 @@ int gp_ric_solve(solver *s, unsigned int fields, int *iter, double *obj) {
         if (s->in[I_lbx][i] != s->in[I_ubx][i]) return 6;
     ric_load_rows(s);
     const unsigned matrices = (1u << I_A) | (1u << I_B) | (1u << I_S) | (1u << I_C) | (1u << I_D);
-    const unsigned weights_qr = (1u << I_Q) | (1u << I_R);
     int changed = (fields & matrices) || !s->transposed;
     if (changed) { /* A', B', S', C', D' only when those changed */
         ric_transposes(s);
         s->transposed = 1;
     }
 #if NBK > 1
-    if (changed || (fields & weights_qr)) ric_load_blocks(s); /* the block structure holds? (riccati_blocks.c) */
-#else
-    (void)weights_qr;
+    if (changed || (fields & ((1u << I_Q) | (1u << I_R)))) ric_load_blocks(s); /* structure held? (riccati_blocks.c) */
 #endif
     int guess = s->warm_start >= 1 && (fields & (1u << GUESS_BIT));
     int dual = s->warm_start >= 2 && s->has_iterate && !(fields & (1u << PRIMAL_ONLY_BIT));

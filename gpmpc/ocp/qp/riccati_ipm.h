@@ -42,7 +42,7 @@ enum { I_A, I_B, I_b, I_Q, I_S, I_R, I_q, I_r, I_lbx, I_ubx, I_lbu, I_ubu, I_C, 
 enum { J_idxbx, J_idxbu, J_idxs, N_IDX };
 enum { O_x, O_u, O_sl, O_su, O_pi, O_lam_lbx, O_lam_ubx, O_lam_lbu, O_lam_ubu, O_lam_lg, O_lam_ug, O_lam_ls,
        O_lam_us, N_OUT };
-enum { GUESS_BIT = N_IN - 2, PRIMAL_ONLY_BIT = 30 };
+enum { GUESS_BIT = N_IN - 2, PRIMAL_ONLY_BIT = 30, INDEX_BIT = 31 }; /* INDEX_BIT: first solve, every input is new */
 
 typedef struct {
     double t_lo[NR], t_hi[NR], l_lo[NR], l_hi[NR]; /* slacks and multipliers of the two sides of every row */

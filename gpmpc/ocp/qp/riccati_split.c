@@ -7,20 +7,19 @@
  * change of the stage matrices: a QP whose matrices couple two blocks is not solved (status 7).
  *
  * Same interface as riccati_ipm.c (create, bind, solve, free); the gather and scatter maps are built by the caller. */
-#include <stdlib.h>
-#include <string.h>
+#include "riccati_ipm.h" /* the field indices and bits (compiled with the block solvers' sizes; none used here) */
 
 typedef int (*split_solve_fn)(void *solver, unsigned int fields, int *iter, double *obj);
 
-/* the bit of each input field in `fields` (hpipm_fields.py: bit k = input k), the primal-guess and index bits */
-enum { SP_GUESS_FIELD = 26, SP_U0_FIELD = 27, SP_INDEX_BIT = 31 };
+/* the stage matrices whose change triggers the check of the entries between blocks */
+#define CHECK_BITS ((1u << I_A) | (1u << I_B) | (1u << I_S) | (1u << I_Q) | (1u << I_R) | (1u << INDEX_BIT))
 
 typedef struct {
-    int K, n_in, n_out, n_check;
+    int K, n_check;
     void **sub;            /* K block solvers */
     split_solve_fn *solve; /* their solve functions */
-    double **src;          /* n_in full input fields (bound by gp_split_bind) */
-    double **dst;          /* n_out full output fields */
+    double *src[N_IN];     /* the full input fields (bound by gp_split_bind) */
+    double *dst[N_OUT];    /* the full output fields */
     double **bin;          /* [f * K + b]: block b's input field f */
     const int **gmap;      /* [f * K + b]: full-field position of each entry of bin */
     const int *glen;       /* [f * K + b]: entries */
@@ -29,38 +28,26 @@ typedef struct {
     const int *slen;
     const int *check_field; /* n_check (field, position) pairs of the matrix entries between blocks (must be 0) */
     const int *check_pos;
-    const unsigned *check_bits; /* fields whose change triggers the check */
 } gp_split;
 
-gp_split *gp_split_create(int K, int n_in, int n_out, void **sub, split_solve_fn *solve, double **bin,
-                          const int **gmap, const int *glen, double **bout, const int **smap, const int *slen,
-                          int n_check, const int *check_field, const int *check_pos, const unsigned *check_bits) {
+gp_split *gp_split_create(int K, void **sub, split_solve_fn *solve, double **bin, const int **gmap, const int *glen,
+                          double **bout, const int **smap, const int *slen, int n_check, const int *check_field,
+                          const int *check_pos) {
     gp_split *s = calloc(1, sizeof(gp_split));
     if (!s) return NULL;
-    s->src = calloc((size_t)n_in, sizeof(double *));
-    s->dst = calloc((size_t)n_out, sizeof(double *));
-    if (!s->src || !s->dst) {
-        free(s->src); free(s->dst); free(s);
-        return NULL;
-    }
-    s->K = K; s->n_in = n_in; s->n_out = n_out; s->sub = sub; s->solve = solve;
+    s->K = K; s->sub = sub; s->solve = solve;
     s->bin = bin; s->gmap = gmap; s->glen = glen; s->bout = bout; s->smap = smap; s->slen = slen;
-    s->n_check = n_check; s->check_field = check_field; s->check_pos = check_pos; s->check_bits = check_bits;
+    s->n_check = n_check; s->check_field = check_field; s->check_pos = check_pos;
     return s;
 }
 
-void gp_split_free(gp_split *s) {
-    if (!s) return;
-    free(s->src);
-    free(s->dst);
-    free(s);
-}
+void gp_split_free(gp_split *s) { free(s); }
 
 /* the full QP's arrays (as riccati_ipm.c's gp_ric_bind; the index arrays are not needed) */
 void gp_split_bind(gp_split *s, double **in, int **idx, double **out) {
     (void)idx;
-    for (int f = 0; f < s->n_in; f++) s->src[f] = in[f];
-    for (int o = 0; o < s->n_out; o++) s->dst[o] = out[o];
+    for (int f = 0; f < N_IN; f++) s->src[f] = in[f];
+    for (int o = 0; o < N_OUT; o++) s->dst[o] = out[o];
 }
 
 /* worst of two statuses of riccati_ipm.c: 6 (x_0 not fixed), 3, 2, 1 (not solved) before 5 (inaccurate) before 0 */
@@ -75,12 +62,12 @@ static int worse(int a, int b) {
 int gp_split_solve(gp_split *s, unsigned int fields, int *iter, double *obj) {
     *iter = 0;
     *obj = 0.0;
-    unsigned changed = fields & (1u << SP_INDEX_BIT) ? ~0u : fields;
-    if (changed & (1u << SP_GUESS_FIELD)) changed |= 1u << SP_U0_FIELD; /* the guess is x0 and u0 */
-    if (changed & *s->check_bits)
+    unsigned changed = fields & (1u << INDEX_BIT) ? ~0u : fields;
+    if (changed & (1u << GUESS_BIT)) changed |= 1u << I_u0; /* the guess bit is x0's: the guess is x0 and u0 */
+    if (changed & CHECK_BITS)
         for (int c = 0; c < s->n_check; c++)
             if (s->src[s->check_field[c]][s->check_pos[c]] != 0.0) return 7;
-    for (int f = 0; f < s->n_in; f++) {
+    for (int f = 0; f < N_IN; f++) {
         if (!(changed & (1u << f))) continue;
         const double *src = s->src[f];
         for (int b = 0; b < s->K; b++) {
@@ -97,7 +84,7 @@ int gp_split_solve(gp_split *s, unsigned int fields, int *iter, double *obj) {
         if (it > *iter) *iter = it;
         *obj += ob;
     }
-    for (int o = 0; o < s->n_out; o++) {
+    for (int o = 0; o < N_OUT; o++) {
         double *dst = s->dst[o];
         for (int b = 0; b < s->K; b++) {
             const int k = o * s->K + b, *map = s->smap[k];

@@ -71,12 +71,14 @@ def field_maps(
     return ({f: inputs.get(f, none) for f in _IN}, {o: outputs.get(o, none) for o in _OUT})
 
 
-def coupling_entries(N: int, nx: int, nu: int, blocks: StageBlocks) -> tuple[np.ndarray, np.ndarray]:
-    """(field index, position) of every stage-matrix entry between two blocks (they must be 0)."""
+def coupling_entries(
+    N: int, nx: int, nu: int, block_maps: list[dict[str, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(field index, position) of every stage-matrix entry between two blocks (they must be 0), from the blocks'
+    input maps (:func:`field_maps`)."""
     sizes = {"A": N * nx * nx, "B": N * nx * nu, "S": N * nu * nx, "Q": (N + 1) * nx * nx, "R": N * nu * nu}
     inside = {f: np.zeros(n, dtype=bool) for f, n in sizes.items()}
-    for xs, us in zip(blocks.x, blocks.u, strict=True):
-        maps, _ = field_maps(N, nx, nu, False, xs, us)
+    for maps in block_maps:
         for f in _MATRICES:
             inside[f][maps[f]] = True
     fields, positions = [], []
@@ -108,7 +110,7 @@ class SplitSolvers:
     ) -> None:
         self.build_s, libraries, self.subs = 0.0, {}, []
         K = blocks.count
-        bin_arrays, gmaps = [[] for _ in _IN], [[] for _ in _IN]
+        bin_arrays, gmaps, block_maps = [[] for _ in _IN], [[] for _ in _IN], []
         bout_arrays, smaps = [[] for _ in _OUT], [[] for _ in _OUT]
         for xs, us in zip(blocks.x, blocks.u, strict=True):
             shape = (N, len(xs), len(us), 0, int(soft_x), int(soft_h))
@@ -121,6 +123,7 @@ class SplitSolvers:
                 raise SolverError("riccati", "block solver allocation failed", "reduce the problem size")
             self.subs.append((so, Handle(so, ptr, so.gp_ric_free)))
             maps_in, maps_out = field_maps(N, nx, nu, soft_x, xs, us)
+            block_maps.append(maps_in)
             ins = [np.zeros(max(1, maps_in[f].size)) for f in _IN]
             outs = [np.zeros(max(1, maps_out[o].size)) for o in _OUT]
             for f, a in enumerate(ins):
@@ -148,17 +151,13 @@ class SplitSolvers:
         slen = np.array([a.size for a in self._arrays[3]], dtype=np.int32)
         sub_p = (_VP * K)(*[h.ptr for _, h, *_ in self.subs])
         solve_p = (_VP * K)(*[ctypes.cast(s.gp_ric_solve, _VP) for s, *_ in self.subs])
-        check_f, check_pos = coupling_entries(N, nx, nu, blocks)
-        check_bits = np.array([sum(1 << _IN.index(f) for f in _MATRICES) | (1 << 31)], dtype=np.uint32)
-        self._keep = (bin_p, gmap_p, glen, bout_p, smap_p, slen, sub_p, solve_p, check_f, check_pos, check_bits)
+        check_f, check_pos = coupling_entries(N, nx, nu, block_maps)
+        self._keep = (bin_p, gmap_p, glen, bout_p, smap_p, slen, sub_p, solve_p, check_f, check_pos)
         create_split = so.gp_split_create
         create_split.restype = _VP
-        create_split.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, _VP, _VP, _VP, _VP, _IP, _VP, _VP, _IP]
-        create_split.argtypes += [ctypes.c_int, _IP, _IP, _VP]
+        create_split.argtypes = [ctypes.c_int, _VP, _VP, _VP, _VP, _IP, _VP, _VP, _IP, ctypes.c_int, _IP, _IP]
         self.ptr = create_split(
             K,
-            len(_IN),
-            len(_OUT),
             ctypes.cast(sub_p, _VP),
             ctypes.cast(solve_p, _VP),
             ctypes.cast(bin_p, _VP),
@@ -170,7 +169,6 @@ class SplitSolvers:
             int(check_f.size),
             iptr(check_f),
             iptr(check_pos),
-            check_bits.ctypes.data_as(_VP),
         )
         if not self.ptr:
             raise SolverError("riccati", "split solver allocation failed", "reduce the problem size")
