@@ -56,6 +56,10 @@ mpc:
     # operations, the same results): UR10e NMPC cold compile 32.7 -> 17.8 s at -O2, its stage call ~13 us slower
     # (measured); null: never split
     split_instructions: 30000
+    # a generated C function of more lines than this is compiled as a translation unit of its own, all units at once
+    # on the CPUs the process may use (gpmpc/ocp/c_units.py; the same operations, the closed loop bit-identical):
+    # UR10e NMPC cold compile (gpmpc bench solver setup_s, 2 cores, same session) 23.3 -> 16.4 s; null: one unit
+    unit_lines: 5000
   qp:                         # OSQP settings
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

@@ -9,7 +9,7 @@
 - Compiler and flags are allow-listed: a known C compiler, and flags that only set optimisation, target, warnings
   or macros (nothing like ``-wrapper``, ``-fplugin=``, ``-B``, ``-specs=`` or ``@file`` that runs or reads other
   programs).
-- The compiler runs in its own process group, which is killed when the stage stops (error, Ctrl-C, SIGTERM) and
+- Each compiler runs in its own process group, which is killed when the stage stops (error, Ctrl-C, SIGTERM) and
   dies with the stage on Linux; a build folder left by a killed stage (``build-<pid>-*``) is removed, and what
   still runs in it killed, by the next build in the same cache.
 """
@@ -33,6 +33,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from gpmpc.atomic import pid_alive
@@ -175,7 +176,8 @@ def remove_stale_builds(cache: Path) -> None:
         if len(parts) < 3 or not parts[1].isdigit() or pid_alive(int(parts[1])) or not entry.is_dir():
             continue
         try:
-            _kill_group(int((entry / "pgid").read_text()))
+            for pgid in (entry / "pgid").read_text().split():
+                _kill_group(int(pgid))
         except (OSError, ValueError):
             pass
         shutil.rmtree(entry, ignore_errors=True)
@@ -192,7 +194,9 @@ def _build_lock(lib: Path) -> Iterator[None]:
         os.close(fd)
 
 
-def build_once(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str, fix: str) -> bool:
+def build_once(
+    lib: Path, command: Callable[[Path], Sequence[str] | BuildSteps], *, timeout_s: float, what: str, fix: str
+) -> bool:
     """Make sure the cache holds a verified ``lib``: build it (:func:`build_library`) unless it is there already.
     Processes that need the same library at once (the workers of a sweep or of the tests) build it once: the
     others wait for the lock and then find it verified. Returns whether this call built it."""
@@ -205,9 +209,30 @@ def build_once(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: fl
         return True
 
 
-def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s: float, what: str, fix: str) -> None:
-    """Compile into ``lib`` with ``command(build_folder) -> argv`` (writing ``build_folder/out.so``), then record its
-    digest. The compiler runs in its own process group, killed if this call does not return normally."""
+@dataclass(frozen=True)
+class BuildSteps:
+    """The commands of one build (:func:`build_library`): ``compile`` run at once, as many at a time as this process
+    may use CPUs (e.g. one compiler per translation unit, :mod:`gpmpc.ocp.c_units`), then ``link``, which writes
+    ``out.so`` in the build folder."""
+
+    compile: tuple[tuple[str, ...], ...]
+    link: tuple[str, ...]
+
+
+def usable_cpus() -> int:
+    """How many CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def build_library(
+    lib: Path, command: Callable[[Path], Sequence[str] | BuildSteps], *, timeout_s: float, what: str, fix: str
+) -> None:
+    """Compile into ``lib`` with ``command(build_folder)``: one compiler command line writing ``build_folder/out.so``,
+    or :class:`BuildSteps`; then record the library's digest. Each compiler runs in its own process group, killed if
+    this call does not return normally; ``timeout_s`` bounds the whole build."""
     cache = lib.parent
     remove_stale_builds(cache)
     if lib.exists() or lib.with_name(lib.name + ".sha256").exists():
@@ -217,37 +242,23 @@ def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s:
     tmp = Path(tempfile.mkdtemp(prefix=f"build-{os.getpid()}-", dir=cache))
     t0 = time.perf_counter()
     try:
-        argv = command(tmp)
+        steps = command(tmp)
+        if not isinstance(steps, BuildSteps):
+            steps = BuildSteps((), tuple(steps))
+        jobs = min(usable_cpus(), max(1, len(steps.compile)))
+        argv = steps.link
         log.info(
-            "[codegen] compiling %s with %s %s (once: the library is cached in %s) ...",
+            "[codegen] compiling %s with %s %s%s (once: the library is cached in %s) ...",
             what,
             Path(argv[0]).name,
             " ".join(a for a in argv[1:] if a.startswith("-O")),
+            f" ({len(steps.compile)} translation units, {jobs} at a time)" if len(steps.compile) > 1 else "",
             cache,
         )
-        proc = subprocess.Popen(
-            argv,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-            preexec_fn=_die_with_parent,
-        )
-        (tmp / "pgid").write_text(str(proc.pid))
-        try:
-            _, err = proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired as exc:
-            raise SolverError(
-                "codegen",
-                f"compiling {what} exceeded {timeout_s} s",
-                "raise codegen.timeout_s or use lower optimisation flags (-O1)",
-            ) from exc
-        finally:
-            if proc.poll() is None:
-                _kill_group(proc.pid)
-                proc.wait()
-        if proc.returncode != 0:
-            raise SolverError("codegen", f"{Path(argv[0]).name} failed on {what}: {err[-400:]}", fix)
+        deadline = time.monotonic() + timeout_s
+        run = _Compilers(tmp, deadline, timeout_s, what, fix)
+        run.all([list(a) for a in steps.compile], jobs)
+        run.all([list(argv)], 1)
         out = tmp / "out.so"
         os.chmod(out, 0o700)
         sidecar = tmp / "out.sha256"
@@ -258,3 +269,58 @@ def build_library(lib: Path, command: Callable[[Path], list[str]], *, timeout_s:
         log.info("[codegen] compiled %s in %.1f s", what, time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@dataclass
+class _Compilers:
+    """Compiler processes of one build folder: each in its own process group (recorded in ``<tmp>/pgid`` for
+    :func:`remove_stale_builds`), stderr to a file, all killed when a step fails, times out or is interrupted."""
+
+    tmp: Path
+    deadline: float
+    timeout_s: float
+    what: str
+    fix: str
+    started: int = 0
+
+    def all(self, argvs: list[list[str]], jobs: int) -> None:
+        """Run ``argvs``, at most ``jobs`` at a time, in order of start; raise SolverError on the first failure."""
+        pending = list(argvs)
+        running: list[tuple[subprocess.Popen, Path, list[str]]] = []
+        try:
+            while pending or running:
+                while pending and len(running) < jobs:
+                    running.append(self._start(pending.pop(0)))
+                for entry in list(running):
+                    proc, err, argv = entry
+                    if proc.poll() is None:
+                        continue
+                    running.remove(entry)
+                    if proc.returncode != 0:
+                        message = err.read_text(errors="replace")[-400:]
+                        raise SolverError("codegen", f"{Path(argv[0]).name} failed on {self.what}: {message}", self.fix)
+                if time.monotonic() > self.deadline:
+                    raise SolverError(
+                        "codegen",
+                        f"compiling {self.what} exceeded {self.timeout_s} s",
+                        "raise codegen.timeout_s or use lower optimisation flags (-O1)",
+                    )
+                if running:
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        running[0][0].wait(timeout=0.02)
+        finally:
+            for proc, _, _ in running:
+                if proc.poll() is None:
+                    _kill_group(proc.pid)
+                    proc.wait()
+
+    def _start(self, argv: list[str]) -> tuple[subprocess.Popen, Path, list[str]]:
+        err = self.tmp / f"compiler-{self.started}.err"
+        self.started += 1
+        with open(err, "w") as fh:
+            proc = subprocess.Popen(
+                argv, stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True, preexec_fn=_die_with_parent
+            )
+        with open(self.tmp / "pgid", "a") as fh:
+            fh.write(f"{proc.pid}\n")
+        return proc, err, argv

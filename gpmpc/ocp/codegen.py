@@ -1,7 +1,8 @@
 """C code generation of CasADi functions, compiled with a C compiler and cached on disk.
 
 A function is generated to C (``casadi.CodeGenerator``), compiled into a shared library
-(``<compiler> <flags> -fPIC -shared``) and loaded with ``casadi.external``. The library is cached
+(``<compiler> <flags> -fPIC``, its large functions as translation units of their own compiled in parallel,
+:mod:`gpmpc.ocp.c_units`) and loaded with ``casadi.external``. The library is cached
 under ``cache_dir`` with a file name keyed by a SHA-256 hash of the function's serialisation, the
 CasADi version, the compiler and its flags, so an unchanged OCP is compiled once (tests and CI reuse
 it) and any change of the OCP (weights inside the function, horizon, dynamics) or of the flags
@@ -23,7 +24,8 @@ from pathlib import Path
 import casadi as ca
 
 from gpmpc.errors import ConfigError
-from gpmpc.ocp.build_cache import build_once, cache_dir, check_toolchain, native_target
+from gpmpc.ocp.build_cache import BuildSteps, build_once, cache_dir, check_toolchain, native_target
+from gpmpc.ocp.c_units import split_units
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +49,10 @@ DEFAULT_CODEGEN_SETTINGS: dict = {
     # gcc -O2 32.7 s whole and 17.8 s in two parts (cold cache, gpmpc bench solver), its call about 13 us slower
     # (4 %, timed alone); null = never split.
     "split_instructions": 30_000,
+    # A generated C function of more lines than this is compiled as a translation unit of its own, all units at once
+    # on the CPUs this process may use (gpmpc.ocp.c_units; the same operations, bit-identical here): the UR10e NMPC's
+    # two 27 000-line stage parts compile side by side; null = one unit.
+    "unit_lines": 5_000,
 }
 
 
@@ -68,12 +74,18 @@ def codegen_settings(settings: bool | Mapping | None, field: str = "codegen") ->
             raise ConfigError(f"{field}.{key}", "unknown code-generation setting", f"use one of {sorted(out)}")
         out[key] = [str(f) for f in value] if key == "flags" else value
     out["enabled"] = bool(out["enabled"])
-    split = out["split_instructions"]
-    if split is not None and (isinstance(split, bool) or not isinstance(split, int) or split < 1):
-        raise ConfigError(
-            f"{field}.split_instructions", f"expected a positive integer or null, got {split!r}", "e.g. 30000"
-        )
+    for key, example in (("split_instructions", "30000"), ("unit_lines", "5000")):
+        value = out[key]
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ConfigError(
+                f"{field}.{key}", f"expected a positive integer or null, got {value!r}", f"e.g. {example}"
+            )
     return out
+
+
+def unit_layout(unit_lines: int | None) -> str:
+    """The translation-unit layout of a build (``codegen.unit_lines``) as it enters :func:`cache_key`."""
+    return f"unit_lines={unit_lines}"
 
 
 @dataclass
@@ -90,11 +102,12 @@ class CompiledFunction:
     path: Path | None
 
 
-def cache_key(fn: ca.Function, compiler: str, flags: list[str], native: str = "") -> str:
-    """Hex SHA-256 over the function's serialisation, the CasADi version, compiler, flags and ``native`` (what
-    -march=native means on this machine, :func:`gpmpc.ocp.build_cache.native_target`)."""
+def cache_key(fn: ca.Function, compiler: str, flags: list[str], native: str = "", layout: str = "") -> str:
+    """Hex SHA-256 over the function's serialisation, the CasADi version, compiler, flags, ``native`` (what
+    -march=native means on this machine, :func:`gpmpc.ocp.build_cache.native_target`) and ``layout`` (how the C
+    file is cut into translation units)."""
     h = hashlib.sha256()
-    for part in (fn.serialize(), ca.__version__, compiler, " ".join(flags), native):
+    for part in (fn.serialize(), ca.__version__, compiler, " ".join(flags), native, layout):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:32]
@@ -114,16 +127,26 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
         )
         return CompiledFunction(fn, False, False, 0.0, None)
     cache = cache_dir(cfg["cache_dir"])
-    key = cache_key(fn, str(cfg["compiler"]), flags, native_target(compiler, flags))
+    key = cache_key(fn, str(cfg["compiler"]), flags, native_target(compiler, flags), unit_layout(cfg["unit_lines"]))
     lib = cache / f"{fn.name()}_{key}.so"
     t0 = time.perf_counter()
     src = f"{fn.name()}.c"
 
-    def command(tmp: Path) -> list[str]:
+    def command(tmp: Path) -> BuildSteps:
         cg = ca.CodeGenerator(src, {"with_header": False})
         cg.add(fn)
         cg.generate(str(tmp) + os.sep)
-        return [compiler, *flags, "-fPIC", "-shared", str(tmp / src), "-o", str(tmp / "out.so"), "-lm"]
+        units = split_units((tmp / src).read_text(), fn.name(), cfg["unit_lines"])
+        for k, text in enumerate(units):
+            (tmp / f"unit{k}.c").write_text(text)
+        longest_first = sorted(range(len(units)), key=lambda k: -len(units[k]))
+        compiles = tuple(
+            (compiler, *flags, "-fPIC", "-c", str(tmp / f"unit{k}.c"), "-o", str(tmp / f"unit{k}.o"))
+            for k in longest_first
+        )
+        objects = [str(tmp / f"unit{k}.o") for k in range(len(units))]
+        link = (compiler, *flags, "-fPIC", "-shared", *objects, "-o", str(tmp / "out.so"), "-lm")
+        return BuildSteps(compiles, link)
 
     cached = not build_once(
         lib,

@@ -12,7 +12,7 @@ import pytest
 
 from gpmpc.errors import ConfigError
 from gpmpc.ocp.build_cache import native_target
-from gpmpc.ocp.codegen import cache_key, codegen_settings, compile_function
+from gpmpc.ocp.codegen import cache_key, codegen_settings, compile_function, unit_layout
 from gpmpc.ocp.rti import RTISolver
 from tests.ocp.test_rti import REF, TIGHT, X0, casadi_margins, make_ocp, pendulum
 
@@ -69,6 +69,7 @@ def test_key_depends_on_function_and_flags():
     assert cache_key(f, "gcc", ["-O2"]) == cache_key(ca.Function("f", [x], [2 * x]), "gcc", ["-O2"])
     native = ["-O2", "-march=native"]
     assert cache_key(f, "gcc", native, "this CPU") != cache_key(f, "gcc", native, "another CPU")
+    assert cache_key(f, "gcc", native, "", unit_layout(5000)) != cache_key(f, "gcc", native, "", unit_layout(None))
 
 
 def test_a_native_build_is_not_loaded_on_another_cpu(tmp_path, monkeypatch):
@@ -140,9 +141,10 @@ def test_a_planted_or_overwritten_library_is_rebuilt_not_loaded(tmp_path, caplog
     assert not again.cached and "not verified" in caplog.text  # rebuilt, not loaded
     lib.with_name(lib.name + ".sha256").unlink()  # a library without the digest written at build time
     assert not _lib(tmp_path)[1].cached
-    flags = codegen_settings(True)["flags"]
+    settings = codegen_settings(True)
+    flags = settings["flags"]
     native = native_target(shutil.which("gcc"), flags)
-    planted = tmp_path / "cg" / f"f_trust_{cache_key(f, 'gcc', flags, native)}.so"
+    planted = tmp_path / "cg" / f"f_trust_{cache_key(f, 'gcc', flags, native, unit_layout(settings['unit_lines']))}.so"
     assert planted == lib
 
 
