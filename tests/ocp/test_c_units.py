@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import platform
 import re
 import shutil
 
@@ -82,6 +83,22 @@ def test_the_units_build_a_library_that_computes_the_same(tmp_path):
     lib = ctypes.CDLL(str(units.path))
     assert hasattr(lib, "rand") and hasattr(lib, "rand_work")
     assert not hasattr(lib, "gpmpc_rand_casadi_f1")  # the entries between the units are hidden
+
+
+@needs_gcc
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="-mno-fma is an x86 flag")
+def test_without_fused_multiply_adds_the_units_compute_bit_for_bit_the_same(tmp_path):
+    """Where the compiler may not fuse multiply-adds (whose placement can follow its internal numbering), the split
+    build evaluates exactly the whole file's operations."""
+    fn = _chained()
+    flags = ["-O2", "-march=native", "-mno-fma"]
+    builds = [
+        compile_function(fn, {"enabled": True, "cache_dir": str(tmp_path / "cg"), "flags": flags, "unit_lines": n})
+        for n in (None, 30)
+    ]
+    for seed in range(5):
+        for got, want in zip(_evaluate(builds[1].fn, seed), _evaluate(builds[0].fn, seed), strict=True):
+            np.testing.assert_array_equal(got, want)
 
 
 def test_unit_lines_setting_is_checked():
