@@ -69,4 +69,8 @@ repeats: 1                  # closed-loop runs per controller; statistics pool a
 # (noise_probe_p99_ratio, near 1 on a quiet machine) is the machine's own timing noise while the controller ran, so a
 # record shows whether its p99 is the controller's or the machine's. 300 take ~10 us here.
 noise_probe_iterations: 300
+# Each record's noise_probe_slowdown is its probe median over the smallest of this invocation (1 = the quietest
+# record): a host that got busy for part of the run slows every piece of work alike, which the p99 ratio cannot see
+# (measured here: two records at 1.7x, their medians up to 2x). A record above this factor gets a warning.
+slowdown_warn: 1.3
 out: ${paths.results_dir}/bench/solver  # writes <out>.json and <out>.csv

@@ -21,7 +21,7 @@ from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
 from gpmpc.stages.bench_checks import check_solver_settings
-from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine, probe_figures, probe_ns
+from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine, mark_slowdowns, probe_figures, probe_ns
 from gpmpc.stages.rollout import build_controller
 
 
@@ -224,6 +224,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     for r in records:
         r["ratio_to_" + records[0]["controller"]] = r["t_total_median_ms"] / base
     _add_baseline_ratios(records, b.get("baselines") or {})
+    for warning in mark_slowdowns(records, float(b.get("slowdown_warn", 1.3))):
+        common.progress(f"[bench] warning: {warning}")
     out = str(b.out)
     merged = _merge_records(Path(out + ".json"), records, key=("system", "controller", "horizon", "qp_solver"))
     atomic_write_text(out + ".json", json.dumps(merged, indent=2) + "\n")

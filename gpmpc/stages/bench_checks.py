@@ -33,6 +33,7 @@ def check_solver_settings(b: DictConfig) -> None:
     _integer(b, "repeats", 1)
     _integer(b, "sqp_max_iter", 1)
     _integer(b, "noise_probe_iterations", 0)
+    _number(b, "slowdown_warn", True, "e.g. bench.slowdown_warn=1.3 (see conf/bench/solver.yaml)")
     if "sqp_tol" in b:
         _number(b, "sqp_tol", True, "e.g. bench.sqp_tol=1e-8")
     known = sorted(str(n) for n in b.controllers)

@@ -7,7 +7,9 @@ spread of its times over the run (``noise_probe_p99_ratio``: p99 / median) measu
 during the run, which the counters below cannot see where the host does not report stolen time. From
 ``/proc/stat`` (Linux; None elsewhere): ``cpu_other_share`` is the CPU time all cores spent on anything but this
 process (busy time minus this process's own user and system time), and ``cpu_steal_share`` the time the hypervisor
-gave to other guests, each as a share of the cores' wall time over the interval.
+gave to other guests, each as a share of the cores' wall time over the interval. The probe's median also shows a
+machine that was slower as a whole for part of an invocation (a busy host): :func:`mark_slowdowns` gives each record
+``noise_probe_slowdown``, its probe median over the smallest of the same invocation (1 for the quietest record).
 """
 
 from __future__ import annotations
@@ -94,3 +96,21 @@ def probe_figures(times_ns: list[int]) -> dict[str, float | None]:
     t = np.asarray(times_ns, dtype=float)
     med = float(np.median(t))
     return {"noise_probe_median_us": med * 1e-3, "noise_probe_p99_ratio": float(np.percentile(t, 99)) / med}
+
+
+def mark_slowdowns(records: list[dict], warn_above: float) -> list[str]:
+    """Set ``noise_probe_slowdown`` (this record's probe median / the smallest among ``records``; None without a
+    probe) on every record, and return a warning for each record above ``warn_above``: its timings were taken on a
+    machine that slowed down and are not comparable with the others'."""
+    medians = [r.get("noise_probe_median_us") for r in records]
+    quietest = min((m for m in medians if m), default=None)
+    warnings = []
+    for r, m in zip(records, medians, strict=True):
+        r["noise_probe_slowdown"] = m / quietest if m and quietest else None
+        if r["noise_probe_slowdown"] is not None and r["noise_probe_slowdown"] > warn_above:
+            warnings.append(
+                f"{r['controller']} ran while the machine was {r['noise_probe_slowdown']:.2f}x slower than for this "
+                f"run's quietest record (noise probe median {m:.1f} us against {quietest:.1f} us): its timings are not "
+                "comparable with the others'; rerun it on a quiet machine"
+            )
+    return warnings

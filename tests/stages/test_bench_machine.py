@@ -54,3 +54,21 @@ def test_probe_figures():
     assert fig["noise_probe_median_us"] == 1.0
     assert fig["noise_probe_p99_ratio"] == pytest.approx((0.99 * 1000 + 0.01 * 3000) / 1000)
     assert probe_figures([]) == {"noise_probe_median_us": None, "noise_probe_p99_ratio": None}
+
+
+def test_a_record_taken_while_the_machine_slowed_down_is_marked():
+    from gpmpc.stages.bench_machine import mark_slowdowns
+
+    records = [
+        {"controller": "a", "noise_probe_median_us": 14.0},
+        {"controller": "b", "noise_probe_median_us": 23.8},  # the host busy meanwhile: 1.7x
+        {"controller": "c", "noise_probe_median_us": 15.4},
+        {"controller": "d", "noise_probe_median_us": None},  # probe off
+    ]
+    warnings = mark_slowdowns(records, 1.3)
+    assert [r["noise_probe_slowdown"] for r in records] == [1.0, pytest.approx(1.7), pytest.approx(1.1), None]
+    assert len(warnings) == 1 and warnings[0].startswith("b ran while the machine was 1.70x slower")
+    assert "23.8 us against 14.0 us" in warnings[0] and "rerun" in warnings[0]
+    assert mark_slowdowns(records, 2.0) == []
+    none = [{"controller": "x", "noise_probe_median_us": None}]
+    assert mark_slowdowns(none, 1.3) == [] and none[0]["noise_probe_slowdown"] is None

@@ -57,6 +57,8 @@ def test_records_carry_a_consistent_breakdown(tmp_path):
             assert r[key] is None or 0.0 <= r[key] <= 1.0, key
         assert r["loadavg_before"] is None or len(r["loadavg_after"]) == 3
         assert r["noise_probe_median_us"] > 0.0 and r["noise_probe_p99_ratio"] >= 1.0  # timed once per step
+        assert r["noise_probe_slowdown"] >= 1.0  # relative to the invocation's quietest record
+    assert min(r["noise_probe_slowdown"] for r in recs.values()) == 1.0
     assert off["reference_scale"] == 3.0 and off["share_steps_presolved"] == 0.0 and off["qp_calls_mean"] >= 1.0
     assert off["share_steps_bounds_active"] > 0.0  # the scaled reference drives the plan onto its bounds
     assert off["t_qp_median_ms"] > 0.0 and off["qp_iterations_median"] > 0
@@ -82,6 +84,7 @@ def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
         ("bench.sqp_max_iter=0", "bench.sqp_max_iter"),
         ("bench.sqp_tol=0.0", "bench.sqp_tol"),
         ("bench.noise_probe_iterations=-1", "bench.noise_probe_iterations"),
+        ("bench.slowdown_warn=0", "bench.slowdown_warn"),
         ("bench.skip=[nmcp]", "bench.skip"),
         ("+bench.systems.nmcp=[planar2]", "bench.systems"),
         ("+bench.reference_scale.linear=2.0", "bench.reference_scale"),
