@@ -137,14 +137,13 @@ def compile_function(fn: ca.Function, settings: bool | Mapping | None = True) ->
         cg.add(fn)
         cg.generate(str(tmp) + os.sep)
         units = split_units((tmp / src).read_text(), fn.name(), cfg["unit_lines"])
-        for k, text in enumerate(units):
-            (tmp / f"unit{k}.c").write_text(text)
+        sources = [tmp / src] if len(units) == 1 else [tmp / f"unit{k}.c" for k in range(len(units))]
+        if len(units) > 1:  # one unit is the generated file itself
+            for path, text in zip(sources, units, strict=True):
+                path.write_text(text)
+        objects = [str(path.with_suffix(".o")) for path in sources]
         longest_first = sorted(range(len(units)), key=lambda k: -len(units[k]))
-        compiles = tuple(
-            (compiler, *flags, "-fPIC", "-c", str(tmp / f"unit{k}.c"), "-o", str(tmp / f"unit{k}.o"))
-            for k in longest_first
-        )
-        objects = [str(tmp / f"unit{k}.o") for k in range(len(units))]
+        compiles = tuple((compiler, *flags, "-fPIC", "-c", str(sources[k]), "-o", objects[k]) for k in longest_first)
         link = (compiler, *flags, "-fPIC", "-shared", *objects, "-o", str(tmp / "out.so"), "-lm")
         return BuildSteps(compiles, link)
 
