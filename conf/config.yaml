@@ -45,7 +45,9 @@ deviations:
     reason: "without it the collected u is a function of the state it compensates and the GP cannot learn how the disturbance depends on u, which GP-MPC differentiates: on planar2_train the trained GP's dd/du is off by a median 18x the true one's norm (||error||_F 6.4 vs ||dd/du||_F 0.32) without, 1.5 % with 1 rad/s^2 (`python tools/measure_excitation.py`, true Jacobian from the simulated arm; no evaluation run)"
 
 # A collect log whose recorded provenance (stage, experiment, robot, sampling time, joints, variant) is not what the
-# reading stage (train, cv, train eval_on=, bench gp) expects is refused; true uses it anyway, with a warning.
+# reading stage (train, cv, train eval_on=, bench gp) expects is refused, and so is a GP artifact that controller=gp_mpc
+# loads whose recorded training experiment, method or variant is not experiment.gp_source's, gp.method or the expected
+# one; true uses it anyway, with a warning.
 allow_foreign_inputs: false
 
 # `gpmpc train` only: name of another experiment (e.g. planar2_test) whose collect log is used to report the trained

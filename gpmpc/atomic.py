@@ -1,7 +1,8 @@
 """Write-to-temporary-then-rename helpers: a crashed stage never leaves a half-written output.
 
 Every output is first written to ``.<name>.<pid>-<random>.tmp<suffix>`` beside it and renamed onto it on success; on an
-error (SIGINT and SIGTERM included, see pipeline/_entry.py) the temporary file is deleted. A process killed outright
+error (SIGINT and SIGTERM included, see pipeline/_entry.py) the temporary file is deleted. Outputs that belong
+together are renamed together at the end of an :func:`output_group`. A process killed outright
 (``kill -9``) cannot delete it, so the next write of the same target removes the temporary files of that target whose
 writing process no longer exists (:func:`remove_stale_temps`).
 """
@@ -15,7 +16,11 @@ import secrets
 import signal
 import threading
 from collections.abc import Iterator
+from contextvars import ContextVar
 from pathlib import Path
+
+#: the (temporary, target) renames of the enclosing :func:`output_group`, None outside one
+_GROUP: ContextVar[list[tuple[Path, Path]] | None] = ContextVar("gpmpc_output_group", default=None)
 
 
 def temp_path_for(path: Path) -> Path:
@@ -89,19 +94,59 @@ def open_temp(path: Path):
             continue
 
 
+def commit(tmp: Path, path: Path) -> None:
+    """Rename the finished temporary file ``tmp`` onto ``path``: now, or inside an :func:`output_group` when the
+    group ends without an error."""
+    group = _GROUP.get()
+    if group is None:
+        os.replace(tmp, path)
+    else:
+        group.append((tmp, path))
+
+
+@contextlib.contextmanager
+def output_group() -> Iterator[None]:
+    """The outputs written inside (:func:`atomic_path`, :func:`atomic_write_text`, LogWriter) replace their targets
+    together when the block ends without an error, or none does: for a stage whose outputs belong together (a GP
+    artifact and its training log, tables and figures), so an interrupt or a late error never leaves new files
+    beside old ones. The renames run with SIGINT and SIGTERM held back; only a ``kill -9`` during those few renames
+    can split the set. A group inside a group joins the outer one."""
+    if _GROUP.get() is not None:
+        yield
+        return
+    pending: list[tuple[Path, Path]] = []
+    token = _GROUP.set(pending)
+    try:
+        yield
+    except BaseException:
+        for tmp, _ in pending:
+            tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        _GROUP.reset(token)
+    with signals_deferred():
+        try:
+            for tmp, path in pending:
+                os.replace(tmp, path)
+        finally:
+            for tmp, _ in pending:
+                tmp.unlink(missing_ok=True)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``, on error delete it."""
+    """Yield a temporary path beside ``path``; on success rename it onto ``path`` (:func:`commit`), on error delete
+    it."""
     path = Path(path)
     with signals_deferred():
         tmp_path, fh = open_temp(path)
         fh.close()
     try:
         yield tmp_path
-        os.replace(tmp_path, path)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+        commit(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
 
 
 def current_umask() -> int:

@@ -4,7 +4,10 @@
 - file-system faults (read-only or missing folder, full disk, a name too long, a file where a folder belongs): the
   path, what failed and the fix, exit 2;
 - Ctrl-C and SIGTERM (what `timeout`, SLURM and systemd send): the stage unwinds like an error, so every output
-  being written is deleted and earlier results stay intact, exit 130 / 143.
+  being written is deleted and earlier results stay intact, exit 130 / 143 -- also when the interrupt lands inside
+  a library that turns it into an error of its own (OmegaConf does, mid-access);
+- a stage run with ``grouped=True`` replaces its outputs together at its end or not at all
+  (:func:`gpmpc.atomic.output_group`): an interrupt or a late error never leaves new files beside old ones.
 
 In a multirun a failed job raises :class:`StageFailed` (after the same message) instead of exiting: the launcher
 marks the job FAILED, runs the others and records it in the sweep index (gpmpc/stages/sweep_index.py).
@@ -21,6 +24,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+from gpmpc.atomic import output_group
 from gpmpc.config_schema import register_schema
 from gpmpc.errors import GpmpcError
 from gpmpc.stages.config_check import check_cli_config
@@ -56,33 +60,60 @@ class Terminated(BaseException):
     """Raised by the SIGTERM handler so that the stage unwinds (outputs being written are deleted)."""
 
 
-def _on_sigterm(signum: int, _frame: Any) -> None:
-    raise Terminated(signum)
+class _Signals:
+    """SIGINT / SIGTERM handlers that remember the signal before they raise KeyboardInterrupt / Terminated."""
+
+    def __init__(self) -> None:
+        self.received: list[int] = []
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.received.append(signum)
+        raise KeyboardInterrupt if signum == signal.SIGINT else Terminated(signum)
 
 
-def run_stage(stage: str, target: str | Callable[[DictConfig], Any], cfg: DictConfig) -> Any:
+def run_stage(stage: str, target: str | Callable[[DictConfig], Any], cfg: DictConfig, *, grouped: bool = False) -> Any:
     """Check ``cfg``, then run the stage function ``target`` (a callable, or "module:function", imported after the
     check so that a bad value fails before the heavy imports), every failure turned into a message and an exit code
-    (see the module docstring)."""
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    (see the module docstring); ``grouped``: its outputs replace their targets together at the end."""
+    signals = _Signals()
+    previous = {s: signal.signal(s, signals) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         check_cli_config(cfg)
         if isinstance(target, str):
             module, function = target.split(":")
             target = getattr(importlib.import_module(module), function)
-        return target(cfg)
+        if not grouped:
+            return target(cfg)
+        with output_group():
+            return target(cfg)
     except GpmpcError as err:
+        if signals.received:  # e.g. a check that failed because the interrupt cut a read short
+            _interrupted(stage, signals.received[0])
         _fail(stage, str(err), err.exit_code)
     except OSError as err:
+        if signals.received:
+            _interrupted(stage, signals.received[0])
         where = err.filename if err.filename is not None else "a file"
         fix = FS_FIXES.get(err.errno, "check the path and the disk")
         _fail(stage, f"cannot write or read {where}: {err.strerror or err}\n  fix: {fix}", 2)
     except KeyboardInterrupt:
-        _fail(stage, "interrupted; earlier outputs are left intact", 130)
+        _interrupted(stage, signal.SIGINT)
     except Terminated:
-        _fail(stage, "terminated (SIGTERM); earlier outputs are left intact", 143)
+        _interrupted(stage, signal.SIGTERM)
+    except Exception:
+        if signals.received:  # the interrupt surfaced as a library's own error
+            _interrupted(stage, signals.received[0])
+        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            if handler is not None:  # None: a handler not set from Python, which cannot be put back
+                signal.signal(s, handler)
+
+
+def _interrupted(stage: str, signum: int) -> None:
+    if signum == signal.SIGINT:
+        _fail(stage, "interrupted; earlier outputs are left intact", 130)
+    _fail(stage, "terminated (SIGTERM); earlier outputs are left intact", 143)
 
 
 def _fail(stage: str, message: str, code: int) -> None:

@@ -10,7 +10,7 @@ from pipeline._entry import run_stage
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> object:
-    return run_stage("aggregate", "gpmpc.stages.aggregate:run", cfg)
+    return run_stage("aggregate", "gpmpc.stages.aggregate:run", cfg, grouped=True)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Atomic output writing: rename on success, nothing left on failure, normal permissions."""
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -82,3 +83,61 @@ def test_a_log_writer_that_fails_while_opening_leaves_no_temporary_file(tmp_path
         with LogWriter(tmp_path / "run.mcap"):
             pass
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_group_replaces_its_outputs_together_or_not_at_all(tmp_path):
+    """Inside output_group() nothing is renamed until the block ends; an error anywhere keeps every old file."""
+    from gpmpc.atomic import output_group
+    from gpmpc.logs.reader import read_log
+    from gpmpc.logs.writer import LogWriter
+
+    a, b, log = tmp_path / "a.csv", tmp_path / "b.md", tmp_path / "run.mcap"
+    atomic_write_text(a, "old a")
+    atomic_write_text(b, "old b")
+    with pytest.raises(RuntimeError), output_group():
+        atomic_write_text(a, "new a")
+        assert a.read_text() == "old a"  # written, not yet in place
+        with LogWriter(log) as w:
+            w.write("/x", 0.0, {"v": 1.0})
+        assert not log.exists()
+        raise RuntimeError("late failure")
+    assert (a.read_text(), b.read_text()) == ("old a", "old b")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.md"]  # no temporary file, no new log
+    with output_group():
+        atomic_write_text(a, "new a")
+        with output_group():  # a group inside a group joins it
+            atomic_write_text(b, "new b")
+        assert b.read_text() == "old b"
+        with LogWriter(log) as w:
+            w.write("/x", 0.0, {"v": 2.0})
+    assert (a.read_text(), b.read_text()) == ("new a", "new b")
+    assert read_log(log).topics["/x"]["v"].tolist() == [2.0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.md", "run.mcap"]
+
+
+def test_a_signal_while_a_group_is_renamed_waits_for_the_whole_set(tmp_path):
+    """SIGTERM raised during the group's renames (here: from inside the first rename) is delivered after the last."""
+    import signal
+
+    import gpmpc.atomic as atomic
+
+    seen, real_replace = [], os.replace
+    paths = [tmp_path / f"{k}.txt" for k in range(3)]
+
+    def replace_then_signal(src, dst):
+        real_replace(src, dst)
+        if Path(dst) == paths[0]:
+            os.kill(os.getpid(), signal.SIGTERM)
+        seen.append(("renamed", Path(dst).name))
+
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(("signal", signum)))
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(atomic.os, "replace", replace_then_signal)
+            with atomic.output_group():
+                for k, p in enumerate(paths):
+                    atomic_write_text(p, str(k))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen == [("renamed", "0.txt"), ("renamed", "1.txt"), ("renamed", "2.txt"), ("signal", signal.SIGTERM)]
+    assert [p.read_text() for p in paths] == ["0", "1", "2"]

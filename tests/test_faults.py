@@ -51,6 +51,9 @@ def gpmpc(*args: str, tmp: Path, wait: bool = True, **kw):
         ("+controller.mpc.horizn=5", "controller.mpc.horizn"),
         ("+gp.learning_rat=0.1", "gp.learning_rat"),
         ("robot.limits.qd_max=1.0", "robot.limits.qd_max"),
+        ("sim.dt=nan", "sim.dt"),  # a NaN or inf anywhere: the run config is logged (it failed there, unnamed)
+        ("gp.learning_rate=inf", "gp.learning_rate"),
+        ("experiment.q0_deg=[nan,0]", "experiment.q0_deg"),
     ],
 )
 def test_badly_typed_or_unknown_values_are_config_errors(override, field):
@@ -77,6 +80,8 @@ def test_stage_level_settings_are_typed_at_composition(override, field):
     "override, field",
     [
         ("seed=-1", "seed"),
+        ("seed=4294967296", "seed"),  # torch.manual_seed overflowed (a traceback) on 1e23
+        ("paths.data_dir=", "paths.data_dir"),  # wrote into the working directory
         ("max_qp_failure_share=1.5", "max_qp_failure_share"),
         ("max_qp_failure_share=-0.1", "max_qp_failure_share"),
         ("progress_every=-0.25", "progress_every"),
@@ -218,3 +223,73 @@ def test_stale_temps_of_live_writers_are_kept(tmp_path):
     assert remove_stale_temps(target) == [dead] and mine.exists()
     atomic_write_text(target, "done")
     assert target.read_text() == "done"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_an_interrupt_a_library_turns_into_its_own_error_still_exits_as_interrupted(sig, code, capsys):
+    """OmegaConf, cut short by Ctrl-C mid-access, raised its own error (seen: exit 1 and a bogus config error)."""
+    from pipeline._entry import run_stage
+
+    def stage(_cfg):
+        try:
+            os.kill(os.getpid(), sig)
+        except BaseException as err:  # what a library may do with the interrupt
+            raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'") from err
+
+    with pytest.raises(SystemExit) as done:
+        run_stage("tabulate", stage, compose_cfg(["experiment=planar2_train"]))
+    assert done.value.code == code
+    assert "earlier outputs are left intact" in capsys.readouterr().err
+
+
+def test_a_grouped_stage_that_fails_late_leaves_every_earlier_output(tmp_path, capsys):
+    """aggregate wrote runs.csv, then refused aggregate.by: with grouped=True none of its outputs is replaced."""
+    from gpmpc.atomic import atomic_write_text
+    from gpmpc.errors import ConfigError
+    from pipeline._entry import run_stage
+
+    (tmp_path / "runs.csv").write_text("earlier")
+
+    def stage(_cfg):
+        atomic_write_text(tmp_path / "runs.csv", "new")
+        atomic_write_text(tmp_path / "summary.csv", "new")
+        raise ConfigError("aggregate.by", "unknown column 'bogus'", "choose a column of runs.csv")
+
+    with pytest.raises(SystemExit) as done:
+        run_stage("aggregate", stage, compose_cfg(["experiment=planar2_train"]), grouped=True)
+    assert done.value.code == 2 and "aggregate.by" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs.csv"]
+    assert (tmp_path / "runs.csv").read_text() == "earlier"
+
+
+@pytest.mark.parametrize(
+    "override, field, near",
+    [("gp.methd=svgp", "gp.methd", "method"), ("controller.mpc.horizn=5", "controller.mpc.horizn", "horizon")],
+)
+def test_a_mistyped_key_without_plus_gets_the_nearest_name(override, field, near):
+    from gpmpc.stages.command_line import check_command_line
+
+    with pytest.raises(ConfigError) as err:
+        check_command_line(["experiment=planar2_train", override])
+    assert err.value.field == field and f"did you mean '{near}'" in err.value.fix
+
+
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("eval_on=planar2_train", "eval_on"),  # "held-out" RMSE on the training data
+        ("train_collect_variants=[_z,_z]", "train_collect_variants"),  # one log counted twice
+    ],
+)
+def test_training_on_its_own_held_out_set_or_one_log_twice_is_refused(override, field, tmp_path):
+    from gpmpc.stages import train
+
+    with pytest.raises(ConfigError) as err:
+        train.run(compose_cfg(["experiment=planar2_train", override], tmp_path))
+    assert err.value.field == field
+
+
+def test_renaming_the_chosen_experiment_is_refused(tmp_path):
+    out = gpmpc("collect", "experiment=planar2_train", "experiment.name=planar2_test", tmp=tmp_path)
+    assert out.returncode == 2 and "experiment.name" in out.stderr and "experiment=planar2_test" in out.stderr
+    assert not (tmp_path / "data").exists()

@@ -21,7 +21,7 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from gpmpc.atomic import open_temp, signals_deferred
+from gpmpc.atomic import commit, open_temp, signals_deferred
 from gpmpc.errors import ConfigError, LogError, NonFiniteDataError
 from gpmpc.logs import descriptions as desc
 from gpmpc.logs.clock import CLOCK_METADATA, check_offset, clock_metadata
@@ -182,7 +182,7 @@ class LogWriter:
             self._stream.flush()
             os.fsync(self._stream.fileno())
             self._stream.close()
-            os.replace(self._tmp, self.path)
+            commit(self._tmp, self.path)
         except OSError as err:
             self._discard()
             raise LogError(self.path, f"could not write the log: {err}", "check the path and disk") from err

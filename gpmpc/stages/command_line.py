@@ -12,12 +12,16 @@ import difflib
 from dataclasses import fields
 
 from omegaconf import OmegaConf
-from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
 
 from gpmpc.config_schema import RootSchema, register_schema
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
+from gpmpc.stages.code_targets import check_config_targets, check_override_targets
 from gpmpc.stages.config_check import check_against_defaults
+
+#: what OmegaConf raises for a key the config does not have (``Key 'x' is not in struct``)
+UNKNOWN_KEY = (ConfigKeyError, ConfigAttributeError)
 
 #: Hydra flags after which this check steps aside (another config, or no run at all).
 OWN_CONFIG_FLAGS = ("config_path", "config_name", "config_dir", "experimental_rerun", "shell_completion")
@@ -40,6 +44,7 @@ def plain_overrides(args: list[str]) -> list[str] | None:
         raise ConfigError(
             "command line", str(err).splitlines()[0], "write overrides as key=value (see `gpmpc <stage> --help`)"
         ) from err
+    check_override_targets(overrides)  # every override, sweeps and hydra.* included: no foreign code named
     return [o.input_line for o in overrides if not o.is_sweep_override() and not o.is_hydra_override()]
 
 
@@ -64,7 +69,7 @@ def check_command_line(args: list[str]) -> None:
                 f"choose one of {sorted(err.options or [])} (files in conf/{group}/)",
             ) from err
         except ConfigCompositionException as err:
-            raise _composition_error(err) from err
+            raise _composition_error(err, _siblings_of(err, overrides)) from err
         choices = cfg.hydra.runtime.choices
         groups = [
             f"{g}={c}"
@@ -73,24 +78,47 @@ def check_command_line(args: list[str]) -> None:
         ]
         reference = compose(config_name="config", overrides=groups)
     with_hydra = OmegaConf.to_container(cfg, resolve=False)
-    with_hydra.pop("hydra", None)
+    hydra_part = with_hydra.pop("hydra", None)
+    check_config_targets(with_hydra, hydra_part)
     check_against_defaults(OmegaConf.create(with_hydra), reference)
 
 
-def _composition_error(err: Exception) -> ConfigError:
+def _siblings_of(err: Exception, overrides: list[str]) -> list[str]:
+    """The settings beside an unknown dotted key (``gp.methd``): the keys of its parent in the composition without
+    the overrides of that key (inside the caller's Hydra context); [] when there is none."""
+    from hydra import compose
+
+    cause = err.__cause__
+    key = str(getattr(cause, "full_key", None) or "")
+    if not isinstance(cause, UNKNOWN_KEY) or "." not in key:
+        return []
+    rest = [o for o in overrides if o.lstrip("+~").split("=", 1)[0] != key]
+    try:
+        parent = OmegaConf.select(compose(config_name="config", overrides=rest), key.rsplit(".", 1)[0])
+    except Exception:  # noqa: BLE001 -- only a hint: the original error is reported either way
+        return []
+    return sorted(str(k) for k in parent.keys()) if OmegaConf.is_dict(parent) else []
+
+
+def _unknown_key_fix(near: str | None, known: list[str]) -> str:
+    listed = f"known settings here: {', '.join(known)}" if known else ""
+    if near:
+        return f"did you mean '{near}'?" + (f" ({listed})" if listed else "")
+    return listed or "`gpmpc <stage> --cfg job` prints every setting; `+key=value` adds one to an open map"
+
+
+def _composition_error(err: Exception, siblings: list[str] | None = None) -> ConfigError:
     cause = err.__cause__ if isinstance(err.__cause__, OmegaConfBaseException) else None
     key = str(getattr(cause, "full_key", None) or "command line")
     where = str(err).splitlines()[0]
-    if isinstance(cause, ConfigKeyError):
+    if isinstance(cause, UNKNOWN_KEY):
         name = key.rsplit(".", 1)[-1]
-        known = [f.name for f in fields(RootSchema)] if "." not in key else []
+        known = [f.name for f in fields(RootSchema)] if "." not in key else list(siblings or [])
         near = difflib.get_close_matches(name, known, n=1)
         return ConfigError(
             key,
             f"unknown setting '{name}' ({where})",
-            f"did you mean '{near[0]}'?"
-            if near
-            else "`gpmpc <stage> --cfg job` prints every setting; `+key=value` adds one to an open map",
+            _unknown_key_fix(near[0] if near else None, known if "." in key else []),
         )
     problem = str(cause).splitlines()[0] if cause is not None else where
     return ConfigError(

@@ -10,13 +10,18 @@ does not fit the reference's (a string for a number, a scalar for a list, ...) i
 from __future__ import annotations
 
 import difflib
+import math
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from gpmpc.errors import ConfigError
+from gpmpc.stages.code_targets import check_config_targets
 from gpmpc.stages.variants import compose_config
+
+#: The largest root ``seed``.
+MAX_SEED = 2**32 - 1
 
 #: Maps whose keys the user chooses (an entry may be added with ``+``).
 OPEN_MAPS = ("tabulate.experiments", "study.systems", "study.variants")
@@ -79,6 +84,13 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
     mine = _flat(OmegaConf.to_container(cfg, resolve=False))
     ref = _resolved_leaves(reference)
     for path, value in mine.items():
+        if _non_finite(value):
+            raise ConfigError(
+                path,
+                f"{value!r} {'holds a number that is' if isinstance(value, list) else 'is'} not finite",
+                "give a finite value (the run config is recorded in every log; where a knob documents null, null "
+                "switches it off)",
+            )
         if path in ref:
             if not _fits(value, ref[path]) and not _interpolation(value):
                 kind = _kind(ref[path])
@@ -112,9 +124,9 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
         raise ConfigError(
             path,
             f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""),
-            f"did you mean '{near[0]}'? (known: {', '.join(siblings[:12])})"
+            f"did you mean '{near[0]}'? (known: {', '.join(siblings)})"
             if near
-            else f"known settings here: {', '.join(siblings[:12])}",
+            else f"known settings here: {', '.join(siblings)}",
         )
 
 
@@ -133,16 +145,29 @@ def _resolved_leaves(reference: DictConfig) -> dict[str, Any]:
     return leaves
 
 
+def _non_finite(value: Any) -> bool:
+    """A NaN or infinite number, or a list holding one."""
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    return isinstance(value, list) and any(_non_finite(v) for v in value)
+
+
 def _interpolation(value: Any) -> bool:
     return isinstance(value, str) and "${" in value
 
 
 def check_root_values(cfg: DictConfig) -> None:
-    """The ranges of conf/config.yaml's stage-level settings (their types are the schema's): ``seed`` a
-    non-negative integer (numpy's seeds are), ``max_qp_failure_share`` and ``progress_every`` in [0, 1]."""
+    """The ranges of conf/config.yaml's stage-level settings (their types are the schema's): ``seed`` in
+    [0, 2**32 - 1] (what every generator it seeds takes, with room for the seed + k of restarts and CV seeds),
+    ``max_qp_failure_share`` and ``progress_every`` in [0, 1], ``paths.data_dir`` / ``paths.results_dir`` not
+    empty."""
     seed = cfg.get("seed")
-    if isinstance(seed, int) and not isinstance(seed, bool) and seed < 0:
-        raise ConfigError("seed", f"must be a non-negative integer, got {seed}", "e.g. seed=0")
+    if isinstance(seed, int) and not isinstance(seed, bool) and not 0 <= seed <= MAX_SEED:
+        raise ConfigError("seed", f"must be an integer in [0, 2**32 - 1], got {seed}", "e.g. seed=0")
+    for key in ("paths.data_dir", "paths.results_dir"):  # "" would write into the working directory
+        value = OmegaConf.select(cfg, key, default=None)
+        if isinstance(value, str) and not value.strip():
+            raise ConfigError(key, "is empty", f"name a folder, e.g. {key}=. for the working directory")
     for key, meaning in (("max_qp_failure_share", "1.0 accepts every run"), ("progress_every", "0 disables")):
         value = cfg.get(key)
         if isinstance(value, int | float) and not isinstance(value, bool) and not 0.0 <= value <= 1.0:
@@ -156,7 +181,9 @@ def check_cli_config(cfg: DictConfig) -> None:
 
     if not HydraConfig.initialized():
         return
-    choices = HydraConfig.get().runtime.choices
+    hydra = HydraConfig.get()  # a --config-dir config was not seen by the command-line check: its code names now
+    check_config_targets(OmegaConf.to_container(cfg, resolve=False), OmegaConf.to_container(hydra, resolve=False))
+    choices = hydra.runtime.choices
     overrides = tuple(
         f"{g}={c}"
         for g, c in choices.items()
@@ -164,3 +191,10 @@ def check_cli_config(cfg: DictConfig) -> None:
     )
     check_against_defaults(cfg, compose_config(overrides))
     check_root_values(cfg)
+    chosen, name = choices.get("experiment"), OmegaConf.select(cfg, "experiment.name", default=None)
+    if chosen is not None and name is not None and str(name) != str(chosen):  # the logs would claim another one
+        raise ConfigError(
+            "experiment.name",
+            f"'{name}' differs from the chosen experiment '{chosen}' (every output is filed and labelled by it)",
+            f"choose the experiment with experiment={name} instead of renaming experiment={chosen}",
+        )

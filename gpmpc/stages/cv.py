@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, ListConfig
 
-from gpmpc.atomic import atomic_write_text
+from gpmpc.atomic import atomic_write_text, output_group
 from gpmpc.errors import ConfigError
 from gpmpc.gp import GPDataset, GPModel, fit_gp
 from gpmpc.gp.training import with_exact_ml_hyperparameters
@@ -171,9 +171,10 @@ def _method_cfg(cfg: DictConfig, name: str) -> DictConfig:
 
 def _write(exp_dir: Path, study: str, summary: list, per_fold: list) -> Path:
     exp_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(exp_dir / f"cv_{study}_folds.csv", pd.DataFrame(per_fold).to_csv(index=False))
     path = exp_dir / f"cv_{study}.csv"
-    atomic_write_text(path, pd.DataFrame(summary).to_csv(index=False))
+    with output_group():  # a study's per-fold table and its summary are replaced together
+        atomic_write_text(exp_dir / f"cv_{study}_folds.csv", pd.DataFrame(per_fold).to_csv(index=False))
+        atomic_write_text(path, pd.DataFrame(summary).to_csv(index=False))
     return path
 
 

@@ -3,17 +3,20 @@
 Every log records how it was made (``run`` metadata: stage, experiment, resolved config, variant). A GP trained on
 the wrong data replaces the good one without a trace, so a stage that trains or evaluates on a collect log first
 checks that the log is one: written by `gpmpc collect`, for the expected experiment, robot, sampling time and number
-of joints, at the expected variant. A mismatch is refused with the difference and the fix; ``allow_foreign_inputs:
-true`` (conf/config.yaml) uses such a log deliberately, with a warning.
+of joints, at the expected variant. Likewise controller=gp_mpc checks that the GP artifact it loads was trained
+by `gpmpc train` for the experiment, GP method and train variant it expects (:func:`check_gp_artifact`). A mismatch
+is refused with the difference and the fix; ``allow_foreign_inputs: true`` (conf/config.yaml) uses such an input
+deliberately, with a warning.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
 
-from gpmpc.errors import LogError
+from gpmpc.errors import ArtifactError, LogError
 from gpmpc.logs.reader import LogData
 from gpmpc.stages import common
 
@@ -80,4 +83,42 @@ def check_collect_log(
         f"not the collect log this stage needs: {text}",
         f"run `gpmpc collect experiment={experiment}` with this run's settings, or pass "
         "allow_foreign_inputs=true to use this log deliberately",
+    )
+
+
+def check_gp_artifact(cfg: DictConfig, gp: Any, path: Path, command: str) -> None:
+    """Refuse (ArtifactError) a loaded GP artifact ``path`` that was not trained for this run, unless
+    ``allow_foreign_inputs``: its recorded training experiment must be ``experiment.gp_source`` (default: this
+    experiment), its method ``gp.method``, and its recorded train variant (when it records one: artifacts written
+    before the variant was recorded are not checked for it) ``experiment.gp_variant`` when set, else this run's
+    train variant, i.e. the suffix of the file it is loaded from. An artifact that records no training experiment
+    (not written by `gpmpc train`) is refused as a log without provenance is. ``command`` re-trains the expected
+    GP."""
+    experiment = str(cfg.experiment.get("gp_source", cfg.experiment.name))
+    fixed = cfg.experiment.get("gp_variant")
+    variant = common.path_variant(cfg, "train") if fixed is None else str(fixed)
+    training = gp.metadata if isinstance(gp.metadata, dict) else {}
+    if "experiment" not in training:
+        problems = ["it records no provenance (no training experiment in its meta: not written by `gpmpc train`)"]
+    else:
+        problems = []
+        if str(training["experiment"]) != experiment:
+            problems.append(f"it was trained on experiment '{training['experiment']}', not '{experiment}'")
+        if str(gp.method) != str(cfg.gp.method):
+            problems.append(f"its GP method is '{gp.method}', not '{cfg.gp.method}' (gp.method)")
+        if "variant" in training and str(training["variant"]) != variant:
+            problems.append(
+                f"its variant is '{training['variant']}', not '{variant}' (trained with other settings"
+                f"{', on ' + str(training['source_log']) if 'source_log' in training else ''})"
+            )
+    if not problems:
+        return
+    text = "; ".join(problems)
+    if bool(cfg.get("allow_foreign_inputs", False)):
+        common.progress(f"[{cfg.experiment.name}] warning: using {path} although {text} (allow_foreign_inputs=true)")
+        return
+    raise ArtifactError(
+        path,
+        f"not the GP this run needs: {text}",
+        f"re-train it with `{command}`, or pass allow_foreign_inputs=true to use this artifact deliberately",
     )

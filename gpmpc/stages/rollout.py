@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hydra.utils import instantiate
+from hydra.utils import get_object, instantiate
 from omegaconf import DictConfig
 
 from gpmpc.closed_loop import T_BASE, T_REFERENCE, T_TRUE, run_closed_loop
@@ -19,6 +19,7 @@ from gpmpc.logs.foxglove import FoxgloveRecorder
 from gpmpc.logs.frames import robot_frames
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
+from gpmpc.stages.provenance import check_gp_artifact
 from gpmpc.stages.variants import check_collect_controller
 
 
@@ -44,6 +45,13 @@ def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
             "leave ts at ${sim.control_period} (set the period with sim.control_period)",
         )
     # _partial_: objects (limits, CasADi functions) are passed to the constructor as they are, not via OmegaConf
+    target = str(cfg.controller.mpc._target_)
+    try:  # a name under gpmpc. (gpmpc/stages/code_targets.py) that does not import is a config error, not a crash
+        get_object(target)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise ConfigError(
+            "controller.mpc._target_", f"cannot import '{target}': {exc}", "keep the _target_ of conf/controller/"
+        ) from None
     make = instantiate(cfg.controller.mpc, _partial_=True)
     model_kwargs = {"limits": robot.limits, "field_prefix": "controller.mpc"}
     if cfg.controller.get("needs_model", False):  # plans with the prior dynamics object (NMPC)
@@ -55,15 +63,16 @@ def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     source = str(cfg.experiment.get("gp_source", cfg.experiment.name))
     path = common.gp_source_path(cfg)
     nq = robot.limits.nq
+    command = f"gpmpc collect experiment={source} && gpmpc train experiment={source} gp={cfg.gp.method}"
+    fixed = cfg.experiment.get("gp_variant")  # a fixed GP (experiment.gp_variant): made by the source's own run
+    if fixed is None:
+        command = common.producer(cfg, "train", f"gpmpc train experiment={source} gp={cfg.gp.method}")
+    elif fixed:
+        command += f" paths.variant={fixed}"
     if not path.exists():
-        command = f"gpmpc collect experiment={source} && gpmpc train experiment={source} gp={cfg.gp.method}"
-        fixed = cfg.experiment.get("gp_variant")  # a fixed GP (experiment.gp_variant): made by the source's own run
-        if fixed is None:
-            command = common.producer(cfg, "train", f"gpmpc train experiment={source} gp={cfg.gp.method}")
-        elif fixed:
-            command += f" paths.variant={fixed}"
         raise MissingInputError(path, producer=command)
     gp = load_gp(path, expect_input_dim=3 * nq, expect_output_dim=nq)
+    check_gp_artifact(cfg, gp, path, command)  # trained for this experiment, method and variant
     support = gp.predictive_terms().centres.shape[1]  # points the prediction sums over (M, or N for exact)
     limit = int(cfg.controller.get("max_gp_support", 200))
     if support > limit:

@@ -70,3 +70,21 @@ def test_settings_validation_and_aliases():
     with pytest.raises(ConfigError) as exc:
         make_qp_backend("gurobi")
     assert exc.value.field == "qp.backend"
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [("max_iter", 0), ("eps_abs", -1.0), ("rho", -1.0), ("rho", 0.0), ("alpha", 2.0), ("sigma", "a"), ("scaling", -1)],
+)
+def test_values_osqp_refuses_name_the_setting(key, value):
+    with pytest.raises(ConfigError) as err:
+        osqp_settings({key: value})
+    assert err.value.field == f"qp.{key}"
+
+
+def test_both_tolerances_zero_is_refused_and_the_defaults_pass():
+    with pytest.raises(ConfigError) as err:
+        osqp_settings({"eps_abs": 0.0, "eps_rel": 0.0})
+    assert "eps_abs" in err.value.field
+    assert osqp_settings(None) == DEFAULT_OSQP_SETTINGS
+    assert osqp_settings({"eps_abs": 0.0, "max_iter": 1, "alpha": 1.6})["alpha"] == 1.6

@@ -64,3 +64,90 @@ def test_deliberate_reuse_is_possible_and_said(tmp_path, capsys):
     write(path, common.run_metadata(compose_cfg(["experiment=planar2_test", *TINY], tmp_path), "collect"))
     train.run(cfg)
     assert "warning: using" in capsys.readouterr().err and common.gp_artifact_path(cfg).exists()
+
+
+# ---- GP artifacts: controller=gp_mpc loads only a GP trained for its experiment, method and variant ------------
+GP_RUN = ["experiment=planar2_test", "controller=gp_mpc", "controller.mpc.codegen.enabled=false", "progress_every=0"]
+
+
+@pytest.fixture(scope="module")
+def tiny_gps():
+    """Small seeded GPs of planar2's shape (D = 6 inputs [q, qd, u], P = 2 outputs), one per method."""
+    from gpmpc.gp import GPDataset, fit_gp
+
+    rng = np.random.default_rng(0)
+    Z = rng.normal(size=(40, 6))
+    Y = np.stack([np.sin(Z[:, 0]), Z[:, 1] * Z[:, 5]], axis=1) + 0.05 * rng.normal(size=(40, 2))
+    data = GPDataset(Z, Y, [f"z{i}" for i in range(6)], ["d1", "d2"])
+    return {
+        "svgp": fit_gp(data, "svgp", num_inducing=5, iterations=5)[0],
+        "exact": fit_gp(data, "exact", iterations=2)[0],
+    }
+
+
+def save_artifact(model, cfg, **training):
+    """``model`` saved where ``cfg``'s GP-MPC loads its GP, with this training metadata (a None value: dropped)."""
+    from gpmpc.gp import load_gp
+
+    path = common.gp_source_path(cfg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    copy = load_gp(model.save(path))
+    for key, value in training.items():
+        copy.metadata.pop(key, None) if value is None else copy.metadata.update({key: value})
+    copy.save(path)
+    return load_gp(path), path
+
+
+def gp_cfg(tmp, *extra):
+    return compose_cfg([*GP_RUN, *extra], tmp)
+
+
+def expected_training(cfg):
+    return {"experiment": "planar2_train", "variant": common.path_variant(cfg, "train"), "seed": 0}
+
+
+def test_the_gp_of_this_run_is_accepted(tmp_path, tiny_gps):
+    from gpmpc.stages.provenance import check_gp_artifact
+
+    for extra in ([], ["paths.variant=_h"]):
+        cfg = gp_cfg(tmp_path, *extra)
+        gp, path = save_artifact(tiny_gps["svgp"], cfg, **expected_training(cfg))
+        check_gp_artifact(cfg, gp, path, "gpmpc train experiment=planar2_train gp=svgp")
+    cfg = gp_cfg(tmp_path, "paths.variant=_old")  # written before the variant was recorded: not checked for it
+    gp, path = save_artifact(tiny_gps["svgp"], cfg, **{**expected_training(cfg), "variant": None})
+    check_gp_artifact(cfg, gp, path, "gpmpc train experiment=planar2_train gp=svgp")
+
+
+@pytest.mark.parametrize(
+    "extra, edit, why",
+    [
+        ([], {"experiment": "ur10e_joint"}, "trained on experiment 'ur10e_joint', not 'planar2_train'"),
+        ([], {"method": "exact"}, "GP method is 'exact', not 'svgp'"),  # an exact GP under the SVGP's name
+        (["paths.variant=_h"], {"variant": "_z"}, "variant is '_z', not '_h'"),  # another variant's GP copied over
+        ([], {"experiment": None}, "no provenance"),  # written by hand: no training metadata
+    ],
+)
+def test_gp_mpc_refuses_a_foreign_gp(tmp_path, tiny_gps, extra, edit, why):
+    from gpmpc.errors import ArtifactError
+    from gpmpc.stages import rollout
+
+    cfg = gp_cfg(tmp_path, *extra)
+    edit = dict(edit)
+    model = tiny_gps[edit.pop("method", "svgp")]
+    _, path = save_artifact(model, cfg, **{**expected_training(cfg), **edit})
+    with pytest.raises(ArtifactError, match=why) as err:
+        rollout.build_controller(cfg, common.build_robot(cfg))
+    assert str(path) in str(err.value) and "allow_foreign_inputs=true" in err.value.fix
+    assert "gpmpc train experiment=planar2_train gp=svgp" in err.value.fix
+    if extra:
+        assert "paths.variant=_h" in err.value.fix
+
+
+def test_deliberate_reuse_of_a_foreign_gp_is_possible_and_said(tmp_path, tiny_gps, capsys):
+    from gpmpc.stages.provenance import check_gp_artifact
+
+    cfg = gp_cfg(tmp_path, "allow_foreign_inputs=true")
+    gp, path = save_artifact(tiny_gps["svgp"], cfg, **{**expected_training(cfg), "experiment": "ur10e_joint"})
+    check_gp_artifact(cfg, gp, path, "gpmpc train experiment=planar2_train gp=svgp")
+    err = capsys.readouterr().err
+    assert f"warning: using {path}" in err and "ur10e_joint" in err

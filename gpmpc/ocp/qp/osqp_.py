@@ -44,16 +44,48 @@ _STATUS = {
 }
 
 
+#: OSQP's own validity rules of its numeric settings (osqp 1.x ``validate_settings``): key -> (lowest, open?, highest)
+_RANGES = {
+    "max_iter": (0, True, None),
+    "eps_abs": (0.0, False, None),
+    "eps_rel": (0.0, False, None),
+    "eps_prim_inf": (0.0, False, None),
+    "eps_dual_inf": (0.0, False, None),
+    "rho": (0.0, True, None),
+    "sigma": (0.0, True, None),
+    "alpha": (0.0, True, 2.0),
+    "delta": (0.0, True, None),
+    "scaling": (0, False, None),
+    "adaptive_rho_interval": (0, False, None),
+    "check_termination": (0, False, None),
+    "polish_refine_iter": (0, False, None),
+    "time_limit": (0.0, False, None),
+}
+
+
+def _check_range(name: str, key: str, value) -> None:
+    low, open_low, high = _RANGES[key]
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not number or (value <= low if open_low else value < low) or (high is not None and value >= high):
+        where = f"{'>' if open_low else '>='} {low}" + (f" and < {high}" if high is not None else "")
+        raise ConfigError(name, f"must be a number {where} (OSQP refuses it otherwise), got {value!r}",
+                          f"e.g. {name}={DEFAULT_OSQP_SETTINGS.get(key, 1)}")  # fmt: skip
+
+
 def osqp_settings(settings: Mapping | None, field: str = "qp") -> dict:
-    """Merge ``settings`` into :data:`DEFAULT_OSQP_SETTINGS`; unknown keys raise ConfigError naming
-    them."""
+    """Merge ``settings`` into :data:`DEFAULT_OSQP_SETTINGS`; unknown keys and values OSQP would refuse (its
+    ranges, and eps_abs = eps_rel = 0) raise ConfigError naming them."""
     known = {k for k in osqp.OSQP().ext.OSQPSettings.__dict__ if not k.startswith("_")}
     out = dict(DEFAULT_OSQP_SETTINGS)
     for key, value in dict(settings or {}).items():
         key = _RENAMED.get(str(key), str(key))
         if key not in known:
             raise ConfigError(f"{field}.{key}", "not an OSQP setting", f"use one of {sorted(known | set(_RENAMED))}")
+        if key in _RANGES:
+            _check_range(f"{field}.{key}", key, value)
         out[key] = value
+    if out["eps_abs"] == 0 and out["eps_rel"] == 0:
+        raise ConfigError(f"{field}.eps_abs", "eps_abs and eps_rel are both 0: OSQP could never stop", "e.g. 1e-5")
     return out
 
 
