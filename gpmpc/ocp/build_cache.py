@@ -260,6 +260,8 @@ def build_library(
         run.all([list(a) for a in steps.compile], jobs)
         run.all([list(argv)], 1)
         out = tmp / "out.so"
+        if not out.is_file():  # a flag such as -fsyntax-only: the compiler succeeded without writing the library
+            raise SolverError("codegen", f"{Path(argv[0]).name} wrote no library for {what}", f"check the flags; {fix}")
         os.chmod(out, 0o700)
         sidecar = tmp / "out.sha256"
         sidecar.write_text(digest(out) + "\n")

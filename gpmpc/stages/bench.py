@@ -136,7 +136,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             ccfg.controller = ctrl_cfg
         robot = common.build_robot(ccfg)
         steps, N = common.n_steps(ccfg), common.horizon(ccfg)
-        q0, qd0 = common.initial_state(ccfg, robot.limits.nq)
+        q0, qd0 = common.checked_initial_state(ccfg, robot.limits)
         t0 = time.perf_counter()
         ctrl, _ = build_controller(ccfg, robot)
         setup_s = time.perf_counter() - t0

@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 import gpmpc
 from gpmpc.errors import ConfigError
 from gpmpc.resources import known_experiment
+from gpmpc.robots.limits import JointLimits
 from gpmpc.robots.planar2 import Planar2Arm
 from gpmpc.sim.erk4 import ERK4Simulator
 from gpmpc.trajectories.planar import curve_from_config, joint_reference
@@ -189,7 +190,7 @@ def state_reference(cfg: DictConfig, robot: Any, steps: int) -> tuple[np.ndarray
     if kind == "fourier":
         from gpmpc.trajectories.fourier import FourierTrajectory
 
-        q0, _ = initial_state(cfg, robot.limits.nq)
+        q0, _ = checked_initial_state(cfg, robot.limits)
         return t, FourierTrajectory.from_config(trajectory_config(cfg), q0=q0).joint_state_reference(t)
     raise ConfigError(
         "trajectory.kind",
@@ -219,7 +220,7 @@ def pose_reference(cfg: DictConfig, robot: Any, steps: int) -> np.ndarray:
             f"task-space controllers need a pose trajectory (kind: one of {POSE_KINDS})",
         )
     t = np.arange(steps + 1) * float(cfg.sim.control_period)
-    q0, _ = initial_state(cfg, robot.limits.nq)
+    q0, _ = checked_initial_state(cfg, robot.limits)
     p0, quat0 = initial_tool_pose(robot, q0)
     pos, quat, _ = PoseReference.from_config(trajectory_config(cfg)).sample(t, np.asarray(p0), np.asarray(quat0))
     return np.hstack([pos, quat])
@@ -276,6 +277,26 @@ def tool_pose_euler_deg(
 def task_reference(cfg: DictConfig, t: np.ndarray) -> np.ndarray:
     """End-effector position reference (len(t), 2) of a planar experiment."""
     return curve_from_config(trajectory_config(cfg)).position(t)
+
+
+def checked_initial_state(cfg: DictConfig, limits: JointLimits) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`initial_state`, refused outside the robot's joint limits (every QP would be infeasible from the first
+    step and the run would end in QP failures)."""
+    q0, qd0 = initial_state(cfg, limits.nq)
+    for name, value, low, high, unit in (
+        ("experiment.q0_deg", np.rad2deg(q0), np.rad2deg(limits.q_min), np.rad2deg(limits.q_max), "deg"),
+        ("experiment.qd0", qd0, limits.qd_min, limits.qd_max, "rad/s"),
+    ):
+        outside = np.flatnonzero((value < low) | (value > high))
+        if outside.size:
+            j = int(outside[0])
+            raise ConfigError(
+                name,
+                f"joint {j + 1} starts at {value[j]:.6g} {unit}, outside the robot's limits "
+                f"[{low[j]:.6g}, {high[j]:.6g}] {unit}",
+                "start inside the joint limits (robot.limits)",
+            )
+    return q0, qd0
 
 
 def initial_state(cfg: DictConfig, nq: int) -> tuple[np.ndarray, np.ndarray]:

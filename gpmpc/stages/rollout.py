@@ -109,7 +109,7 @@ def rollout(
     sim = common.build_simulator(cfg, robot)
     steps = common.n_steps(cfg, stage)
     N = common.horizon(cfg)
-    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    q0, qd0 = common.checked_initial_state(cfg, robot.limits)
     ctrl, gp = build_controller(cfg, robot)
     ref = common.controller_reference(cfg, robot, ctrl, steps + N)
     gp_eval = getattr(ctrl, "gp_eval", None) if gp is not None else None

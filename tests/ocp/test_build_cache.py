@@ -100,3 +100,12 @@ def test_a_killed_build_with_several_compilers_is_cleaned_by_the_next(tmp_path):
     build_cache.remove_stale_builds(cache)
     assert not stale.exists()
     assert all(p.wait(timeout=5) != 0 for p in orphans)
+
+
+def test_a_compiler_that_succeeds_without_writing_the_library_is_an_error(tmp_path):
+    """e.g. -fsyntax-only: reported as such, not as a file-system fault on a missing out.so."""
+    lib = cache_dir(tmp_path / "cg") / "none.so"
+    with pytest.raises(SolverError) as err:
+        build_library(lib, lambda tmp: _sh("true"), timeout_s=30.0, what="nothing", fix="drop the flag")
+    assert "wrote no library for nothing" in str(err.value) and "drop the flag" in str(err.value)
+    assert not lib.exists()
