@@ -218,9 +218,12 @@ def test_infeasible_qp_inside_a_run_is_logged_and_its_failure_share_sets_the_exi
     over = [
         "experiment=planar2_train",
         "experiment.duration=0.2",
-        "experiment.qd0=[0.5,0.5]",
+        # a start inside the limits that cannot stop before the position bound: q1 starts 0.005 rad below it at
+        # 0.09 rad/s and may brake at 1e-3 rad/s^2 (a start outside the limits is refused at once)
+        "experiment.qd0=[0.09,0.0]",
+        "robot.limits.q_max=[0.18,3.14]",
         "robot.limits.qd_max=[0.1,0.1]",
-        "robot.limits.qdd_max=[1.0,1.0]",
+        "robot.limits.qdd_max=[0.001,1.0]",
         "progress_every=0",
     ]
     cfg = compose_cfg(over, tmp_path)
