@@ -134,6 +134,17 @@ def output_group() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def outside_group() -> Iterator[None]:
+    """Inside, outputs replace their targets at once again, also within an :func:`output_group` (e.g. the list of
+    what is missing, written before the error that discards the group's other outputs)."""
+    token = _GROUP.set(None)
+    try:
+        yield
+    finally:
+        _GROUP.reset(token)
+
+
+@contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path`` (:func:`commit`), on error delete
     it."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from gpmpc.errors import ConfigError
@@ -73,7 +74,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gpmpc {stage}: error: {err}", file=sys.stderr)
         return 2
     sys.argv = [f"gpmpc {stage}", *rest]
-    importlib.import_module(f"pipeline.{stage}").main()
+    sweep = any(a in ("-m", "--multirun") for a in rest)
+    if sweep:  # a failed job's error reaches us instead of Hydra's traceback printer (exit 1)
+        os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+    try:
+        importlib.import_module(f"pipeline.{stage}").main()
+    except Exception as err:
+        from pipeline._entry import StageFailed
+
+        if not (sweep and isinstance(err, StageFailed)):
+            raise
+        # its message was printed by the job; the launcher ran the other jobs of its batch first
+        print(
+            f"gpmpc {stage}: error: a job of the sweep failed (exit {err.code}, message above); every job's status "
+            "is in the sweep folder's index.jsonl (`gpmpc aggregate` lists the failed ones)",
+            file=sys.stderr,
+        )
+        return err.code
     return 0
 
 

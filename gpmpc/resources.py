@@ -32,18 +32,28 @@ def conf_dir() -> Path:
     return _first_dir(CONF_DIRS, "conf/")
 
 
+def choice_names(group: str) -> set[str]:
+    """The choices of a config group (the files of ``conf/<group>/``)."""
+    return {p.stem for p in (conf_dir() / group).glob("*.yaml")}
+
+
 def experiment_names() -> set[str]:
     """The experiments there are (the files of ``conf/experiment/``)."""
-    return {p.stem for p in (conf_dir() / "experiment").glob("*.yaml")}
+    return choice_names("experiment")
+
+
+def known_choice(group: str, name: object, field: str) -> str:
+    """``name`` when it is a choice of ``conf/<group>/``, else ConfigError naming ``field`` (a name is also a part
+    of the data and results paths: no other text may reach a path)."""
+    known = choice_names(group)
+    if str(name) not in known:
+        raise ConfigError(field, f"unknown {group} '{name}'", f"choose one of {sorted(known)}")
+    return str(name)
 
 
 def known_experiment(name: object, field: str) -> str:
-    """``name`` when it is an experiment of ``conf/experiment/``, else ConfigError naming ``field`` (a name is also
-    a folder of the data and results trees: no other text may reach a path)."""
-    known = experiment_names()
-    if str(name) not in known:
-        raise ConfigError(field, f"unknown experiment '{name}'", f"choose one of {sorted(known)}")
-    return str(name)
+    """:func:`known_choice` of the experiments."""
+    return known_choice("experiment", name, field)
 
 
 def robots_dir() -> Path:

@@ -22,6 +22,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from hydra.errors import MissingConfigException
 from omegaconf import DictConfig
 
 from gpmpc.atomic import output_group
@@ -90,6 +91,10 @@ def run_stage(stage: str, target: str | Callable[[DictConfig], Any], cfg: DictCo
         if signals.received:  # e.g. a check that failed because the interrupt cut a read short
             _interrupted(stage, signals.received[0])
         _fail(stage, str(err), err.exit_code)
+    except MissingConfigException as err:  # an OSError to Python: a config group choice composed inside a stage
+        missing = str(err.missing_cfg_file or "a config")
+        options = f"choose one of {sorted(err.options)}" if err.options else "see the files of conf/"
+        _fail(stage, f"no config '{missing}' ({str(err).splitlines()[0]})\n  fix: {options}", 2)
     except OSError as err:
         if signals.received:
             _interrupted(stage, signals.received[0])

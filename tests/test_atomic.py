@@ -141,3 +141,15 @@ def test_a_signal_while_a_group_is_renamed_waits_for_the_whole_set(tmp_path):
         signal.signal(signal.SIGTERM, previous)
     assert seen == [("renamed", "0.txt"), ("renamed", "1.txt"), ("renamed", "2.txt"), ("signal", signal.SIGTERM)]
     assert [p.read_text() for p in paths] == ["0", "1", "2"]
+
+
+def test_outside_group_writes_at_once_and_survives_the_groups_error(tmp_path):
+    from gpmpc.atomic import output_group, outside_group
+
+    with pytest.raises(RuntimeError), output_group():
+        atomic_write_text(tmp_path / "grouped.csv", "discarded")
+        with outside_group():
+            atomic_write_text(tmp_path / "missing.csv", "kept")
+        assert (tmp_path / "missing.csv").read_text() == "kept"
+        raise RuntimeError("no usable runs")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["missing.csv"]

@@ -293,3 +293,11 @@ def test_renaming_the_chosen_experiment_is_refused(tmp_path):
     out = gpmpc("collect", "experiment=planar2_train", "experiment.name=planar2_test", tmp=tmp_path)
     assert out.returncode == 2 and "experiment.name" in out.stderr and "experiment=planar2_test" in out.stderr
     assert not (tmp_path / "data").exists()
+
+
+def test_a_sweep_with_one_bad_job_runs_the_others_and_exits_2_without_a_traceback(tmp_path):
+    sweep = ("-m", "experiment=planar2_train", "experiment.duration=0.05,-1", f"hydra.sweep.dir={tmp_path / 'sw'}")
+    out = gpmpc("collect", *sweep, "paths.variant=_d${experiment.duration}", tmp=tmp_path)
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr and "experiment.duration" in out.stderr and "index.jsonl" in out.stderr
+    assert (tmp_path / "data" / "planar2_train" / "collect_d0.05.mcap").is_file()  # the good job ran

@@ -35,7 +35,8 @@ controllers:
       qp_solver: hpipm
 
 experiment: planar2_train   # must equal the selected experiment= (its trajectory and q0 are used)
-system: planar2             # label written to the `system` key of each record
+system: ${robot.name}        # label written to the `system` key of each record: the robot (a label naming another robot
+                            # is refused: its records would replace that robot's in solver.json)
 # Controllers composed above but not run, e.g. `bench.skip=[nmpc]` (nmpc compiles C code on first use).
 skip: []
 # Controllers that run only when bench.system is one of the listed labels (a controller not named here runs on every

@@ -1,5 +1,7 @@
 # What `gpmpc tabulate` gathers into results/tables.{md,csv} and figures: experiment -> controllers evaluated on it.
-# (A plain list of experiments plus `controllers: [...]` is accepted too: every listed controller on every experiment.)
+# A plain list of experiments plus `controllers` is accepted too: every listed controller on every experiment, e.g.
+# `gpmpc tabulate '~tabulate.experiments' '+tabulate.experiments=[planar2_test]' 'tabulate.controllers=[linear_mpc]'`.
+controllers: null   # the controllers of every experiment when `experiments` is a list (unused for a mapping)
 experiments:
   planar2_train: [linear_mpc, gp_mpc]          # Table 6.5
   planar2_test: [linear_mpc, gp_mpc]           # Table 6.5

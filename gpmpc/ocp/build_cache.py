@@ -184,14 +184,40 @@ def remove_stale_builds(cache: Path) -> None:
 
 
 @contextlib.contextmanager
-def _build_lock(lib: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``<lib>.lock`` (owner-only; released by the kernel if this process dies)."""
-    fd = os.open(lib.with_name(lib.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+def _build_lock(lib: Path, timeout_s: float, what: str) -> Iterator[None]:
+    """Hold an exclusive lock on ``<lib>.lock`` (owner-only; released by the kernel if this process dies; the
+    holder's pid written into it). While another process holds it, say so and wait, at most twice ``timeout_s``
+    (the build's own limit, which bounds the holder's build: a holder still busy after that is stuck), then
+    SolverError naming it."""
+    path = lib.with_name(lib.name + ".lock")
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        if not _try_lock(fd):
+            holder = path.read_text(errors="replace").strip() or "?"
+            log.warning("[codegen] %s: waiting for process %s, which is building it (%s) ...", what, holder, path)
+            deadline = time.monotonic() + 2.0 * timeout_s
+            while not _try_lock(fd):
+                if time.monotonic() > deadline:
+                    raise SolverError(
+                        "codegen",
+                        f"process {holder} has held the build lock of {what} for more than {2.0 * timeout_s:g} s "
+                        "(twice codegen.timeout_s)",
+                        f"wait for that process or stop it ({path})",
+                    )
+                time.sleep(0.2)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
         yield
     finally:
         os.close(fd)
+
+
+def _try_lock(fd: int) -> bool:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
 
 
 def build_once(
@@ -202,7 +228,7 @@ def build_once(
     others wait for the lock and then find it verified. Returns whether this call built it."""
     if verified(lib):
         return False
-    with _build_lock(lib):
+    with _build_lock(lib, timeout_s, what):
         if verified(lib):
             return False
         build_library(lib, command, timeout_s=timeout_s, what=what, fix=fix)

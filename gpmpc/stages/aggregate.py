@@ -17,10 +17,10 @@ from typing import Any
 
 import pandas as pd
 import yaml
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 
 from gpmpc import closed_loop as ch
-from gpmpc.atomic import atomic_path, atomic_write_text
+from gpmpc.atomic import atomic_path, atomic_write_text, output_group
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import common
@@ -117,6 +117,12 @@ def _glob_rows(pattern: str) -> tuple[list[dict], list[dict]]:
             rows.append({**{k: str(v) if isinstance(v, list | dict) else v for k, v in swept.items()}, **log_row(path)})
         except GpmpcError as err:
             failed.append({"log": str(path), "status": "UNREADABLE", "error": str(err)})
+    if not rows:  # e.g. a glob that matches other files beside the logs: nothing to aggregate
+        raise ConfigError(
+            "aggregate.logs",
+            f"none of the {len(paths)} files matching {pattern!r} is a readable run log (first: {failed[0]['error']})",
+            "match the runs' .mcap logs, e.g. aggregate.logs='results/*/*.mcap'",
+        )
     return rows, failed
 
 
@@ -135,6 +141,20 @@ def summary(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
     return grouped.reset_index()
 
 
+def _group_columns(by: Any) -> list[str]:
+    """aggregate.by as a list of distinct column names ([] for null)."""
+    fix = "e.g. aggregate.by=[experiment,controller] ([] = no summary)"
+    if by is None:
+        return []
+    if not isinstance(by, ListConfig | list):
+        raise ConfigError("aggregate.by", f"must be a list of column names, got {by!r}", fix)
+    names = [str(c) for c in by]
+    dupes = sorted({c for c in names if names.count(c) > 1})
+    if dupes:
+        raise ConfigError("aggregate.by", f"names column(s) {dupes} more than once", fix)
+    return names
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     a = cfg.aggregate
     if (a.get("sweep") is None) == (a.get("logs") is None):
@@ -143,17 +163,18 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "give exactly one of aggregate.sweep (a sweep folder) and aggregate.logs (a glob of logs)",
             "e.g. aggregate.sweep=results/multirun/my_study",
         )
+    by = _group_columns(a.get("by"))
     rows, failed = _sweep_rows(Path(str(a.sweep))) if a.get("sweep") is not None else _glob_rows(str(a.logs))
     runs = pd.DataFrame(rows)
     out = Path(str(a.out))
-    atomic_write_text(out / "runs.csv", runs.to_csv(index=False, float_format="%.6g"))
-    with atomic_path(out / "runs.parquet") as tmp:
-        runs.to_parquet(tmp, index=False)
-    by = [str(c) for c in (a.get("by") or [])]
     table = summary(runs, by) if by and len(runs) else pd.DataFrame()
-    atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     failed_table = pd.DataFrame(failed) if failed else pd.DataFrame(columns=["job", "status", "output", "error"])
-    atomic_write_text(out / "failed.csv", failed_table.to_csv(index=False))
+    with output_group():  # the four tables replace the previous ones together
+        atomic_write_text(out / "runs.csv", runs.to_csv(index=False, float_format="%.6g"))
+        with atomic_path(out / "runs.parquet") as tmp:
+            runs.to_parquet(tmp, index=False)
+        atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
+        atomic_write_text(out / "failed.csv", failed_table.to_csv(index=False))
     common.progress(
         f"[aggregate] {len(runs)} runs, {len(failed)} failed or missing -> {out}/runs.csv, runs.parquet, "
         f"summary.csv, failed.csv" + ("".join(f"\n  failed: {f}" for f in failed[:10]) if failed else "")

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 
-from gpmpc.atomic import atomic_write_text
+from gpmpc.atomic import atomic_write_text, output_group
 from gpmpc.closed_loop import run_closed_loop
 from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
@@ -108,9 +108,18 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             f"'{b.experiment}' differs from experiment={cfg.experiment.name}",
             f"run `gpmpc bench solver experiment={b.experiment}`",
         )
+    robot_name = str(OmegaConf.select(cfg, "robot.name", default=""))
+    if robot_name and str(b.system) != robot_name:  # the label is a merge key: it would replace that robot's records
+        raise ConfigError(
+            "bench.system",
+            f"'{b.system}' is not the robot of experiment={cfg.experiment.name} (robot '{robot_name}')",
+            f"set bench.system={robot_name}",
+        )
     if not isinstance(b.get("controllers"), DictConfig) or not b.controllers:
         raise ConfigError("bench.controllers", "must map names to controller configs", "see conf/bench/solver.yaml")
     check_solver_settings(b)
+    out = str(b.out)
+    read_records(Path(out + ".json"))  # a damaged merge target fails now, not after the runs
     records = []
     skip = {str(n) for n in (b.get("skip") or [])}
     systems = b.get("systems") or {}
@@ -226,10 +235,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     _add_baseline_ratios(records, b.get("baselines") or {})
     for warning in mark_slowdowns(records, float(b.get("slowdown_warn", 1.3))):
         common.progress(f"[bench] warning: {warning}")
-    out = str(b.out)
-    merged = _merge_records(Path(out + ".json"), records, key=("system", "controller", "horizon", "qp_solver"))
-    atomic_write_text(out + ".json", json.dumps(merged, indent=2) + "\n")
-    atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
+    merged = write_records(out, records, key=("system", "controller", "horizon", "qp_solver"))
     common.progress(f"[bench] wrote {out}.json ({len(records)} new of {len(merged)} records)")
     return {"records": records}
 
@@ -280,16 +286,33 @@ def _profile_fields(rec: _Recorder) -> dict[str, Any]:
     }
 
 
-def _merge_records(path: Path, new: list[dict], key: tuple[str, ...]) -> list[dict]:
+def read_records(path: Path) -> list[dict]:
+    """The records of an earlier run at ``path`` ([] when there is none); LogError when it is not a JSON list of
+    objects (both benches)."""
+    if not path.exists():
+        return []
+    fix = "delete it to start a fresh benchmark file"
+    try:
+        old = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError) as exc:  # unreadable, not UTF-8, not JSON
+        raise LogError(path, f"not valid JSON ({exc})", fix) from None
+    if not isinstance(old, list) or not all(isinstance(r, dict) for r in old):
+        raise LogError(path, "expected a list of records", fix)
+    return old
+
+
+def merge_records(path: Path, new: list[dict], key: tuple[str, ...]) -> list[dict]:
     """Records of an earlier run at ``path`` (other systems, e.g. planar2 and ur10e benchmarked by separate
     invocations) followed by ``new``; an earlier record with the same ``key`` values is replaced."""
-    if not path.exists():
-        return list(new)
-    try:
-        old = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise LogError(path, f"not valid JSON ({exc})", "delete it to start a fresh benchmark file") from None
-    if not isinstance(old, list):
-        raise LogError(path, "expected a list of records", "delete it to start a fresh benchmark file")
     fresh = {tuple(r.get(k) for k in key) for r in new}
-    return [r for r in old if tuple(r.get(k) for k in key) not in fresh] + list(new)
+    return [r for r in read_records(path) if tuple(r.get(k) for k in key) not in fresh] + list(new)
+
+
+def write_records(out: str, new: list[dict], key: tuple[str, ...]) -> list[dict]:
+    """Merge ``new`` into ``<out>.json`` (:func:`merge_records`) and write it and ``<out>.csv`` together (one
+    :func:`gpmpc.atomic.output_group`: both or neither replace the previous pair); returns the merged records."""
+    merged = merge_records(Path(out + ".json"), new, key)
+    with output_group():
+        atomic_write_text(out + ".json", json.dumps(merged, indent=2) + "\n")
+        atomic_write_text(out + ".csv", pd.DataFrame(merged).to_csv(index=False))
+    return merged

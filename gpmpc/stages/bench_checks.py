@@ -4,7 +4,7 @@ names its field (exit code 2)."""
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 
 from gpmpc.errors import ConfigError
 
@@ -48,21 +48,60 @@ def check_solver_settings(b: DictConfig) -> None:
             )
 
 
+def _names(b: DictConfig, key: str, fix: str) -> list[str]:
+    """bench.<key> as a non-empty list of distinct names."""
+    value = b.get(key)
+    if not isinstance(value, ListConfig | list):
+        raise ConfigError(f"bench.{key}", f"must be a list of names, got {value!r}", fix)
+    names = [str(v) for v in value]
+    if not names:
+        raise ConfigError(f"bench.{key}", "is empty", fix)
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"bench.{key}", f"names {dupes} more than once", f"list each once, {fix}")
+    return names
+
+
 def check_gp_settings(b: DictConfig) -> None:
     """`gpmpc bench gp`, before any data is read or fit run: methods that have a gp config, at least one data set,
-    and counts and tolerances in range."""
-    for method in b.compare:
-        if str(method) not in b.methods:
+    each named once, and counts and tolerances in range."""
+    for method in _names(b, "compare", "e.g. bench.compare=[vfe,fitc,svgp]"):
+        if method not in b.methods:
             raise ConfigError(
                 "bench.compare",
                 f"no gp config for method '{method}'",
                 f"use one of {sorted(map(str, b.methods))} or add it to the defaults of conf/bench/gp.yaml",
             )
-    if not b.datasets:
-        raise ConfigError("bench.datasets", "names no data set", "e.g. bench.datasets=[ur10e_joint]")
+    _names(b, "datasets", "e.g. bench.datasets=[ur10e_joint]")
     _integer(b, "folds", 2)
     _integer(b, "num_inducing", 1)
     _integer(b, "baseline_iterations", 0)
-    _integer(b, "max_samples", int(b.folds), allow_null=True)  # each fold needs a sample
+    _integer(b, "max_samples", 2, allow_null=True)
+    if b.get("max_samples") is not None and int(b.max_samples) < int(b.folds):  # each fold needs a sample
+        raise ConfigError(
+            "bench.folds",
+            f"{b.folds} folds need as many samples, but bench.max_samples={b.max_samples} keeps fewer",
+            "use fewer folds or raise bench.max_samples",
+        )
     _number(b, "noise_sems", False, "see conf/bench/gp.yaml")
     _number(b, "baseline_learning_rate", True, "see conf/bench/gp.yaml")
+
+
+def check_gp_data(b: DictConfig, name: str, n: int) -> None:
+    """bench.folds and bench.num_inducing against the ``n`` samples of data set ``name`` (after max_samples), so
+    the error names the bench field rather than the cv/gp field it is passed on as: K folds need K samples, and
+    every fit needs at least M~ training samples (a CV fit trains on n minus the largest fold)."""
+    k, m = int(b.folds), int(b.num_inducing)
+    if k > n:
+        raise ConfigError(
+            "bench.folds", f"{k} folds but data set '{name}' has {n} samples", f"use at most bench.folds={n}"
+        )
+    cv = not bool(b.get("baseline_only", False)) or (int(b.baseline_iterations) > 0 and bool(b.baseline_cv))
+    smallest = n - -(-n // k) if cv else n  # the largest time block has ceil(n / K) samples
+    if m > smallest:
+        where = f"the {smallest} training samples of a {k}-fold CV fit" if cv else f"the {n} samples"
+        raise ConfigError(
+            "bench.num_inducing",
+            f"{m} inducing points exceed {where} on data set '{name}'",
+            f"use at most bench.num_inducing={smallest}",
+        )

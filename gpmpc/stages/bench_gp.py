@@ -9,18 +9,16 @@ Writes a list of records to ``<bench.out>.json`` and ``.csv``.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from omegaconf import DictConfig, open_dict
 
-from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError
 from gpmpc.stages import common
-from gpmpc.stages.bench_checks import check_gp_settings
+from gpmpc.stages.bench import read_records, write_records
+from gpmpc.stages.bench_checks import check_gp_data, check_gp_settings
 from gpmpc.stages.bench_gp_data import LBFGS_ONLY_KEYS as LBFGS_ONLY_KEYS
 from gpmpc.stages.bench_gp_data import NEUTRAL_VALUES as NEUTRAL_VALUES
 from gpmpc.stages.bench_gp_data import PRIOR_KEYS as PRIOR_KEYS
@@ -67,7 +65,7 @@ def _baseline(
     got: dict[tuple[int, str], dict] = {}
     for seed, part in todo:
         path = cache.path(data, ds_name, method, base, seed, part)
-        hit = cache.get(path)
+        hit = cache.get(path, part, data.output_dim)
         if hit is None and part in allowed:
             common.progress(
                 f"[bench gp] {ds_name} {method} Adam-{b.baseline_iterations} baseline: seed {seed} "
@@ -159,10 +157,13 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
     check_gp_settings(b)
     cache = _FitCache(b.get("baseline_cache"))
     seeds = _seeds(b, int(cfg.seed))
+    read_records(Path(str(b.out) + ".json"))  # a damaged merge target fails now, not after the fits
+    datasets = {str(name): _bench_dataset(cfg, str(name)) for name in b.datasets}
+    for name, data in datasets.items():
+        check_gp_data(b, name, data.num_samples)
     _warm_up(b)
     records = []
-    for ds_name in b.datasets:
-        data = _bench_dataset(cfg, str(ds_name))
+    for ds_name, data in datasets.items():
         for method in b.compare:
             g = b.methods[method].copy()
             g.num_inducing = int(b.num_inducing)
@@ -215,7 +216,9 @@ def run_gp(cfg: DictConfig) -> dict[str, Any]:
             rec = _merge_previous(str(b.out), rec)
             rec.update(_verdict(rec, float(b.noise_sems)))
             records.append(rec)
-            _write_gp(str(b.out), records)  # after every record: a long run leaves its finished part
+            # after every record: a long run leaves its finished part; records of (dataset, method) pairs this
+            # invocation did not run are kept from the previous file, so partial invocations add up
+            write_records(str(b.out), records, key=("dataset", "method"))
     common.progress(f"[bench gp] wrote {b.out}.json")
     return {"records": records}
 
@@ -277,23 +280,10 @@ def _verdict(rec: dict, noise_sems: float) -> dict:
 def _merge_previous(out: str, rec: dict) -> dict:
     """With bench.baseline_only the main figures are not measured: take them from the previous <out>.json (its
     record of the same data set, method and seeds)."""
-    path = Path(out + ".json")
-    if rec["train_s"] is not None or not path.exists():
+    if rec["train_s"] is not None:
         return rec
-    for old in json.loads(path.read_text()):
+    for old in read_records(Path(out + ".json")):
         key = ("dataset", "method", "seeds")
         if all(old.get(k) == rec[k] for k in key) and old.get("train_s"):
             return {**rec, **{k: old[k] for k in MAIN_KEYS if k in old}}
     return rec
-
-
-def _write_gp(out: str, records: list[dict]) -> None:
-    """Write <out>.json/.csv; records of (dataset, method) pairs this invocation did not run are kept from the
-    previous file, so partial invocations (other datasets, methods or baseline parts) add up."""
-    path = Path(out + ".json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    merged = {(r["dataset"], r["method"]): r for r in (json.loads(path.read_text()) if path.exists() else [])}
-    merged.update({(r["dataset"], r["method"]): r for r in records})
-    rows = list(merged.values())
-    atomic_write_text(path, json.dumps(rows, indent=2) + "\n")
-    atomic_write_text(out + ".csv", pd.DataFrame(rows).to_csv(index=False))

@@ -123,15 +123,46 @@ class _FitCache:
         digest = hashlib.sha256(ident.encode()).hexdigest()[:12]
         return self.root / f"{ds_name}_{method}_{part}_{digest}.json"
 
-    def get(self, path: Path | None) -> dict | None:
+    def get(self, path: Path | None, part: str, outputs: int) -> dict | None:
+        """The cached fit at ``path``, or None when there is none or it is unusable: it is a cache, so an entry that
+        does not parse or lacks the figures of a ``part`` fit of ``outputs`` outputs is treated as absent (with a
+        warning naming the file) and recomputed, which replaces it (:meth:`put`)."""
         if path is None or not path.exists():
             return None
-        return json.loads(path.read_text())
+        try:
+            hit = json.loads(path.read_bytes().decode("utf-8"))
+        except (OSError, ValueError) as exc:  # unreadable, not UTF-8, not JSON (e.g. cut by a full disk)
+            problem = f"does not parse ({exc})"
+        else:
+            problem = _entry_problem(hit, part, outputs)
+        if problem is None:
+            return hit
+        common.progress(f"[bench gp] warning: ignoring baseline cache entry {path}: {problem}; it is re-fitted")
+        return None
 
     def put(self, path: Path | None, value: dict) -> None:
+        """Store one fit at once (outside any output group: a long run keeps each finished fit)."""
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(path, json.dumps(value) + "\n")
+
+
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _entry_problem(hit, part: str, outputs: int) -> str | None:
+    """What is wrong with a baseline cache entry of ``part`` for ``outputs`` outputs (None: nothing)."""
+    if not isinstance(hit, dict):
+        return f"a JSON {type(hit).__name__}, not an object"
+    if not (_number(hit.get("train_s")) and np.isfinite(hit["train_s"]) and hit["train_s"] >= 0):
+        return f"'train_s' must be a number of seconds >= 0, got {hit.get('train_s')!r}"
+    key, optional = ("objective", True) if part == "full" else ("rmse", False)
+    value = hit.get(key)
+    if value is None and optional:
+        return None
+    if not (isinstance(value, list) and len(value) == outputs and all(_number(v) for v in value)):
+        return f"'{key}' must be a list of {outputs} numbers, got {value!r}"
+    return None
 
 
 def _parts(b: DictConfig, folds: int) -> list[str]:

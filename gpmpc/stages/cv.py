@@ -10,7 +10,10 @@ Training times are for all P outputs at once (one batched torch computation); ``
 
 from __future__ import annotations
 
+import contextlib
+import re
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -158,47 +161,116 @@ def summarise(label: dict[str, Any], folds: list[dict[str, Any]], outputs: list[
     return summary, per_fold
 
 
-def _method_cfg(cfg: DictConfig, name: str) -> DictConfig:
+def _method_cfg(cfg: DictConfig, name: str, field: str) -> DictConfig:
+    """The gp config ``cv.methods.<name>`` that the user's ``field`` (cv.compare / cv.sweep_method) asks for."""
     methods = cfg.cv.get("methods")
-    if not isinstance(methods, DictConfig) or name not in methods:
+    if not isinstance(methods, DictConfig) or not methods:
         raise ConfigError(
             "cv.methods",
-            f"no gp config for method '{name}'",
-            "add it to conf/cv/default.yaml defaults, e.g. `- /gp@methods.fitc: fitc`",
+            f"must map method names to gp configs, got {methods!r}",
+            "keep conf/cv/default.yaml's defaults, e.g. `- /gp@methods.fitc: fitc`",
         )
-    return methods[name]
+    known = [str(m) for m in methods]
+    if name not in methods:
+        raise ConfigError(
+            field,
+            f"unknown method '{name}' (the methods of cv.methods are {known})",
+            f"choose from {known}, or add a gp config to cv.methods "
+            "(conf/cv/default.yaml defaults, e.g. `- /gp@methods.exact: exact`)",
+        )
+    g = methods[name]
+    if not isinstance(g, DictConfig) or "method" not in g:
+        raise ConfigError(
+            f"cv.methods.{name}",
+            f"must be a gp config (a gp/<method>.yaml mapping with a 'method' key), got {g!r}",
+            f"drop the override of cv.methods.{name}, or set its keys, e.g. cv.methods.{name}.iterations=100",
+        )
+    return g
 
 
-def _write(exp_dir: Path, study: str, summary: list, per_fold: list) -> Path:
+@contextlib.contextmanager
+def _gp_fields_as(prefix: str, num_inducing_field: str | None = None) -> Iterator[None]:
+    """Re-label a ConfigError of the shared gp code (field ``gp.<key>``, as `gpmpc train` names it) with the cv field
+    the user set: ``<prefix>.<key>`` (e.g. cv.methods.vfe.num_inducing), ``num_inducing_field`` for gp.num_inducing
+    when the M~ comes from elsewhere (cv.sweep_num_inducing)."""
+    try:
+        yield
+    except ConfigError as err:
+        if not err.field.startswith("gp."):
+            raise
+
+        def cv_field(key: str) -> str:
+            return num_inducing_field if key == "num_inducing" and num_inducing_field else f"{prefix}.{key}"
+
+        field = cv_field(err.field[len("gp.") :])
+        fix = re.sub(r"\bgp\.(\w+)", lambda m: cv_field(m.group(1)), err.fix)
+        if field not in fix:
+            fix = f"{fix} (set {field})" if fix else f"set {field}"
+        raise ConfigError(field, err.problem, fix) from err
+
+
+def _write(exp_dir: Path, study: str, summary: list, per_fold: list, figure) -> dict[str, Any]:
+    """A study's tables and its figure (``figure(summary DataFrame)`` -> path), replaced together (and, under
+    `gpmpc cv`, together with the other study's: pipeline/cv.py runs the stage grouped)."""
     exp_dir.mkdir(parents=True, exist_ok=True)
     path = exp_dir / f"cv_{study}.csv"
-    with output_group():  # a study's per-fold table and its summary are replaced together
+    with output_group():
         atomic_write_text(exp_dir / f"cv_{study}_folds.csv", pd.DataFrame(per_fold).to_csv(index=False))
         atomic_write_text(path, pd.DataFrame(summary).to_csv(index=False))
-    return path
+        fig = figure(pd.DataFrame(summary))
+    return {"csv": str(path), "figure": str(fig), "summary": summary}
 
 
-def _as_list(value: Any, field: str) -> list:
+def _as_list(value: Any, field: str, example: str) -> list:
+    """A non-empty list without repeated entries (a repeat would run, and tabulate, the same CV twice)."""
     if not isinstance(value, ListConfig | list) or not value:
-        raise ConfigError(field, f"must be a non-empty list, got {value!r}", "see conf/cv/default.yaml")
-    return list(value)
+        raise ConfigError(field, f"must be a non-empty list, got {value!r}", f"e.g. {field}={example}")
+    items = list(value)
+    keys = [str(v) for v in items]
+    repeated = list(dict.fromkeys(k for k in keys if keys.count(k) > 1))
+    if repeated:
+        raise ConfigError(
+            field,
+            f"lists {', '.join(repeated)} more than once (got [{','.join(keys)}])",
+            f"list each entry once, e.g. {field}={example}",
+        )
+    return items
 
 
-def _check_studies(cfg: DictConfig, studies: list, n_train: int) -> None:
-    """Every method and M~ of the chosen studies before any fit (each fold trains on at least ``n_train``)."""
+def _inducing_in_range(m: Any, n_train: int, field: str, fix: str) -> int:
+    if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= n_train:
+        raise ConfigError(
+            field, f"{m!r} is not an integer in [1, {n_train}] (the smallest fold's training samples)", fix
+        )
+    return m
+
+
+def _check_studies(cfg: DictConfig, studies: list, n_train: int) -> tuple[list[str], list[int]]:
+    """Every method and M~ of the chosen studies before any fit (each fold trains on at least ``n_train``); returns
+    (methods compared, M~ of the sweep), empty for a study not run."""
     c = cfg.cv
+    compare, sweep = [], []
     if "methods" in studies:
-        for name in _as_list(c.compare, "cv.compare"):
-            _method_cfg(cfg, str(name))
-    if "inducing" in studies:
-        _method_cfg(cfg, str(c.sweep_method))
-        for m in _as_list(c.sweep_num_inducing, "cv.sweep_num_inducing"):
-            if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= n_train:
-                raise ConfigError(
-                    "cv.sweep_num_inducing",
-                    f"{m!r} is not an integer in [1, {n_train}] (the smallest fold's training samples)",
-                    "e.g. cv.sweep_num_inducing=[5,10,20]",
+        compare = [str(n) for n in _as_list(c.get("compare"), "cv.compare", "[fitc,vfe,svgp]")]
+        for name in compare:
+            g = _method_cfg(cfg, name, "cv.compare")
+            if str(g.method) != "exact":  # the exact GP ignores num_inducing
+                field = f"cv.methods.{name}.num_inducing"
+                _inducing_in_range(
+                    g.get("num_inducing"), n_train, field, f"use at most {n_train}, e.g. {field}={min(20, n_train)}"
                 )
+    if "inducing" in studies:
+        g = _method_cfg(cfg, str(c.get("sweep_method")), "cv.sweep_method")
+        if str(g.method) == "exact":
+            raise ConfigError(
+                "cv.sweep_method",
+                f"'{c.sweep_method}' is the exact GP, which has no inducing points",
+                "e.g. cv.sweep_method=vfe",
+            )
+        sweep = _as_list(c.get("sweep_num_inducing"), "cv.sweep_num_inducing", "[5,10,20]")
+        for m in sweep:
+            _inducing_in_range(m, n_train, "cv.sweep_num_inducing", "e.g. cv.sweep_num_inducing=[5,10,20]")
+    return compare, sweep
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -207,7 +279,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     c = cfg.cv
     exp = str(cfg.experiment.name)
-    studies = _as_list(c.studies, "cv.studies")
+    studies = _as_list(c.get("studies"), "cv.studies", "[methods,inducing]")
     unknown = [s for s in studies if s not in STUDIES]
     if unknown:
         raise ConfigError("cv.studies", f"unknown studies {unknown}", f"choose from {list(STUDIES)}")
@@ -221,26 +293,22 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     data = dataset_from_log(log, float(cfg.sim.control_period))
     k, seed = int(c.folds), int(cfg.seed)
     time_block_folds(data.num_samples, k)  # validate K before any training
-    _check_studies(cfg, studies, data.num_samples - -(-data.num_samples // k))  # the smallest training set
+    compare, sweep = _check_studies(cfg, studies, data.num_samples - -(-data.num_samples // k))  # smallest train set
     exp_dir = Path(cfg.paths.results_dir) / exp
     fig_dir = Path(cfg.paths.results_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     out: dict[str, Any] = {}
     label = f"[cv {exp}]"
     common.progress(f"{label} N={data.num_samples}, {k} contiguous time-block folds")
-    studies_total = (len(_as_list(c.compare, "cv.compare")) if "methods" in studies else 0) + (
-        len(_as_list(c.sweep_num_inducing, "cv.sweep_num_inducing")) if "inducing" in studies else 0
-    )
+    studies_total = len(compare) + len(sweep)
     clock, done = common.ProgressClock(), 0
-    if "methods" in studies:
+    if compare:
         summary, per_fold = [], []
-        for name in _as_list(c.compare, "cv.compare"):
-            g = _method_cfg(cfg, str(name))
-            s, f = summarise(
-                {"method": str(name), "num_inducing": int(g.num_inducing)},
-                cross_validate(data, g, k, seed),
-                data.output_names,
-            )
+        for name in compare:
+            g = _method_cfg(cfg, name, "cv.compare")
+            with _gp_fields_as(f"cv.methods.{name}"):
+                folds = cross_validate(data, g, k, seed)
+            s, f = summarise({"method": name, "num_inducing": int(g.num_inducing)}, folds, data.output_names)
             summary += s
             per_fold += f
             done += 1
@@ -249,29 +317,21 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 f"{label} {clock.line(done, studies_total, 'CV runs')}; {name}: RMSE {rmses}"
                 + f"; {s[0]['train_s_mean']:.2f} s per fit ({s[0]['train_s_per_output']:.2f} s/output)"
             )
-        out["methods"] = {
-            "csv": str(_write(exp_dir, "methods", summary, per_fold)),
-            "figure": str(cv_methods(exp, pd.DataFrame(summary), fig_dir)),
-            "summary": summary,
-        }
-    if "inducing" in studies:
+        out["methods"] = _write(exp_dir, "methods", summary, per_fold, lambda df: cv_methods(exp, df, fig_dir))
+    if sweep:
         name = str(c.sweep_method)
-        base = _method_cfg(cfg, name)
+        base = _method_cfg(cfg, name, "cv.sweep_method")
         summary, per_fold = [], []
-        for m in _as_list(c.sweep_num_inducing, "cv.sweep_num_inducing"):
+        for m in sweep:
             g = base.copy()
             g.num_inducing = int(m)
-            s, f = summarise(
-                {"method": name, "num_inducing": int(m)}, cross_validate(data, g, k, seed), data.output_names
-            )
+            with _gp_fields_as(f"cv.methods.{name}", "cv.sweep_num_inducing"):
+                folds = cross_validate(data, g, k, seed)
+            s, f = summarise({"method": name, "num_inducing": int(m)}, folds, data.output_names)
             summary += s
             per_fold += f
             done += 1
             rmses = ", ".join(f"{r['rmse_mean']:.4g}" for r in s)
             common.progress(f"{label} {clock.line(done, studies_total, 'CV runs')}; {name} M={m}: RMSE {rmses}")
-        out["inducing"] = {
-            "csv": str(_write(exp_dir, "inducing", summary, per_fold)),
-            "figure": str(cv_inducing(exp, pd.DataFrame(summary), fig_dir)),
-            "summary": summary,
-        }
+        out["inducing"] = _write(exp_dir, "inducing", summary, per_fold, lambda df: cv_inducing(exp, df, fig_dir))
     return out

@@ -9,29 +9,46 @@ input chatter (RMS of the step-to-step change of the applied joint torque /contr
 RMSE, RMSE_pred and chatter by those of the baseline (linear MPC) on the same reference; a ratio below 1 is a win.
 
 Writes ``runs.csv`` (one row per expected run, ``status`` ok | missing | unreadable | mismatch: nothing is dropped
-silently), ``missing.csv`` (the runs not ok, with the reason), ``summary.csv`` (one row per system, controller and
-variant; ``n_runs`` = the runs used) and the figures ``study_ratio_box.png`` and ``study_ratio_cdf.png``.
+silently), ``missing.csv`` (the runs not ok, with the reason and the ``gpmpc evaluate`` command that makes the run),
+``summary.csv`` (one row per system, controller and variant; ``n_runs`` = the runs used) and the figures
+``study_ratio_box.png`` and ``study_ratio_cdf.png``. A log is used only when the run it records (experiment,
+controller, reference seed and output variant, i.e. file-stem suffix) is the one its file name stands for.
+
+The outputs are replaced together or not at all (pipeline/study.py runs the stage in an
+:func:`gpmpc.atomic.output_group`): a late error (a figure) leaves every earlier output as it was. With no usable run
+at all (a fresh results folder) only ``missing.csv`` is written, at once and outside the group, and the stage fails
+(exit 2) naming it; the earlier ``runs.csv``, ``summary.csv`` and figures are left untouched.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from gpmpc import closed_loop as ch
-from gpmpc.atomic import atomic_write_text
+from gpmpc.atomic import atomic_write_text, outside_group
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.reader import LogData, read_log
-from gpmpc.resources import experiment_names
 from gpmpc.stages import common
+from gpmpc.stages.study_plan import StudyPlan as StudyPlan  # re-exported: the plan is read there
+from gpmpc.stages.study_plan import plan_from_config
 
 NEEDED = (ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER, ch.T_TAU)
 KEYS = ["system", "controller", "variant"]
+#: the per-run metrics (:func:`log_metrics`): columns of runs.csv also when no run is ok (NaN where not ok)
+METRICS = ["metric", "rmse", "rmse_pred", "chatter", "qp_failure_share", "t_step_median_ms"]
+MISSING_COLUMNS = ["system", "experiment", "controller", "variant", "seed", "status", "error", "log", "command"]
+#: the overrides beside paths.variant that make a run of each variant of conf/study/default.yaml (Makefile)
+VARIANT_OVERRIDES = {
+    "thesis": "",
+    "multi": "experiment.gp_variant=_multi",
+    "online": "'controller.mpc.online={size: 20, stride: 1}'",
+    "multi_online": "experiment.gp_variant=_multi 'controller.mpc.online={size: 20, stride: 1}'",
+}
 SUMMARY_COLUMNS = [
     *KEYS,
     "experiment",
@@ -49,145 +66,6 @@ SUMMARY_COLUMNS = [
     "qp_failure_share",
     "t_step_median_ms",
 ]
-
-
-@dataclass(frozen=True)
-class StudyPlan:
-    """The runs a study reads: ``systems`` label -> experiment, ``controllers``, ``baseline`` (one of them),
-    ``seeds``, ``variants`` label -> file-stem suffix pattern with ``{seed}``, ``baseline_variant`` (None: same),
-    ``scope`` variant label -> (systems, controllers) it is run for (a label not in it: every one)."""
-
-    systems: dict[str, str]
-    controllers: list[str]
-    baseline: str
-    seeds: list[int]
-    variants: dict[str, str]
-    baseline_variant: str | None
-    scope: dict[str, tuple[list[str], list[str]]] = field(default_factory=dict)
-
-    def in_scope(self, label: str, system: str, controller: str) -> bool:
-        systems, controllers = self.scope.get(label, (list(self.systems), self.controllers))
-        return system in systems and controller in controllers
-
-    def expected(self, results_dir: Path) -> list[dict[str, Any]]:
-        """One record per expected run: its keys, seed and log path."""
-        return [
-            {
-                "system": system,
-                "experiment": exp,
-                "controller": ctrl,
-                "variant": label,
-                "seed": seed,
-                "log": str(results_dir / exp / f"{ctrl}{pattern.format(seed=seed)}.mcap"),
-            }  # fmt: skip
-            for system, exp in self.systems.items()
-            for label, pattern in self.variants.items()
-            for ctrl in self.controllers
-            if self.in_scope(label, system, ctrl)
-            for seed in self.seeds
-        ]
-
-
-def _mapping(s: DictConfig, key: str, example: str) -> dict[str, str]:
-    node = s.get(key)
-    if not isinstance(node, DictConfig) or not len(node):
-        raise ConfigError(f"study.{key}", f"expected a non-empty mapping, got {node!r}", f"e.g. {example}")
-    out = {}
-    for k, v in node.items():
-        if not isinstance(v, str) or not v:
-            raise ConfigError(f"study.{key}.{k}", f"expected a non-empty string, got {v!r}", f"e.g. {example}")
-        out[str(k)] = v
-    return out
-
-
-def plan_from_config(s: DictConfig) -> StudyPlan:
-    """The study of ``cfg.study``; a malformed setting is a ConfigError naming its field."""
-    systems = _mapping(s, "systems", "{planar2: study_planar2}")
-    include = s.get("include")
-    if include is not None:
-        unknown = [str(i) for i in include if str(i) not in systems]
-        if unknown or not len(include):
-            raise ConfigError(
-                "study.include",
-                f"{unknown or 'an empty list'}: not labels of study.systems {sorted(systems)}",
-                "null (every system) or e.g. study.include=[planar2]",
-            )
-        systems = {k: v for k, v in systems.items() if k in {str(i) for i in include}}
-    known = experiment_names()
-    for label, exp in systems.items():
-        if exp not in known:
-            raise ConfigError(
-                f"study.systems.{label}", f"no experiment '{exp}' (conf/experiment/)", "e.g. study_planar2"
-            )
-    controllers = s.get("controllers")
-    if not (OmegaConf.is_list(controllers) or isinstance(controllers, list)):
-        raise ConfigError("study.controllers", f"expected a list, got {controllers!r}", "e.g. [linear_mpc, gp_mpc]")
-    controllers = [str(c) for c in controllers]
-    if not controllers or len(set(controllers)) != len(controllers):
-        raise ConfigError(
-            "study.controllers", f"expected distinct controllers, got {controllers}", "[linear_mpc, gp_mpc]"
-        )
-    baseline = str(s.get("baseline"))
-    if baseline not in controllers:
-        raise ConfigError("study.baseline", f"'{baseline}' is not one of study.controllers {controllers}", "linear_mpc")
-    n, first = s.get("n_references"), s.get("first_seed")
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ConfigError("study.n_references", f"expected an integer >= 1, got {n!r}", "e.g. study.n_references=20")
-    if not isinstance(first, int) or isinstance(first, bool) or first < 0:
-        raise ConfigError("study.first_seed", f"expected an integer >= 0, got {first!r}", "e.g. 0")
-    variants = _mapping(s, "variants", "{thesis: _r{seed}}")
-    for label, pattern in variants.items():
-        try:
-            ok = pattern.format(seed=0) != pattern.format(seed=1)
-        except (KeyError, IndexError, ValueError):
-            ok = False
-        if not ok:
-            raise ConfigError(
-                f"study.variants.{label}",
-                f"the suffix pattern {pattern!r} must contain {{seed}} (and no other field)",
-                "e.g. _r{seed}, the paths.variant the sweep gave (_r${trajectory.seed})",
-            )
-    bv = s.get("baseline_variant")
-    if bv is not None and str(bv) not in variants:
-        raise ConfigError("study.baseline_variant", f"'{bv}' is not a label of study.variants", "null or e.g. thesis")
-    seeds = list(range(first, first + n))
-    scope = _variant_scope(s, variants, systems, controllers)
-    return StudyPlan(systems, controllers, baseline, seeds, variants, None if bv is None else str(bv), scope)
-
-
-def _variant_scope(
-    s: DictConfig, variants: dict[str, str], systems: dict[str, str], controllers: list[str]
-) -> dict[str, tuple[list[str], list[str]]]:
-    """study.variant_scope: variant label -> {systems: [...], controllers: [...]} (either key left out: all); the
-    systems left out by study.include drop out."""
-    node = s.get("variant_scope") or {}
-    out = {}
-    for label, entry in node.items():
-        field_ = f"study.variant_scope.{label}"
-        if str(label) not in variants:
-            raise ConfigError(field_, f"'{label}' is not a label of study.variants", f"one of {sorted(variants)}")
-        if not isinstance(entry, DictConfig) or set(entry.keys()) - {"systems", "controllers"}:
-            raise ConfigError(
-                field_,
-                f"expected {{systems: [...], controllers: [...]}}, got {entry!r}",
-                "e.g. {controllers: [gp_mpc]}",
-            )
-        sys_ = [str(x) for x in entry.get("systems", list(systems))]
-        every = _mapping(s, "systems", "{planar2: study_planar2}")
-        if [x for x in sys_ if x not in every]:
-            raise ConfigError(
-                f"{field_}.systems",
-                f"{[x for x in sys_ if x not in every]} not labels of study.systems {sorted(every)}",
-                "e.g. [ur10e_joint]",
-            )
-        ctrl = [str(x) for x in entry.get("controllers", controllers)]
-        unknown = [x for x in ctrl if x not in controllers]
-        if unknown:
-            raise ConfigError(
-                f"{field_}.controllers", f"{unknown} not in study.controllers {controllers}", "e.g. [gp_mpc]"
-            )
-        out[str(label)] = ([x for x in sys_ if x in systems], ctrl)
-    return out
 
 
 # ---- one run ------------------------------------------------------------------------------------------------------
@@ -214,15 +92,23 @@ def log_metrics(log: LogData) -> dict[str, Any]:
 
 
 def _provenance_problem(log: LogData, record: dict[str, Any]) -> str:
-    """Why the log is not the expected run ("" when it is): experiment, controller, reference seed."""
+    """Why the log is not the expected run ("" when it is): experiment, controller, reference seed and the output
+    variant (the file-stem suffix the run wrote to, `common.run_metadata`): a log copied onto another variant's
+    file name is of another run."""
     run = log.metadata.get("run", {}) or {}
     cfg = log.meta_json("run", "config") if "config" in run else {}
     have = {
         "experiment": run.get("experiment"),
         "controller": (cfg.get("controller") or {}).get("name"),
         "trajectory.seed": (cfg.get("trajectory") or {}).get("seed"),
+        "variant": run.get("variant"),
     }
-    want = {"experiment": record["experiment"], "controller": record["controller"], "trajectory.seed": record["seed"]}
+    want = {
+        "experiment": record["experiment"],
+        "controller": record["controller"],
+        "trajectory.seed": record["seed"],
+        "variant": Path(record["log"]).stem[len(record["controller"]) :],  # the log is <controller><suffix>.mcap
+    }
     diff = [f"{k} {have[k]!r} (expected {want[k]!r})" for k in want if have[k] != want[k]]
     return "; ".join(diff)
 
@@ -300,22 +186,62 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
+def make_command(record: dict[str, Any]) -> str:
+    """The `gpmpc evaluate` command that makes the run of ``record`` (its log's file name)."""
+    suffix = Path(record["log"]).stem[len(record["controller"]) :]
+    extra = VARIANT_OVERRIDES.get(record["variant"], f"(plus the overrides that make variant '{record['variant']}')")
+    return (
+        f"gpmpc evaluate experiment={record['experiment']} controller={record['controller']} "
+        f"trajectory.seed={record['seed']} paths.variant={suffix}" + (f" {extra}" if extra else "")
+    )
+
+
+def _write_now(path: Path, text: str) -> None:
+    """Write ``path`` at once, also inside an :func:`gpmpc.atomic.output_group` (whose error would discard it)."""
+    with outside_group():
+        atomic_write_text(path, text)
+
+
+def _no_runs(runs: pd.DataFrame, missing: pd.DataFrame, results_dir: str, out: Path) -> GpmpcError:
+    """Write missing.csv and return the error that no expected run is usable."""
+    _write_now(out / "missing.csv", missing.to_csv(index=False))
+    counts = ", ".join(f"{n} {status}" for status, n in runs.status.value_counts().items())
+    return GpmpcError(
+        f"no usable study runs: none of the {len(runs)} expected evaluation logs under {results_dir} is ok ({counts}); "
+        f"{out}/missing.csv lists them with the command that makes each",
+        "run `make study` (the GP variants: `make study-variants`) or the `gpmpc evaluate` commands of missing.csv "
+        f"first, then `gpmpc study` again (the earlier runs.csv, summary.csv and figures in {out} are left as they "
+        "were)",
+    )
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     from gpmpc.stages.figures_study import write_figures
 
     plan = plan_from_config(cfg.study)
     out = Path(str(cfg.study.out))
     expected = plan.expected(Path(str(cfg.paths.results_dir)))
+    if not expected:
+        raise ConfigError(
+            "study.variant_scope",
+            f"no run left to read: every variant's scope leaves out the systems {sorted(plan.systems)}",
+            "widen study.include or study.variant_scope",
+        )
     clock = common.ProgressClock()
     rows = []
     for i, record in enumerate(expected, 1):
         rows.append(read_run(record))
         if i % 20 == 0 or i == len(expected):
             common.progress(f"[study] {clock.line(i, len(expected), 'logs')}")
-    runs = add_ratios(pd.DataFrame(rows), plan.baseline, plan.baseline_variant)
+    frame = pd.DataFrame(rows)
+    frame = frame.reindex(columns=[*frame.columns, *(c for c in METRICS if c not in frame)])
+    runs = add_ratios(frame, plan.baseline, plan.baseline_variant)
+    missing = runs[runs.status != "ok"].copy()
+    missing["command"] = [make_command(r) for r in missing.to_dict("records")]
+    missing = missing[MISSING_COLUMNS]
+    if not (runs.status == "ok").any():
+        raise _no_runs(runs, missing, str(cfg.paths.results_dir), out)
     table = summarise(runs)
-    missing = runs[runs.status != "ok"][["system", "experiment", "controller", "variant", "seed", "status", "error",
-                                         "log"]]  # fmt: skip
     atomic_write_text(out / "runs.csv", runs.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "missing.csv", missing.to_csv(index=False))

@@ -3,7 +3,8 @@
 A Hydra callback (conf/config.yaml ``hydra.callbacks``), so it runs under every launcher (basic, joblib, Ray,
 submitit): where the job runs, it appends its record to the index of its sweep folder. A job's records: ``start``
 (job number, overrides, time) and ``end`` (status, wall time, the output the stage wrote, its error). A job with a
-start and no end crashed or was killed; `gpmpc aggregate` lists it with the failed ones.
+start and no end crashed or was killed; `gpmpc aggregate` lists it with the failed ones. :func:`read_index` skips
+an unterminated last line (a cut write) and refuses any other damaged line (LogError with its line number).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
+
+from gpmpc.errors import LogError
 
 INDEX = "index.jsonl"
 
@@ -75,17 +78,49 @@ class SweepIndex(Callback):
         _append(path, out)
 
 
+def _record(path: Path, num: int, line: bytes) -> dict[str, Any]:
+    """The record on line ``num`` of the index at ``path``: a JSON object with an integer ``job`` (LogError
+    otherwise)."""
+    fix = f"repair or delete line {num} of {path} (one JSON object per job start and end, written by SweepIndex)"
+    try:
+        rec = json.loads(line.decode("utf-8"))
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError
+        raise LogError(path, f"line {num} is not a JSON record ({exc})", fix) from None
+    if not isinstance(rec, dict):
+        raise LogError(path, f"line {num} is a JSON {type(rec).__name__}, not an object", fix)
+    job = rec.get("job", -1)
+    if isinstance(job, bool) or not isinstance(job, int):
+        raise LogError(path, f"line {num}: 'job' must be an integer job number, got {job!r}", fix)
+    if not isinstance(rec.get("overrides", []), list):
+        raise LogError(path, f"line {num}: 'overrides' must be a list, got {rec['overrides']!r}", fix)
+    return rec
+
+
 def read_index(sweep: Path) -> dict[int, dict[str, Any]]:
-    """{job number: {overrides, status (COMPLETED | FAILED | ... | NOT_FINISHED), output, wall_s, error}}."""
+    """{job number: {overrides, status (COMPLETED | FAILED | ... | NOT_FINISHED), output, wall_s, error}}.
+
+    Each record is one ``write`` ending in its newline, so a writer killed or stopped by a full disk can only leave
+    an unterminated LAST line: that line is skipped. Any other line that is not a record (binary, not JSON, not an
+    object, a non-integer job number) is damage: LogError naming the index and the line."""
     jobs: dict[int, dict[str, Any]] = {}
     path = sweep / INDEX
     if not path.exists():
         return jobs
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except ValueError:
-            continue  # a line cut by a killed writer
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise LogError(path, f"cannot read: {exc}", "check the sweep folder's permissions") from None
+    lines = data.split(b"\n")
+    for num, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        if num == len(lines):  # not followed by a newline: a record cut by its writer
+            try:
+                rec = _record(path, num, line)
+            except LogError:
+                continue
+        else:
+            rec = _record(path, num, line)
         job = jobs.setdefault(int(rec.get("job", -1)), {"status": "NOT_FINISHED"})
         job.update({k: v for k, v in rec.items() if k not in ("event", "time")})
         if rec.get("event") == "start":

@@ -14,7 +14,9 @@ from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError
 from gpmpc.logs.reader import LogData, read_log
 from gpmpc.metrics import rmse_orientation_deg, rmse_prediction, rmse_rows, timing_stats
+from gpmpc.resources import known_choice, known_experiment, shipped_path
 from gpmpc.stages import common, figures, report
+from gpmpc.stages.run_log_checks import check_evaluation_stage, check_run_log_layout
 from gpmpc.stages.variants import expected_config, recorded_config_diff
 
 COLUMNS = [
@@ -39,6 +41,7 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     Joint-space runs (/reference has q, qd): RMSE_q (6.3), and RMSE_p of the planar arm's end effector. Task-space
     runs (/reference has p, quat): RMSE_p (6.7) and RMSE_o (6.8, Euler ZYX, deg) of the tool frame; RMSE_o is left
     empty when the run's task-space cost weights orientation with 0 (position-only references, Table D.4)."""
+    check_run_log_layout(log)
     run_cfg = OmegaConf.create(log.meta_json("run", "config"))
     robot = common.build_robot(run_cfg)
     q = log.vector(ch.T_MEASURED, "q")
@@ -69,6 +72,39 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     }
 
 
+#: columns a reference table must have; the metric columns it has must be numbers (empty = not reported)
+REFERENCE_KEYS = ("experiment", "controller", "source")
+
+
+def reference_rows(setting: Any) -> pd.DataFrame:
+    """The thesis' rows of ``tabulate.reference_table`` (a CSV; relative to the checkout, or the working directory
+    where it is there): ConfigError naming the setting for a missing, unreadable or malformed file; null = none."""
+    field = "tabulate.reference_table"
+    if setting is None:
+        return pd.DataFrame(columns=COLUMNS)
+    path = Path(str(setting))
+    if not path.is_absolute() and not path.exists():
+        path = shipped_path(path)
+    fix = f"point {field} at the thesis table (data/reference/thesis_tables.csv) or set {field}=null to leave it out"
+    if not path.is_file():
+        raise ConfigError(field, f"no file at {path}", fix)
+    try:
+        ref = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ConfigError(field, f"{path} is no readable CSV table: {str(err).splitlines()[0]}", fix) from None
+    missing = [c for c in REFERENCE_KEYS if c not in ref.columns]
+    if missing:
+        raise ConfigError(field, f"{path} has no column(s) {missing} (it has {list(ref.columns)})", fix)
+    for col in (c for c in COLUMNS if c in ref.columns and c not in REFERENCE_KEYS):
+        values = pd.to_numeric(ref[col], errors="coerce")
+        bad = ref[col].notna() & values.isna()
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise ConfigError(field, f"{path}: column '{col}' on line {row + 2} holds {ref[col].iloc[row]!r}", fix)
+        ref[col] = values
+    return ref
+
+
 def tabulation_plan(tcfg: DictConfig) -> dict[str, list[str]]:
     """experiment -> controllers from ``tabulate.experiments`` (a mapping, or a list with ``tabulate.controllers``)."""
     exps = tcfg.get("experiments")
@@ -82,6 +118,10 @@ def tabulation_plan(tcfg: DictConfig) -> dict[str, list[str]]:
             "nothing to tabulate",
             "map each experiment to its controllers, e.g. {planar2_test: [linear_mpc, gp_mpc]}",
         )
+    for exp, controllers in plan.items():
+        known_experiment(exp, "tabulate.experiments")
+        for ctrl in controllers:
+            known_choice("controller", ctrl, f"tabulate.experiments.{exp}")
     return plan
 
 
@@ -107,6 +147,7 @@ def gather_logs(cfg: DictConfig, plan: dict[str, list[str]]) -> tuple[dict, dict
                 producer=f"gpmpc evaluate experiment={exp} controller={ctrl}",
                 require_topics=(ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER),
             )
+            check_evaluation_stage(log)
             recorded = log.meta_json("run", "config")
             diff = recorded_config_diff(recorded, expected)
             if diff:
@@ -161,8 +202,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             }
         )
     ours = pd.DataFrame(rows, columns=[*COLUMNS, "qp_failure_share"])
-    ref_path = Path(str(tcfg.reference_table))
-    ref = pd.read_csv(ref_path) if ref_path.exists() else pd.DataFrame(columns=COLUMNS)
+    ref = reference_rows(tcfg.get("reference_table"))
     wanted = {(e, c) for e, cs in plan.items() for c in cs}
     ref = ref[[(e, c) in wanted for e, c in zip(ref["experiment"], ref["controller"], strict=True)]]
     table = pd.concat([ours, ref.reindex(columns=COLUMNS)], ignore_index=True)

@@ -109,3 +109,29 @@ def test_a_compiler_that_succeeds_without_writing_the_library_is_an_error(tmp_pa
         build_library(lib, lambda tmp: _sh("true"), timeout_s=30.0, what="nothing", fix="drop the flag")
     assert "wrote no library for nothing" in str(err.value) and "drop the flag" in str(err.value)
     assert not lib.exists()
+
+
+def test_a_build_lock_held_by_another_process_is_waited_for_then_named(tmp_path, caplog):
+    """The wait is said (with the holder's pid) and bounded by the build's time limit."""
+    import subprocess
+    import sys
+
+    lib = cache_dir(tmp_path / "cg") / "held.so"
+    lock = lib.with_name(lib.name + ".lock")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys, time; fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT, 0o600);"
+         " fcntl.flock(fd, fcntl.LOCK_EX); os.write(fd, f'{os.getpid()}\\n'.encode()); print('held', flush=True);"
+         " time.sleep(60)", str(lock)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with caplog.at_level("WARNING", logger="gpmpc.ocp.build_cache"), pytest.raises(SolverError) as err:
+            build_cache.build_once(lib, lambda tmp: _sh("true"), timeout_s=0.25, what="held", fix="-")
+        assert f"process {holder.pid} has held the build lock" in str(err.value)
+        assert any(f"waiting for process {holder.pid}" in r.getMessage() for r in caplog.records)
+    finally:
+        holder.kill()
+        holder.wait()
+    # the lock went with the holder: the next build runs
+    assert build_cache.build_once(lib, lambda tmp: _sh(f"echo ok > {tmp / 'out.so'}"), timeout_s=30, what="x", fix="-")

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import aggregate, common
 from gpmpc.stages.sweep_index import INDEX, read_index
 from tests.conftest import compose_cfg
@@ -91,3 +91,49 @@ def test_bad_sources_are_config_errors(tmp_path):
 def test_a_torn_index_line_is_skipped(tmp_path):
     _index(tmp_path, [{"event": "start", "job": 0, "overrides": []}])
     assert read_index(tmp_path) == {0: {"status": "NOT_FINISHED", "job": 0, "overrides": []}}
+
+
+@pytest.mark.parametrize(
+    ("line", "problem"),
+    [
+        (b'{"event": "start", "job": "x"}', "'job' must be an integer"),
+        (b"[1, 2]", "not an object"),
+        (b"\xff\xfe\x00binary", "not a JSON record"),
+        (b'{"event": "st', "not a JSON record"),  # cut, but other records follow: damage, not a torn end
+        (b'{"job": 1, "overrides": "seed=1"}', "'overrides' must be a list"),
+    ],
+)
+def test_a_damaged_index_line_is_a_log_error_naming_file_and_line(tmp_path, line, problem):
+    good = json.dumps({"event": "start", "job": 0, "overrides": []}).encode()
+    (tmp_path / INDEX).write_bytes(good + b"\n" + line + b"\n" + good + b"\n")
+    with pytest.raises(LogError, match=problem) as err:
+        read_index(tmp_path)
+    assert err.value.path == tmp_path / INDEX and "line 2" in str(err.value) and "fix" in str(err.value)
+    (tmp_path / INDEX).write_bytes(good + b"\n" + line + b"\n")  # the last line, but complete (newline): damage
+    with pytest.raises(LogError, match="line 2"):
+        read_index(tmp_path)
+    (tmp_path / INDEX).write_bytes(good + b"\n" + line)  # an unterminated last line: a cut write, skipped
+    assert list(read_index(tmp_path)) == [0]
+    with pytest.raises(LogError):  # through the stage: exit code 2, nothing written
+        (tmp_path / INDEX).write_bytes(line + b"\n" + good + b"\n")
+        aggregate.run(compose_cfg([f"aggregate.sweep={tmp_path}"], tmp_path))
+    assert not (tmp_path / "results" / "aggregate").exists()
+
+
+@pytest.mark.parametrize("by", ["[experiment,experiment]", "experiment", "[seed,nonexistent]"])
+def test_bad_group_columns_are_config_errors_before_anything_is_written(sweep, by):
+    tmp, folder = sweep
+    with pytest.raises(ConfigError) as err:
+        aggregate.run(compose_cfg([f"aggregate.sweep={folder}", f"aggregate.by={by}"], tmp))
+    assert err.value.field == "aggregate.by"
+    assert not (tmp / "results" / "aggregate").exists()
+
+
+def test_a_glob_of_no_run_logs_is_a_config_error(tmp_path):
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "a.txt").write_text("not a log\n")
+    (tmp_path / "notes" / "b.mcap").write_bytes(b"\x00" * 10)
+    with pytest.raises(ConfigError, match="none of the 2 files matching") as err:
+        aggregate.run(compose_cfg([f"aggregate.logs={tmp_path}/notes/*"], tmp_path))
+    assert err.value.field == "aggregate.logs"
+    assert not (tmp_path / "results" / "aggregate").exists()

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import bench, bench_gp
 from tests.conftest import compose_cfg
 
@@ -163,6 +163,12 @@ def test_cv_seeds_below_one_is_a_config_error(tmp_path):
         ("bench.max_samples=1", "bench.max_samples"),  # fewer samples than the 2 folds
         ("bench.noise_sems=-1", "bench.noise_sems"),
         ("bench.baseline_learning_rate=0", "bench.baseline_learning_rate"),
+        ("bench.compare=[]", "bench.compare"),
+        ("bench.compare=[vfe,svgp,vfe]", "bench.compare"),
+        ("bench.datasets=[ur10e_synthetic,ur10e_synthetic]", "bench.datasets"),
+        ("bench.folds=100000", "bench.folds"),  # more than bench.max_samples keeps
+        ("bench.num_inducing=100000", "bench.num_inducing"),  # more than the 48 samples
+        ("bench.num_inducing=25", "bench.num_inducing"),  # more than a 2-fold CV fit's 24 training samples
     ],
 )
 def test_bad_settings_name_their_field_before_any_fit(tmp_path, override, field):
@@ -204,3 +210,65 @@ def test_baseline_is_maximum_likelihood_while_vfe_uses_the_lengthscale_prior():
     assert b.methods.vfe.lengthscale_prior_std > 0
     for method in ("vfe", "fitc"):
         assert bench_gp._baseline_config(b, method, b.methods[method]).lengthscale_prior_std is None
+
+
+def test_folds_beyond_the_data_name_the_bench_field(tmp_path):
+    with pytest.raises(ConfigError, match="has 48 samples") as err:
+        bench.run(compose_cfg([*TINY, "bench.max_samples=null", "bench.folds=100"], tmp_path))
+    assert err.value.field == "bench.folds"
+
+
+def test_a_bad_baseline_cache_entry_is_refitted_and_replaced(tmp_path, capsys):
+    run = [*TINY, "bench.compare=[vfe]"]
+    bench.run(compose_cfg(run, tmp_path))
+    good = _records(tmp_path)[0]
+    cache = sorted((tmp_path / "results" / "bench" / "gp_baseline_cache").glob("*.json"))
+    full = next(p for p in cache if "_full_" in p.name)
+    folds = [p for p in cache if p != full]
+    damage = {full: '{"train_s": "abc"}', folds[0]: '{"train_s": 1.0, "rm', folds[1]: "[1, 2]"}
+    for path, text in damage.items():
+        path.write_text(text)
+    capsys.readouterr()
+    bench.run(compose_cfg([*run, "bench.baseline_only=true"], tmp_path))
+    err = capsys.readouterr().err
+    for path in damage:
+        assert f"ignoring baseline cache entry {path}" in err
+    again = _records(tmp_path)[0]
+    assert isinstance(again["baseline_train_s"], float) and again["baseline_parts_done"] == good["baseline_parts_done"]
+    np.testing.assert_allclose(again["baseline_cv_rmse"], good["baseline_cv_rmse"], rtol=1e-9)
+    for path in damage:  # replaced by the re-fit
+        assert isinstance(json.loads(path.read_text())["train_s"], float)
+    assert sorted(p.name for p in cache[0].parent.iterdir()) == sorted(p.name for p in cache)  # no temporaries
+
+
+def test_cache_entries_of_the_wrong_shape_are_absent(tmp_path):
+    from gpmpc.stages.bench_gp import _FitCache
+
+    cache, path = _FitCache(str(tmp_path)), tmp_path / "e.json"
+    cases = {
+        '{"train_s": 2.0, "rmse": [0.1, 0.2]}': True,
+        '{"train_s": 2.0, "rmse": [0.1]}': False,  # another number of outputs
+        '{"train_s": 2.0, "rmse": ["a", 0.2]}': False,
+        '{"train_s": -1, "rmse": [0.1, 0.2]}': False,
+        '{"train_s": true, "rmse": [0.1, 0.2]}': False,
+        '{"train_s": NaN, "rmse": [0.1, 0.2]}': False,
+        "": False,
+    }
+    for text, ok in cases.items():
+        path.write_text(text)
+        assert (cache.get(path, "0", 2) is not None) == ok, text
+    path.write_bytes(b"\xff\xfe")
+    assert cache.get(path, "0", 2) is None
+    path.write_text('{"train_s": 2.0, "objective": null}')  # svgp: no objective
+    assert cache.get(path, "full", 2) == {"train_s": 2.0, "objective": None}
+    assert cache.get(tmp_path / "missing.json", "full", 2) is None
+
+
+@pytest.mark.parametrize("text", ['[{"dataset": ', "[1, 2]"])
+def test_a_damaged_merge_target_fails_before_any_fit(tmp_path, text):
+    out = tmp_path / "results" / "bench" / "gp_training.json"
+    out.parent.mkdir(parents=True)
+    out.write_text(text)
+    with pytest.raises(LogError, match="gp_training.json"):
+        bench.run(compose_cfg(TINY, tmp_path))
+    assert out.read_text() == text and sorted(p.name for p in out.parent.iterdir()) == ["gp_training.json"]

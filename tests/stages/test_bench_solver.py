@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gpmpc.errors import ConfigError, SolverError
+from gpmpc.errors import ConfigError, LogError, SolverError
 from gpmpc.stages import bench
 from tests.conftest import compose_cfg
 
@@ -89,6 +89,7 @@ def test_a_controller_limited_to_other_systems_is_not_run(tmp_path):
         ("+bench.systems.nmcp=[planar2]", "bench.systems"),
         ("+bench.reference_scale.linear=2.0", "bench.reference_scale"),
         ("bench.baselines.nmpc=nmpc_hpimp", "bench.baselines"),
+        ("bench.system=ur10e", "bench.system"),  # planar2 timings under ur10e's merge key
         (
             "bench.skip=[linear_mpc,gp_mpc,nmpc,linear_mpc_eq_off,gp_mpc_hpipm,nmpc_hpipm,linear_mpc_eq_off_hpipm]",
             "bench.skip",
@@ -109,3 +110,40 @@ def test_sqp_reference_rejects_a_zero_iteration_budget():
         solve_sqp(None, np.zeros(2), np.zeros((2, 2)), max_iter=0)
     with pytest.raises(SolverError, match="tol"):
         solve_sqp(None, np.zeros(2), np.zeros((2, 2)), max_iter=3, tol=float("nan"))
+
+
+def test_the_system_label_must_be_the_experiments_robot(tmp_path):
+    with pytest.raises(ConfigError, match="robot 'planar2'") as err:
+        bench.run(compose_cfg(["experiment=planar2_train", "bench.system=space3"], tmp_path))
+    assert err.value.field == "bench.system" and "bench.system=planar2" in err.value.fix
+    # the default label is the experiment's robot
+    assert compose_cfg(["experiment=ur10e_joint", "bench=solver"]).bench.system == "ur10e"
+
+
+@pytest.mark.parametrize("text", ['[{"system": ', "[1, 2]", '{"a": 1}'])
+def test_a_damaged_merge_target_fails_before_anything_runs(tmp_path, text, monkeypatch):
+    out = tmp_path / "results" / "bench" / "solver.json"
+    out.parent.mkdir(parents=True)
+    out.write_text(text)
+    monkeypatch.setattr(bench, "build_controller", lambda *a: pytest.fail("ran a controller"))
+    with pytest.raises(LogError, match="solver.json"):
+        bench.run(compose_cfg(BASE, tmp_path))
+    assert out.read_text() == text
+
+
+def test_records_replace_by_key_and_json_and_csv_are_written_together(tmp_path, monkeypatch):
+    out = str(tmp_path / "b" / "solver")
+    key = ("system", "controller")
+    bench.write_records(out, [{"system": "ur10e", "controller": "a", "t": 1}, {"system": "p", "controller": "a"}], key)
+    merged = bench.write_records(out, [{"system": "ur10e", "controller": "a", "t": 2}], key)
+    assert merged == [{"system": "p", "controller": "a"}, {"system": "ur10e", "controller": "a", "t": 2}]
+    before = {s: (tmp_path / "b" / f"solver.{s}").read_text() for s in ("json", "csv")}
+
+    def csv_fails(self, *a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(bench.pd.DataFrame, "to_csv", csv_fails)
+    with pytest.raises(OSError, match="disk full"):
+        bench.write_records(out, [{"system": "ur10e", "controller": "a", "t": 3}], key)
+    assert {s: (tmp_path / "b" / f"solver.{s}").read_text() for s in ("json", "csv")} == before
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["solver.csv", "solver.json"]  # no temporaries

@@ -94,10 +94,11 @@ def test_cv_writes_both_studies(collected):
 def test_cv_bad_config_and_missing_log(collected, tmp_path):
     with pytest.raises(ConfigError, match="cv.studies"):
         cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.studies=[nope]"], collected))
-    with pytest.raises(ConfigError, match="cv.methods"):
+    with pytest.raises(ConfigError, match="cv.compare") as err:
         cv.run(
             compose_cfg(["experiment=planar2_train", *TINY, "cv.compare=[exactish]", "cv.studies=[methods]"], collected)
         )
+    assert "unknown method 'exactish'" in err.value.problem and "['fitc', 'vfe', 'svgp']" in err.value.fix
     with pytest.raises(ConfigError, match="cv.folds"):
         cv.run(compose_cfg(["experiment=planar2_train", *TINY, "cv.folds=1"], collected))
     with pytest.raises(MissingInputError, match="gpmpc collect"):
@@ -212,19 +213,95 @@ def test_bench_gp_writes_records_with_the_issue_keys(collected):
 
 
 @pytest.mark.parametrize(
-    "overrides",
+    "overrides, field",
     [
-        ["cv.sweep_num_inducing=[5,0]"],
-        ["cv.sweep_num_inducing=[5,100000]"],
-        ["cv.studies=[inducing]", "cv.sweep_method=fitcc"],
-        ["cv.compare=[vfe,svgpp]"],
+        (["cv.sweep_num_inducing=[5,0]"], "cv.sweep_num_inducing"),
+        (["cv.sweep_num_inducing=[5,100000]"], "cv.sweep_num_inducing"),
+        (["cv.studies=[inducing]", "cv.sweep_method=fitcc"], "cv.sweep_method"),
+        (["cv.compare=[vfe,svgpp]"], "cv.compare"),
+        # a repeated entry ran (and tabulated) the same CV twice; [vfe,vfe] then crashed the figure (exit 1)
+        (["cv.compare=[vfe,vfe]"], "cv.compare"),
+        (["cv.sweep_num_inducing=[5,5]"], "cv.sweep_num_inducing"),
+        (["cv.studies=[methods,methods]"], "cv.studies"),
+        # more inducing points than samples: once reported as the train stage's 'gp.num_inducing'
+        (["cv.methods.vfe.num_inducing=5000"], "cv.methods.vfe.num_inducing"),
+        (["cv.studies=[inducing]", "+cv.methods.exact={method:exact}", "cv.sweep_method=exact"], "cv.sweep_method"),
     ],
 )
-def test_bad_study_settings_fail_before_any_fit(collected, monkeypatch, overrides):
+def test_bad_study_settings_fail_before_any_fit(collected, monkeypatch, overrides, field):
     def no_fit(*args, **kwargs):
         raise AssertionError("a fold was fitted before the study settings were checked")
 
     monkeypatch.setattr(cv, "cross_validate", no_fit)
     with pytest.raises(ConfigError) as err:
         cv.run(compose_cfg(["experiment=planar2_train", *TINY, *overrides], collected))
-    assert err.value.field in ("cv.sweep_num_inducing", "cv.methods")
+    assert err.value.field == field
+    if "unknown method" in err.value.problem:  # the fix lists the known methods
+        assert "choose from ['fitc', 'vfe', 'svgp']" in err.value.fix
+    else:
+        assert field in err.value.fix
+    if "more than once" in err.value.problem:
+        assert "list each entry once" in err.value.fix
+
+
+def test_a_gp_error_names_the_cv_field_the_user_set(collected):
+    """The shared gp code names its fields as `gpmpc train` does (gp.<key>): cv re-labels them."""
+    cfg = compose_cfg(
+        ["experiment=planar2_train", *TINY, *TINY_CV, "cv.studies=[methods]", "cv.compare=[vfe]"]
+        + ["cv.methods.vfe.jitter=-1"],
+        collected,
+    )
+    with pytest.raises(ConfigError) as err:
+        cv.run(cfg)
+    assert err.value.field == "cv.methods.vfe.jitter" and "cv.methods.vfe.jitter" in err.value.fix
+    assert isinstance(err.value.__cause__, ConfigError) and err.value.__cause__.field == "gp.jitter"
+    # in the M~ sweep, the M~ comes from cv.sweep_num_inducing; other fields pass through untouched
+    with pytest.raises(ConfigError) as err, cv._gp_fields_as("cv.methods.vfe", "cv.sweep_num_inducing"):
+        raise ConfigError("gp.num_inducing", "must be an integer in [1, N=3], got 6", "use fewer")
+    assert err.value.field == "cv.sweep_num_inducing" and err.value.fix == "use fewer (set cv.sweep_num_inducing)"
+    with pytest.raises(ConfigError) as err, cv._gp_fields_as("cv.methods.vfe"):
+        raise ConfigError("dataset", "the dataset is empty", "collect training data first")
+    assert err.value.field == "dataset"
+
+
+def _fake_cross_validate(data, g, k, seed):
+    P = len(data.output_names)
+    return [{"fold": i, "n_train": 30, "n_test": 10, "rmse": np.full(P, 0.1 + i), "train_s": 0.01} for i in range(k)]
+
+
+def test_cv_outputs_are_replaced_together(collected, tmp_path, monkeypatch, capsys):
+    """A study's tables and figure are one group (cv.run); under `gpmpc cv` (grouped) both studies' are."""
+    import shutil
+
+    from gpmpc.stages import figures
+    from pipeline import cv as cv_entry
+    from pipeline._entry import run_stage
+
+    shutil.copytree(collected / "data", tmp_path / "data")
+    monkeypatch.setattr(cv, "cross_validate", _fake_cross_validate)
+    cfg = compose_cfg(["experiment=planar2_train", *TINY, *TINY_CV], tmp_path)
+    results = tmp_path / "results"
+    (results / "planar2_train").mkdir(parents=True)
+    earlier = results / "planar2_train/cv_methods.csv"
+    earlier.write_text("earlier")
+
+    def broken_figure(*args, **kwargs):
+        raise ConfigError("figures", "cannot draw", "fix the figure")
+
+    monkeypatch.setattr(figures, "cv_inducing", broken_figure)
+    with pytest.raises(SystemExit) as done:  # the inducing figure fails after the methods study was written
+        run_stage("cv", cv.run, cfg, grouped=True)
+    assert done.value.code == 2 and "cannot draw" in capsys.readouterr().err
+    assert earlier.read_text() == "earlier"
+    assert sorted(p.name for p in results.rglob("*") if p.is_file()) == ["cv_methods.csv"]  # no new file, no temp
+
+    monkeypatch.setattr(figures, "cv_methods", broken_figure)  # cv.run alone: a study's CSVs wait for its figure
+    with pytest.raises(ConfigError, match="cannot draw"):
+        cv.run(cfg)
+    assert earlier.read_text() == "earlier"
+    assert sorted(p.name for p in results.rglob("*") if p.is_file()) == ["cv_methods.csv"]
+
+    seen = {}
+    monkeypatch.setattr(cv_entry, "run_stage", lambda stage, target, cfg, **kw: seen.update(stage=stage, **kw))
+    cv_entry.main.__wrapped__(cfg)
+    assert seen == {"stage": "cv", "grouped": True}

@@ -22,12 +22,14 @@ from tests.conftest import compose_cfg, tabulate_only
 T = 200  # steps of a hand-made run
 
 
-def _write_run(path, cfg, t, measured_q, measured_qd, reference, x_pred, failed, stage="evaluate"):
-    """A log with the channels tabulate reads; reference: {"q", "qd"} or {"p", "quat"} rows (T+1)."""
+def _write_run(path, cfg, t, measured_q, measured_qd, reference, x_pred, failed, stage="evaluate", reference_rows=None):
+    """A log with the channels tabulate reads; reference: {"q", "qd"} or {"p", "quat"} rows (T+1), of which only the
+    first ``reference_rows`` are written when given (a log cut short)."""
     with LogWriter(path, metadata=common.run_metadata(cfg, stage)) as w:
         for k in range(T + 1):
             w.write(ch.T_MEASURED, t[k], {"k": k, "q": measured_q[k], "qd": measured_qd[k]})
-            w.write(ch.T_REFERENCE, t[k], {name: rows[k] for name, rows in reference.items()})
+            if reference_rows is None or k < reference_rows:
+                w.write(ch.T_REFERENCE, t[k], {name: rows[k] for name, rows in reference.items()})
             if k < T:
                 w.write(ch.T_PRED, t[k], {"x": x_pred[k]})
                 w.write(

@@ -1,6 +1,8 @@
 """`gpmpc study` (issue 21): the summary of hand-made runs with known RMSEs equals its closed form (ratios per
 reference, win rate, IQR, chatter ratio, QP failures, step time); missing and foreign logs are listed, not dropped;
-a bad study setting is a ConfigError naming the field, exit 2 through the CLI."""
+a bad study setting is a ConfigError naming the field, exit 2 through the CLI; a log copied onto another variant's
+name is a mismatch; with no usable run only missing.csv (with the commands that make the runs) is written and the
+stage exits 2; the outputs are replaced together (a late error leaves the earlier ones)."""
 
 from __future__ import annotations
 
@@ -153,6 +155,7 @@ def test_add_ratios_against_another_variant():
         ("+study.variant_scope.other={controllers: [gp_mpc]}", "study.variant_scope.other"),
         ("study.variant_scope.multi.controllers=[mpc]", "study.variant_scope.multi.controllers"),
         ("study.variant_scope.multi.systems=[mars]", "study.variant_scope.multi.systems"),
+        ("study.controllers=[linear_mpc,foo_mpc]", "study.controllers"),  # not a file of conf/controller/
     ],
 )
 def test_bad_study_settings_name_the_field(override, field, tmp_path):
@@ -195,3 +198,94 @@ def test_study_settings_do_not_key_runs(tmp_path):
     assert common.evaluation_log_path(keyed).name == "gp_mpc_r3.mcap"
     for cfg in (base, keyed):  # every seed's GP-MPC uses the GP of the training experiment's default run
         assert common.gp_source_path(cfg) == tmp_path / "data" / "planar2_train" / "gp_svgp.npz"
+
+
+def test_an_unknown_controller_is_refused_naming_the_known_ones(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        study.plan_from_config(compose_cfg(["study.controllers=[linear_mpc,foo_mpc]"], tmp_path).study)
+    assert "foo_mpc" in err.value.problem and "gp_mpc" in err.value.fix and "nmpc" in err.value.fix
+
+
+def test_a_log_copied_onto_another_variant_is_a_mismatch(studied):
+    """gp_mpc_r0.mcap (thesis) copied to gp_mpc_multi_r0.mcap: its run records variant _r0, not _multi_r0."""
+    tmp, _ = studied
+    exp_dir = tmp / "results" / "study_planar2"
+    copy = tmp / "copied" / "gp_mpc_multi_r0.mcap"  # beside the fixture's logs' folder, which the others read
+    copy.parent.mkdir(exist_ok=True)
+    copy.write_bytes((exp_dir / "gp_mpc_r0.mcap").read_bytes())
+    record = {"system": "planar2", "experiment": "study_planar2", "controller": "gp_mpc", "seed": 0}
+    row = study.read_run({**record, "variant": "multi", "log": str(copy)})
+    assert row["status"] == "mismatch" and "variant '_r0' (expected '_multi_r0')" in row["error"], row
+    assert study.read_run({**record, "variant": "thesis", "log": str(exp_dir / "gp_mpc_r0.mcap")})["status"] == "ok"
+
+
+def test_missing_runs_name_the_command_that_makes_them(studied):
+    tmp, _ = studied
+    missing = pd.read_csv(tmp / "results/study/missing.csv").set_index("controller")
+    assert missing.loc["gp_mpc", "command"] == (
+        "gpmpc evaluate experiment=study_planar2 controller=gp_mpc trajectory.seed=3 paths.variant=_r3"
+    )
+    record = {"experiment": "study_planar2", "controller": "gp_mpc", "variant": "multi", "seed": 1,
+              "log": "results/study_planar2/gp_mpc_multi_r1.mcap"}  # fmt: skip
+    assert study.make_command(record).endswith("paths.variant=_multi_r1 experiment.gp_variant=_multi")
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [SYSTEM, ["+study.systems.foo=planar2_test", "study.include=[foo]", "study.n_references=2"]],
+    ids=["fresh-results", "system-without-runs"],
+)
+def test_no_usable_run_writes_missing_csv_only_and_exits_2(overrides, tmp_path, capsys):
+    from pipeline._entry import run_stage
+
+    out = tmp_path / "results" / "study"
+    out.mkdir(parents=True)
+    (out / "summary.csv").write_text("earlier")
+    with pytest.raises(SystemExit) as done:
+        run_stage("study", study.run, compose_cfg(overrides, tmp_path), grouped=True)
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and "Traceback" not in err
+    assert "no usable study runs" in err and "missing.csv" in err and "make study" in err
+    assert sorted(p.name for p in out.iterdir()) == ["missing.csv", "summary.csv"]  # missing.csv outlives the group
+    assert (out / "summary.csv").read_text() == "earlier"
+    missing = pd.read_csv(out / "missing.csv")
+    assert len(missing) and set(missing.status) == {"missing"}
+    assert all(c.startswith("gpmpc evaluate experiment=") for c in missing.command)
+
+
+def test_no_usable_run_exits_2_through_the_cli(tmp_path):
+    args = ["study", "study.include=[planar2]", "study.n_references=1", f"paths.results_dir={tmp_path}"]
+    proc = subprocess.run([sys.executable, "-m", "gpmpc.cli", *args], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "no usable study runs" in proc.stderr and "Traceback" not in proc.stderr
+    assert (tmp_path / "study" / "missing.csv").is_file() and not (tmp_path / "study" / "runs.csv").exists()
+
+
+def test_a_late_figure_error_leaves_every_earlier_output(studied, monkeypatch, capsys):
+    from gpmpc.errors import GpmpcError
+    from gpmpc.stages import figures_study
+    from pipeline._entry import run_stage
+
+    tmp, _ = studied
+    out = tmp / "results" / "study_late"
+    out.mkdir()
+    (out / "runs.csv").write_text("earlier")
+
+    def failing(runs, baseline, folder):  # the box plot is written, then the CDF fails
+        figures_study.ratio_box(runs, baseline, folder / "study_ratio_box.png")
+        raise GpmpcError("the CDF figure failed")
+
+    monkeypatch.setattr(figures_study, "write_figures", failing)
+    with pytest.raises(SystemExit) as done:
+        run_stage("study", study.run, compose_cfg([*SYSTEM, f"study.out={out}"], tmp), grouped=True)
+    assert done.value.code == 2 and "the CDF figure failed" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["runs.csv"] and (out / "runs.csv").read_text() == "earlier"
+
+
+def test_the_study_stage_is_grouped(monkeypatch, tmp_path):
+    import pipeline.study
+
+    calls = []
+    monkeypatch.setattr(pipeline.study, "run_stage", lambda *a, **k: calls.append((a, k)))
+    pipeline.study.main.__wrapped__(compose_cfg([], tmp_path))
+    assert calls and calls[0][0][:2] == ("study", "gpmpc.stages.study:run") and calls[0][1] == {"grouped": True}
