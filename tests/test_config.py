@@ -5,6 +5,7 @@ import pytest
 
 from gpmpc.errors import ConfigError
 from gpmpc.stages import common, rollout
+from gpmpc.stages.initial_state import initial_state
 from tests.conftest import EXPERIMENTS, compose_cfg
 
 
@@ -19,7 +20,7 @@ def test_experiment_composes_and_dry_runs(experiment, tmp_path):
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
     steps, N = common.n_steps(cfg), common.horizon(cfg)
-    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    q0, qd0 = initial_state(cfg, robot.limits.nq)
     ctrl, _ = rollout.build_controller(cfg, robot)
     ref = common.controller_reference(cfg, robot, ctrl, steps + N)
     assert ref.shape[0] == steps + N + 1 and np.all(np.isfinite(ref))

@@ -22,6 +22,7 @@ from gpmpc.errors import ConfigError, LogError
 from gpmpc.stages import common
 from gpmpc.stages.bench_checks import check_solver_settings
 from gpmpc.stages.bench_machine import cpu_sample, cpu_shares, loadavg, machine, mark_slowdowns, probe_figures, probe_ns
+from gpmpc.stages.initial_state import checked_initial_state
 from gpmpc.stages.rollout import build_controller
 
 
@@ -145,7 +146,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             ccfg.controller = ctrl_cfg
         robot = common.build_robot(ccfg)
         steps, N = common.n_steps(ccfg), common.horizon(ccfg)
-        q0, qd0 = common.checked_initial_state(ccfg, robot.limits)
+        q0, qd0 = checked_initial_state(ccfg, robot.limits)
         t0 = time.perf_counter()
         ctrl, _ = build_controller(ccfg, robot)
         setup_s = time.perf_counter() - t0

@@ -19,6 +19,7 @@ from gpmpc.logs.foxglove import FoxgloveRecorder
 from gpmpc.logs.frames import robot_frames
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
+from gpmpc.stages.initial_state import checked_initial_state
 from gpmpc.stages.provenance import check_gp_artifact
 from gpmpc.stages.variants import check_collect_controller
 
@@ -109,7 +110,7 @@ def rollout(
     sim = common.build_simulator(cfg, robot)
     steps = common.n_steps(cfg, stage)
     N = common.horizon(cfg)
-    q0, qd0 = common.checked_initial_state(cfg, robot.limits)
+    q0, qd0 = checked_initial_state(cfg, robot.limits)
     ctrl, gp = build_controller(cfg, robot)
     ref = common.controller_reference(cfg, robot, ctrl, steps + N)
     gp_eval = getattr(ctrl, "gp_eval", None) if gp is not None else None

@@ -10,6 +10,7 @@ from gpmpc.control.linear_mpc import LinearMPC
 from gpmpc.control.task_space import TaskSpaceCost, pose_error_function, task_space_residuals
 from gpmpc.errors import ConfigError
 from gpmpc.stages import common, rollout
+from gpmpc.stages.initial_state import initial_state
 from tests.conftest import compose_cfg
 
 from . import linear_gp
@@ -82,7 +83,7 @@ def test_task_space_controller_holds_a_reached_pose(robot, controller, tol):
     cfg = compose_cfg(["experiment=ur10e_task", f"controller={controller}", "controller.mpc.codegen.enabled=false"])
     ctrl, _ = rollout.build_controller(cfg, robot)
     assert ctrl.reference_kind == "pose"
-    q0, qd0 = common.initial_state(cfg, 6)
+    q0, qd0 = initial_state(cfg, 6)
     x0 = np.concatenate([q0, qd0])
     ref = np.tile(_pose(robot, q0), (ctrl.horizon + 1, 1))
     ctrl.reset(x0)

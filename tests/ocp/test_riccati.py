@@ -16,6 +16,7 @@ from gpmpc.ocp.problem import OCP
 from gpmpc.ocp.qp import SOLVED, SOLVED_INACCURATE, make_qp_backend
 from gpmpc.ocp.qp import riccati as ric
 from gpmpc.ocp.rti import RTISolver
+from gpmpc.stages.initial_state import initial_state
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
 TOL = {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10}
@@ -179,7 +180,7 @@ def test_a_warm_start_whose_residuals_still_fall_is_not_abandoned():
     robot = common.build_robot(cfg)
     ctrl, _ = build_controller(cfg, robot)
     steps = common.n_steps(cfg)
-    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    q0, qd0 = initial_state(cfg, robot.limits.nq)
     iterations = []
 
     class Counting:

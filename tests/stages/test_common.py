@@ -1,13 +1,9 @@
-"""Helpers of every stage: progress lines (elapsed time, ETA, why training stopped) and the checked initial state."""
+"""Progress lines users read during long runs: elapsed time, ETA and why training stopped."""
 
 import re
 
-import numpy as np
-import pytest
-
 from gpmpc.stages import common
 from gpmpc.stages.train import stop_text
-from tests.conftest import compose_cfg
 
 
 def test_progress_line_extrapolates_the_mean_rate(monkeypatch):
@@ -27,20 +23,3 @@ def test_stop_reason_is_said_in_words():
         stop_text({"stop_reason": ["tolerance", "grad_tolerance"]}, 10)
         == "stopped per output: 0: tolerance, 1: grad_tolerance"
     )
-
-
-@pytest.mark.parametrize(
-    "override, field",
-    [("experiment.q0_deg=[1000,0]", "experiment.q0_deg"), ("experiment.qd0=[1e6,0]", "experiment.qd0")],
-)
-def test_a_start_outside_the_joint_limits_is_refused(override, field):
-    from gpmpc.errors import ConfigError
-
-    cfg = compose_cfg(["experiment=planar2_train", override])
-    robot = common.build_robot(cfg)
-    with pytest.raises(ConfigError) as err:
-        common.checked_initial_state(cfg, robot.limits)
-    assert err.value.field == field and "joint 1" in str(err.value)
-    ok = compose_cfg(["experiment=planar2_train"])
-    q0, qd0 = common.checked_initial_state(ok, robot.limits)
-    assert np.array_equal(q0, common.initial_state(ok, 2)[0])

@@ -17,6 +17,7 @@ from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common, figures
 from gpmpc.stages.figures_common import THESIS_FIGURES, thesis_figure
 from gpmpc.stages.figures_tracking import _tracking_errors
+from gpmpc.stages.initial_state import initial_state
 from gpmpc.stages.train import T_TRAINING, flat_record
 from tests.conftest import compose_cfg
 
@@ -34,7 +35,7 @@ def _write_run(path: Path, cfg, rng: np.random.Generator) -> None:
     """An evaluation log with every channel the figures read; the joint angles sit near q0."""
     robot = common.build_robot(cfg)
     nq = robot.limits.nq
-    q0, _ = common.initial_state(cfg, nq)
+    q0, _ = initial_state(cfg, nq)
     ts = float(cfg.sim.control_period)
     t = np.arange(T + 1) * ts
     q = q0 + 1e-3 * np.cumsum(rng.normal(size=(T + 1, nq)), axis=0)

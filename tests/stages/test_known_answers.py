@@ -16,6 +16,7 @@ from gpmpc.logs.reader import read_log
 from gpmpc.logs.writer import LogWriter
 from gpmpc.sim.base import Measurement
 from gpmpc.stages import common, tabulate
+from gpmpc.stages.initial_state import initial_state
 from gpmpc.stages.train import dataset_from_log
 from tests.conftest import compose_cfg, tabulate_only
 
@@ -129,7 +130,7 @@ def test_task_space_metrics_equal_their_closed_form(tmp_path):
     """Tool held at FK(q0); reference offset by [3, 0, 4] mm and by +2 deg of yaw: RMSE_p = 5 mm, RMSE_o = 2 deg."""
     cfg = compose_cfg(["experiment=ur10e_task", "controller=linear_mpc"], tmp_path)
     robot = common.build_robot(cfg)
-    q0, _ = common.initial_state(cfg, 6)
+    q0, _ = initial_state(cfg, 6)
     p0, quat0 = robot.kinematics.forward_kinematics(q0)
     euler = quat_to_euler_zyx(np.asarray(quat0))
     quat_ref = euler_zyx_to_quat(euler + np.deg2rad([0.0, 0.0, 2.0]))

@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
 from gpmpc.stages import common
+from gpmpc.stages.initial_state import initial_state
 from gpmpc.trajectories.random import (
     derivative,
     fourier_joint_reference,
@@ -113,18 +114,18 @@ def test_pose_family_starts_on_the_curve_and_keeps_the_limits():
 def test_the_stages_reference_starts_at_the_initial_state(system, steps, tmp_path):
     cfg = compose_cfg([f"experiment={system}", "trajectory.seed=3"], tmp_path)
     robot = common.build_robot(cfg)
-    q0, qd0 = common.initial_state(cfg, robot.limits.nq)
+    q0, qd0 = initial_state(cfg, robot.limits.nq)
     _, ref = common.state_reference(cfg, robot, steps)
     np.testing.assert_allclose(ref[0], np.concatenate([q0, qd0]), atol=1e-12)
     assert np.all(qd0 == 0.0) and common.trajectory_kind(cfg) in ("planar", "fourier")
     other = compose_cfg([f"experiment={system}", "trajectory.seed=4"], tmp_path)
-    assert not np.allclose(common.initial_state(other, robot.limits.nq)[0], q0)
+    assert not np.allclose(initial_state(other, robot.limits.nq)[0], q0)
 
 
 def test_task_space_study_reference_starts_at_the_tool_pose(tmp_path):
     cfg = compose_cfg(["experiment=study_ur10e_task", "trajectory.seed=1", "trajectory.check_duration=3.0"], tmp_path)
     robot = common.build_robot(cfg)
-    q0, _ = common.initial_state(cfg, robot.limits.nq)
+    q0, _ = initial_state(cfg, robot.limits.nq)
     ref = common.pose_reference(cfg, robot, 10)
     p0, quat0 = common.initial_tool_pose(robot, q0)
     np.testing.assert_allclose(ref[0, :3], p0, atol=1e-7)
