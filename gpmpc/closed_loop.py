@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpmpc.control.base import Controller
-from gpmpc.errors import ConfigError, GpmpcError
+from gpmpc.errors import ConfigError, GpmpcError, NumericalError
 from gpmpc.logs.writer import LogWriter
 from gpmpc.loop_gc import DeferredCollection
 from gpmpc.sim.base import Simulator
@@ -119,6 +119,13 @@ def run_closed_loop(
             controller.prepare(rows)
             meas = sim.measure()
             x = meas.x
+            if not np.isfinite(x).all():  # the simulation diverged (e.g. a huge collect.excitation_std)
+                raise NumericalError(
+                    "the simulated robot",
+                    f"its state became non-finite at step {k} (t = {t:g} s)",
+                    "the applied inputs drove it unstable: lower collect.excitation_std, or check experiment.q0_deg / "
+                    "qd0, the robot's limits and sim.*",
+                )
             res = controller.feedback(x)
             u = res.u if excitation is None else res.u + excitation(k)
             # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque

@@ -301,3 +301,31 @@ def test_a_sweep_with_one_bad_job_runs_the_others_and_exits_2_without_a_tracebac
     assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr and "experiment.duration" in out.stderr and "index.jsonl" in out.stderr
     assert (tmp_path / "data" / "planar2_train" / "collect_d0.05.mcap").is_file()  # the good job ran
+
+
+def test_per_controller_bench_maps_take_new_entries_with_plus():
+    from gpmpc.stages.command_line import check_command_line
+
+    check_command_line(["bench=solver", "+bench.reference_scale.linear_mpc=1.6", "+bench.systems.nmpc=[ur10e]"])
+
+
+def test_a_folder_in_place_of_a_gp_artifact_is_named_as_such(tmp_path):
+    from gpmpc.errors import ArtifactError
+    from gpmpc.gp.artifact import load_gp
+
+    (tmp_path / "gp_svgp.npz").mkdir()
+    with pytest.raises(ArtifactError, match="is a folder"):
+        load_gp(tmp_path / "gp_svgp.npz")
+
+
+def test_a_simulation_driven_unstable_is_named_with_its_step(tmp_path):
+    """collect.excitation_std=1e6 made the state non-finite; it was reported as "non-finite value in initial state
+    x0"."""
+    from gpmpc.errors import NumericalError
+    from gpmpc.stages import rollout
+
+    cfg = compose_cfg(["experiment=planar2_train", "collect.excitation_std=1e6", "experiment.duration=0.2"], tmp_path)
+    with pytest.raises(NumericalError, match="became non-finite at step") as err:
+        rollout.run_collect(cfg)
+    assert "collect.excitation_std" in err.value.fix
+    assert not (tmp_path / "data" / "planar2_train" / "collect.mcap").exists()

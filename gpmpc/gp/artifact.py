@@ -169,6 +169,8 @@ def load_gp(
     non-finite values, or D/P different from ``expect_input_dim``/``expect_output_dim``).
     """
     path = Path(path)
+    if path.is_dir():
+        raise ArtifactError(path, "is a folder, not a GP artifact", "remove or rename it, then re-train")
     if not path.is_file():
         raise MissingInputError(path, producer)
     meta = _read_meta(path)

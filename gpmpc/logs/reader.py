@@ -199,7 +199,7 @@ def _topic_frame(
         else:
             columns.update(zip(spec.columns(), arr.reshape(len(rows), spec.length).T, strict=True))
     if first_bad is not None:
-        raise NonFiniteDataError(f"{path.name}:{topic}.{first_bad[1]}", first_bad[0])
+        raise NonFiniteDataError(f"{path}:{topic}.{first_bad[1]}", first_bad[0])
     return pd.DataFrame(columns), layout
 
 

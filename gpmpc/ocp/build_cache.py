@@ -72,8 +72,9 @@ def cache_dir(setting: str | os.PathLike | None) -> Path:
     return path
 
 
-def check_toolchain(compiler: str, flags: Sequence[str]) -> str:
-    """The compiler's executable (a known C compiler found on PATH or given by path) after checking the flags."""
+def check_toolchain(compiler: str, flags: Sequence[str], flags_field: str = "codegen.flags") -> str:
+    """The compiler's executable (a known C compiler found on PATH or given by path) after checking the flags (a
+    refused one is named as ``flags_field``)."""
     name = Path(str(compiler)).name
     if not _COMPILERS.match(name):
         raise ConfigError(
@@ -85,10 +86,10 @@ def check_toolchain(compiler: str, flags: Sequence[str]) -> str:
         f = str(flag)
         if not _FLAGS.match(f) or f.startswith(_UNSAFE_F):
             raise ConfigError(
-                "codegen.flags",
+                flags_field,
                 f"flag {f!r} is not allowed (only optimisation, target, warning and "
                 "macro flags: a flag may not run or read other programs or files)",
-                "e.g. codegen.flags=[-O2] or [-O3,-march=native]",
+                f"e.g. {flags_field}=[-O2] or [-O3,-march=native]",
             )
     found = shutil.which(str(compiler))
     return found or ""

@@ -24,7 +24,14 @@ from gpmpc.stages.variants import compose_config
 MAX_SEED = 2**32 - 1
 
 #: Maps whose keys the user chooses (an entry may be added with ``+``).
-OPEN_MAPS = ("tabulate.experiments", "study.systems", "study.variants")
+OPEN_MAPS = (
+    "tabulate.experiments",
+    "study.systems",
+    "study.variants",
+    "bench.reference_scale",  # per controller (conf/bench/solver.yaml)
+    "bench.baselines",
+    "bench.systems",
+)
 
 
 def _flat(data: Any, prefix: str = "") -> dict[str, Any]:

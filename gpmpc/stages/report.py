@@ -12,6 +12,7 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from gpmpc.errors import ConfigError
+from gpmpc.resources import known_experiment
 from gpmpc.stages.variants import NOT_IDENTITY
 
 #: metric -> (its ours / thesis ratio column, its name in the text)
@@ -145,7 +146,8 @@ def table_groups(tcfg: DictConfig, experiments: list[str]) -> list[dict[str, Any
             raise ConfigError(
                 f"tabulate.tables[{k}].metric", f"unknown metric {t.metric!r}", f"one of {sorted(RATIOS)}"
             )
-        exps = [str(e) for e in t.experiments if str(e) in experiments]
+        listed = [known_experiment(e, f"tabulate.tables[{k}].experiments") for e in t.experiments]
+        exps = [e for e in listed if e in experiments]
         seen |= set(exps)
         if exps:
             groups.append({"id": str(t.id), "title": str(t.title), "experiments": exps, "metric": str(t.metric)})

@@ -185,7 +185,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     tcfg = cfg.tabulate
     plan = tabulation_plan(tcfg)
     logs, configs, mismatches = gather_logs(cfg, plan)
-    emulated = {str(e) for e in (tcfg.get("emulated") or [])}
+    emulated = {known_experiment(e, "tabulate.emulated") for e in (tcfg.get("emulated") or [])}
     flagged = {(m["experiment"], m["controller"]) for m in mismatches}
     rows = []
     for (exp, ctrl), log in logs.items():

@@ -167,7 +167,7 @@ def test_raw_non_finite_scalar_reports_file_topic_field_row(tmp_path: Path, toke
     _raw_log(path, payloads)
     with pytest.raises(NonFiniteDataError) as info:
         read_log(path)
-    assert info.value.what == "raw.mcap:/raw.x" and info.value.index == 3
+    assert info.value.what == f"{path}:/raw.x" and info.value.index == 3  # the full path: which file
 
 
 def test_raw_non_finite_in_vector_uses_sorted_row(tmp_path: Path) -> None:
@@ -178,7 +178,7 @@ def test_raw_non_finite_in_vector_uses_sorted_row(tmp_path: Path) -> None:
     _raw_log(path, payloads, times_ns=[50, 40, 30, 20, 10])
     with pytest.raises(NonFiniteDataError) as info:
         read_log(path)
-    assert info.value.what == "raw.mcap:/raw.v" and info.value.index == 0
+    assert info.value.what == f"{path}:/raw.v" and info.value.index == 0
 
 
 def test_raw_finite_file_reads(tmp_path: Path) -> None:

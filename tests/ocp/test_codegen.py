@@ -246,3 +246,12 @@ def test_callers_that_need_one_library_at_once_build_it_once(tmp_path):
     assert len(calls) == 1 and sorted(built) == [False, False, True]
     assert verified(lib) and not list(lib.parent.glob("build-*"))
     assert build_once(lib, command, timeout_s=30, what="slow", fix="-") is False and len(calls) == 1
+
+
+def test_a_refused_riccati_flag_is_named_where_it_is_set():
+    """hpipm.hpipm.flags of the riccati solver were reported as codegen.flags."""
+    from gpmpc.ocp.build_cache import check_toolchain
+
+    with pytest.raises(ConfigError) as err:
+        check_toolchain("gcc", ["-fplugin=/tmp/x.so"], flags_field="hpipm.hpipm.flags")
+    assert err.value.field == "hpipm.hpipm.flags"

@@ -79,3 +79,20 @@ def test_unknown_experiments_and_controllers_are_named(plan, field):
     with pytest.raises(ConfigError) as err:
         tabulate.tabulation_plan(OmegaConf.create({"experiments": plan}))
     assert err.value.field == field
+
+
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("tabulate.emulated=[nosuch]", "tabulate.emulated"),
+        (
+            "tabulate.tables=[{id: x, title: y, experiments: [nosuch], metric: rmse_q}]",
+            "tabulate.tables[0].experiments",
+        ),
+    ],
+)
+def test_unknown_experiments_in_emulated_and_tables_are_named(tmp_path, override, field):
+    _run(tmp_path)
+    with pytest.raises(ConfigError) as err:
+        _tabulate(tmp_path, override)
+    assert err.value.field == field

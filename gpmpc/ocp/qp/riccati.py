@@ -182,6 +182,7 @@ def _load(
     codegen cache on first use, and the build time [s] (0 when cached)."""
     b = dict(build or {})
     compiler_name = str(b.get("compiler", "gcc"))
+    check_toolchain(compiler_name, own_flags, flags_field="hpipm.hpipm.flags")  # the solver's own flags, by name
     flags = [*[str(f) for f in b.get("flags", [])], *own_flags]
     compiler = check_toolchain(compiler_name, flags)
     macros = [f"-D{k}={v}" for k, v in zip(("NN", "NX", "NU", "NG", "SOFTX", "SOFTG"), shape, strict=True)]
