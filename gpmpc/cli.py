@@ -75,13 +75,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sys.argv = [f"gpmpc {stage}", *rest]
     sweep = any(a in ("-m", "--multirun") for a in rest)
-    if sweep:  # a failed job's error reaches us instead of Hydra's traceback printer (exit 1)
-        os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+    # errors reach us instead of Hydra's printer (exit 1 for all): a failed sweep job's, and a config Hydra cannot
+    # load (a --config-dir file that is no YAML), which the command-line check above steps aside for
+    os.environ.setdefault("HYDRA_FULL_ERROR", "1")
     try:
         importlib.import_module(f"pipeline.{stage}").main()
     except Exception as err:
         from pipeline._entry import StageFailed
 
+        if _unreadable_config(err) and not getattr(err, "raised_in_stage", False):
+            print(f"gpmpc {stage}: error: the config does not load: {_first_lines(err)}", file=sys.stderr)
+            print(
+                "  fix: correct that YAML file or override (`gpmpc <stage> --cfg job` prints what composes)",
+                file=sys.stderr,
+            )
+            return 2
         if not (sweep and isinstance(err, StageFailed)):
             raise
         # its message was printed by the job; the launcher ran the other jobs of its batch first
@@ -92,6 +100,22 @@ def main(argv: list[str] | None = None) -> int:
         )
         return err.code
     return 0
+
+
+def _unreadable_config(err: BaseException) -> bool:
+    """A YAML or Hydra composition error of the config files (not of a stage: those are handled by run_stage)."""
+    import yaml
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    chain = [err, err.__cause__, err.__context__]
+    return any(isinstance(e, yaml.YAMLError | HydraException | OmegaConfBaseException) for e in chain if e)
+
+
+def _first_lines(err: BaseException) -> str:
+    cause = next((e for e in (err.__cause__, err.__context__) if e is not None), None)
+    text = " ".join(str(e).strip() for e in (err, cause) if e is not None and str(e).strip())
+    return " ".join(text.split())[:600]
 
 
 if __name__ == "__main__":

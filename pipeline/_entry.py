@@ -105,9 +105,10 @@ def run_stage(stage: str, target: str | Callable[[DictConfig], Any], cfg: DictCo
         _interrupted(stage, signal.SIGINT)
     except Terminated:
         _interrupted(stage, signal.SIGTERM)
-    except Exception:
+    except Exception as err:
         if signals.received:  # the interrupt surfaced as a library's own error
             _interrupted(stage, signals.received[0])
+        err.raised_in_stage = True  # a fault of the stage's code (gpmpc.cli tells it from a config that does not load)
         raise
     finally:
         for s, handler in previous.items():

@@ -329,3 +329,10 @@ def test_a_simulation_driven_unstable_is_named_with_its_step(tmp_path):
         rollout.run_collect(cfg)
     assert "collect.excitation_std" in err.value.fix
     assert not (tmp_path / "data" / "planar2_train" / "collect.mcap").exists()
+
+
+def test_a_config_dir_file_that_is_no_yaml_is_exit_2_without_a_traceback(tmp_path):
+    (tmp_path / "conf" / "experiment").mkdir(parents=True)
+    (tmp_path / "conf" / "experiment" / "broken.yaml").write_text("a: [1, 2\nb: :\n")
+    out = gpmpc("collect", "--config-dir", str(tmp_path / "conf"), "experiment=broken", tmp=tmp_path)
+    assert out.returncode == 2 and "broken.yaml" in out.stderr and "Traceback" not in out.stderr
