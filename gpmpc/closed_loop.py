@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpmpc.control.base import Controller
-from gpmpc.errors import ConfigError, GpmpcError, NumericalError
+from gpmpc.errors import ConfigError, GpmpcError, NonFiniteDataError, NumericalError
 from gpmpc.logs.writer import LogWriter
 from gpmpc.loop_gc import DeferredCollection
 from gpmpc.sim.base import Simulator
@@ -119,14 +119,17 @@ def run_closed_loop(
             controller.prepare(rows)
             meas = sim.measure()
             x = meas.x
-            if not np.isfinite(x).all():  # the simulation diverged (e.g. a huge collect.excitation_std)
-                raise NumericalError(
+            try:  # the controller refuses a non-finite state (RTI's x0 check): no second test per step here
+                res = controller.feedback(x)
+            except NonFiniteDataError as err:
+                if np.isfinite(x).all():
+                    raise
+                raise NumericalError(  # the simulation diverged (e.g. a huge collect.excitation_std)
                     "the simulated robot",
                     f"its state became non-finite at step {k} (t = {t:g} s)",
                     "the applied inputs drove it unstable: lower collect.excitation_std, or check experiment.q0_deg / "
                     "qd0, the robot's limits and sim.*",
-                )
-            res = controller.feedback(x)
+                ) from err
             u = res.u if excitation is None else res.u + excitation(k)
             # torque-input controllers (NMPC (5.6)) command tau directly; /control/u then logs the torque
             tau = u if torque_input else prior_inverse_dynamics(meas.q, meas.qd, u)

@@ -24,6 +24,7 @@ from gpmpc.atomic import atomic_path, atomic_write_text, output_group
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import common
+from gpmpc.stages.config_check import refuse_repeats
 from gpmpc.stages.sweep_index import read_index
 from gpmpc.stages.tabulate import metrics_from_log, qp_failure_share
 from gpmpc.stages.variants import NOT_IDENTITY
@@ -149,9 +150,7 @@ def _group_columns(by: Any) -> list[str]:
     if not isinstance(by, ListConfig | list):
         raise ConfigError("aggregate.by", f"must be a list of column names, got {by!r}", fix)
     names = [str(c) for c in by]
-    dupes = sorted({c for c in names if names.count(c) > 1})
-    if dupes:
-        raise ConfigError("aggregate.by", f"names column(s) {dupes} more than once", fix)
+    refuse_repeats(names, "aggregate.by", fix)
     return names
 
 

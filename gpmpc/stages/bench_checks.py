@@ -7,6 +7,7 @@ import numpy as np
 from omegaconf import DictConfig, ListConfig
 
 from gpmpc.errors import ConfigError
+from gpmpc.stages.config_check import refuse_repeats
 
 
 def _integer(b: DictConfig, key: str, low: int, allow_null: bool = False) -> None:
@@ -56,9 +57,7 @@ def _names(b: DictConfig, key: str, fix: str) -> list[str]:
     names = [str(v) for v in value]
     if not names:
         raise ConfigError(f"bench.{key}", "is empty", fix)
-    dupes = sorted({n for n in names if names.count(n) > 1})
-    if dupes:
-        raise ConfigError(f"bench.{key}", f"names {dupes} more than once", f"list each once, {fix}")
+    refuse_repeats(names, f"bench.{key}", f"list each once, {fix}")
     return names
 
 

@@ -8,7 +8,6 @@ its launcher, which check them as they expand the sweep; every other override is
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import fields
 
 from omegaconf import OmegaConf
@@ -18,7 +17,7 @@ from gpmpc.config_schema import RootSchema, register_schema
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
 from gpmpc.stages.code_targets import check_config_targets, check_override_targets
-from gpmpc.stages.config_check import check_against_defaults
+from gpmpc.stages.config_check import check_against_defaults, unknown_key_fix
 
 #: what OmegaConf raises for a key the config does not have (``Key 'x' is not in struct``)
 UNKNOWN_KEY = (ConfigKeyError, ConfigAttributeError)
@@ -100,13 +99,6 @@ def _siblings_of(err: Exception, overrides: list[str]) -> list[str]:
     return sorted(str(k) for k in parent.keys()) if OmegaConf.is_dict(parent) else []
 
 
-def _unknown_key_fix(near: str | None, known: list[str]) -> str:
-    listed = f"known settings here: {', '.join(known)}" if known else ""
-    if near:
-        return f"did you mean '{near}'?" + (f" ({listed})" if listed else "")
-    return listed or "`gpmpc <stage> --cfg job` prints every setting; `+key=value` adds one to an open map"
-
-
 def _composition_error(err: Exception, siblings: list[str] | None = None) -> ConfigError:
     cause = err.__cause__ if isinstance(err.__cause__, OmegaConfBaseException) else None
     key = str(getattr(cause, "full_key", None) or "command line")
@@ -114,12 +106,7 @@ def _composition_error(err: Exception, siblings: list[str] | None = None) -> Con
     if isinstance(cause, UNKNOWN_KEY):
         name = key.rsplit(".", 1)[-1]
         known = [f.name for f in fields(RootSchema)] if "." not in key else list(siblings or [])
-        near = difflib.get_close_matches(name, known, n=1)
-        return ConfigError(
-            key,
-            f"unknown setting '{name}' ({where})",
-            _unknown_key_fix(near[0] if near else None, known if "." in key else []),
-        )
+        return ConfigError(key, f"unknown setting '{name}' ({where})", unknown_key_fix(name, known, "." in key))
     problem = str(cause).splitlines()[0] if cause is not None else where
     return ConfigError(
         key,

@@ -127,14 +127,19 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
         )
         if not siblings and parent:
             continue  # a whole new subtree under a key the reference leaves open (e.g. null)
-        near = difflib.get_close_matches(key, siblings, n=1)
         raise ConfigError(
-            path,
-            f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""),
-            f"did you mean '{near[0]}'? (known: {', '.join(siblings)})"
-            if near
-            else f"known settings here: {', '.join(siblings)}",
+            path, f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""), unknown_key_fix(key, siblings)
         )
+
+
+def unknown_key_fix(name: str, known: list[str], listed: bool = True) -> str:
+    """The fix of an unknown setting ``name``: the nearest of the ``known`` names beside it, and (``listed``) all of
+    them."""
+    near = difflib.get_close_matches(name, known, n=1)
+    listing = f"known settings here: {', '.join(known)}" if known and listed else ""
+    if near:
+        return f"did you mean '{near[0]}'?" + (f" ({listing})" if listing else "")
+    return listing or "`gpmpc <stage> --cfg job` prints every setting; `+key=value` adds one to an open map"
 
 
 def _resolved_leaves(reference: DictConfig) -> dict[str, Any]:
@@ -150,6 +155,14 @@ def _resolved_leaves(reference: DictConfig) -> dict[str, Any]:
             if not isinstance(leaves[path], bool | int | float | str | None):
                 leaves[path] = value
     return leaves
+
+
+def refuse_repeats(names: list[str], field: str, fix: str) -> None:
+    """ConfigError naming ``field`` when a name of ``names`` (a list setting) is given more than once: each would
+    run, and count, twice."""
+    repeated = list(dict.fromkeys(n for n in names if names.count(n) > 1))
+    if repeated:
+        raise ConfigError(field, f"lists {', '.join(repeated)} more than once (got [{','.join(names)}])", fix)
 
 
 def _non_finite(value: Any) -> bool:

@@ -27,6 +27,7 @@ from gpmpc.gp import GPDataset, GPModel, fit_gp
 from gpmpc.gp.training import with_exact_ml_hyperparameters
 from gpmpc.logs.reader import read_log
 from gpmpc.stages import common
+from gpmpc.stages.config_check import refuse_repeats
 from gpmpc.stages.provenance import check_collect_log
 
 STUDIES = ("methods", "inducing")
@@ -226,14 +227,7 @@ def _as_list(value: Any, field: str, example: str) -> list:
     if not isinstance(value, ListConfig | list) or not value:
         raise ConfigError(field, f"must be a non-empty list, got {value!r}", f"e.g. {field}={example}")
     items = list(value)
-    keys = [str(v) for v in items]
-    repeated = list(dict.fromkeys(k for k in keys if keys.count(k) > 1))
-    if repeated:
-        raise ConfigError(
-            field,
-            f"lists {', '.join(repeated)} more than once (got [{','.join(keys)}])",
-            f"list each entry once, e.g. {field}={example}",
-        )
+    refuse_repeats([str(v) for v in items], field, f"list each entry once, e.g. {field}={example}")
     return items
 
 

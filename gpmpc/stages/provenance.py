@@ -11,6 +11,7 @@ deliberately, with a warning.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -72,18 +73,32 @@ def check_collect_log(
         control_period=float(cfg.sim.control_period) if same_settings else None,
         variant=(common.path_variant(cfg, "collect") if variant is None else variant) if same_settings else None,
     )
+    refuse_foreign(
+        cfg,
+        experiment,
+        log.path,
+        problems,
+        lambda text: LogError(
+            log.path,
+            f"not the collect log this stage needs: {text}",
+            f"run `gpmpc collect experiment={experiment}` with this run's settings, or pass "
+            "allow_foreign_inputs=true to use this log deliberately",
+        ),
+    )
+
+
+def refuse_foreign(
+    cfg: DictConfig, label: str, path: Path, problems: list[str], error: Callable[[str], Exception]
+) -> None:
+    """Raise ``error(the problems joined)`` for an input with provenance ``problems``; with allow_foreign_inputs
+    only say so (a warning line labelled ``label``); nothing for no problems."""
     if not problems:
         return
     text = "; ".join(problems)
     if bool(cfg.get("allow_foreign_inputs", False)):
-        common.progress(f"[{experiment}] warning: using {log.path} although {text} (allow_foreign_inputs=true)")
+        common.progress(f"[{label}] warning: using {path} although {text} (allow_foreign_inputs=true)")
         return
-    raise LogError(
-        log.path,
-        f"not the collect log this stage needs: {text}",
-        f"run `gpmpc collect experiment={experiment}` with this run's settings, or pass "
-        "allow_foreign_inputs=true to use this log deliberately",
-    )
+    raise error(text)
 
 
 def check_gp_artifact(cfg: DictConfig, gp: Any, path: Path, command: str) -> None:
@@ -111,14 +126,14 @@ def check_gp_artifact(cfg: DictConfig, gp: Any, path: Path, command: str) -> Non
                 f"its variant is '{training['variant']}', not '{variant}' (trained with other settings"
                 f"{', on ' + str(training['source_log']) if 'source_log' in training else ''})"
             )
-    if not problems:
-        return
-    text = "; ".join(problems)
-    if bool(cfg.get("allow_foreign_inputs", False)):
-        common.progress(f"[{cfg.experiment.name}] warning: using {path} although {text} (allow_foreign_inputs=true)")
-        return
-    raise ArtifactError(
+    refuse_foreign(
+        cfg,
+        str(cfg.experiment.name),
         path,
-        f"not the GP this run needs: {text}",
-        f"re-train it with `{command}`, or pass allow_foreign_inputs=true to use this artifact deliberately",
+        problems,
+        lambda text: ArtifactError(
+            path,
+            f"not the GP this run needs: {text}",
+            f"re-train it with `{command}`, or pass allow_foreign_inputs=true to use this artifact deliberately",
+        ),
     )

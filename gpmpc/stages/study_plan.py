@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from gpmpc.errors import ConfigError
 from gpmpc.resources import choice_names, experiment_names
+from gpmpc.stages.config_check import refuse_repeats
 
 
 @dataclass(frozen=True)
@@ -85,10 +86,9 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
     if not (OmegaConf.is_list(controllers) or isinstance(controllers, list)):
         raise ConfigError("study.controllers", f"expected a list, got {controllers!r}", "e.g. [linear_mpc, gp_mpc]")
     controllers = [str(c) for c in controllers]
-    if not controllers or len(set(controllers)) != len(controllers):
-        raise ConfigError(
-            "study.controllers", f"expected distinct controllers, got {controllers}", "[linear_mpc, gp_mpc]"
-        )
+    if not controllers:
+        raise ConfigError("study.controllers", "is empty", "e.g. [linear_mpc, gp_mpc]")
+    refuse_repeats(controllers, "study.controllers", "list each once, e.g. [linear_mpc, gp_mpc]")
     known_ctrl = choice_names("controller")
     unknown = [c for c in controllers if c not in known_ctrl]
     if unknown:

@@ -8,13 +8,15 @@ import numpy as np
 from omegaconf import DictConfig
 
 from gpmpc.control.double_integrator import disturbance_matrix, exact_discretisation
-from gpmpc.errors import ConfigError, LogError
+from gpmpc.errors import ConfigError
 from gpmpc.gp import GPDataset, residual_dataset
 from gpmpc.logs.reader import LogData, read_log
 from gpmpc.logs.writer import LogWriter
 from gpmpc.stages import common
+from gpmpc.stages.config_check import refuse_repeats
 from gpmpc.stages.cv import fit_with_history
 from gpmpc.stages.provenance import check_collect_log
+from gpmpc.stages.run_log_checks import trajectory_from_log
 from gpmpc.stages.variants import checked_suffix
 
 T_TRAINING = "/gp/training"
@@ -38,84 +40,6 @@ def stop_text(metadata: dict[str, Any], iterations: int) -> str:
     if len(set(reasons)) == 1:
         return f"stopped: {STOP_MEANINGS.get(reasons[0], reasons[0])}"
     return "stopped per output: " + ", ".join(f"{i}: {r}" for i, r in enumerate(reasons))
-
-
-T_STATE, T_INPUT = "/state/measured", "/control/u"
-
-#: Allowed deviation of a log time from the sampling grid t_0 + k t_s, as a share of t_s. MCAP stores integer
-#: nanoseconds (round(t 1e9)), so a genuine log is on the grid to within ~1 ns; 1e-3 t_s is a generous margin that
-#: still refuses any dropped, duplicated or shifted sample.
-TIME_TOLERANCE = 1e-3
-
-
-def _remake_fix(log: LogData) -> str:
-    """How to re-create ``log``: the stage and experiment its run metadata names (a collect log by default)."""
-    run = log.metadata.get("run", {})
-    stage = run.get("stage") if run.get("stage") in ("collect", "evaluate") else "collect"
-    return f"re-create it with `gpmpc {stage} experiment={run.get('experiment', '<experiment>')}`"
-
-
-def trajectory_from_log(log: LogData, ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """The measured states x (T+1, 2 nq) = [q, qd] and applied inputs u (T, nq) of a closed-loop log, checked
-    against the layout :func:`gpmpc.closed_loop.run_closed_loop` writes: state k and input k at t_0 + k t_s
-    (k < T), one more state at t_0 + T t_s; q, qd and u of one length nq (the log's own joint count).
-
-    Raises LogError (log path, topic, fix) for an empty topic, mismatched vector lengths, message counts off that
-    layout, and times that are not strictly increasing, not on the t_s grid or where states and inputs differ.
-    """
-    if not (np.isfinite(ts) and ts > 0):
-        raise ConfigError("sim.control_period", f"must be a positive number of seconds, got {ts}", "e.g. 0.01")
-    fix = _remake_fix(log)
-    for topic in (T_STATE, T_INPUT):
-        if len(log.topic(topic)) == 0:
-            raise LogError(log.path, f"topic '{topic}' has no messages", fix)
-    q, qd, u = log.vector(T_STATE, "q"), log.vector(T_STATE, "qd"), log.vector(T_INPUT, "u")
-    nq = q.shape[1]
-    for name, arr in ((f"{T_STATE}.qd", qd), (f"{T_INPUT}.u", u)):
-        if arr.shape[1] != nq:
-            raise LogError(
-                log.path,
-                f"'{name}' has length {arr.shape[1]} but '{T_STATE}.q' has {nq} (the robot's joint count)",
-                fix,
-            )
-    if q.shape[0] != u.shape[0] + 1:
-        raise LogError(
-            log.path,
-            f"'{T_STATE}' has {q.shape[0]} messages and '{T_INPUT}' {u.shape[0]}: a collect log has one state per "
-            f"input plus the final state ({u.shape[0] + 1} states for {u.shape[0]} inputs)",
-            fix,
-        )
-    tol = TIME_TOLERANCE * ts
-    t_x, t_u = (log.topic(name)["t"].to_numpy(dtype=float) for name in (T_STATE, T_INPUT))
-    for topic, t in ((T_STATE, t_x), (T_INPUT, t_u)):
-        step = np.diff(t)
-        if (step <= 0).any():
-            i = int(np.argmax(step <= 0)) + 1
-            raise LogError(
-                log.path,
-                f"'{topic}' times are not strictly increasing: row {i} at t = {float(t[i])!r} s, row {i - 1} at "
-                f"t = {float(t[i - 1])!r} s",
-                fix,
-            )
-    off = np.abs(t_x - (t_x[0] + ts * np.arange(t_x.shape[0])))
-    if (off > tol).any():
-        i = int(np.argmax(off > tol))
-        raise LogError(
-            log.path,
-            f"'{T_STATE}' times are not evenly spaced at t_s = {ts} s: row {i} at t = {float(t_x[i])!r} s, expected "
-            f"{float(t_x[0] + i * ts)!r} s (tolerance {tol:.3g} s)",
-            f"{fix}, or set sim.control_period to the log's sampling time",
-        )
-    off = np.abs(t_u - t_x[:-1])
-    if (off > tol).any():
-        i = int(np.argmax(off > tol))
-        raise LogError(
-            log.path,
-            f"'{T_INPUT}' row {i} at t = {float(t_u[i])!r} s does not line up with '{T_STATE}' row {i} at "
-            f"t = {float(t_x[i])!r} s (tolerance {tol:.3g} s)",
-            fix,
-        )
-    return np.hstack([q, qd]), u
 
 
 def dataset_from_log(log: LogData, ts: float) -> GPDataset:
@@ -167,11 +91,8 @@ def training_data(cfg: DictConfig, exp: str) -> tuple[GPDataset, list[str]]:
         )
     if variants is not None:
         variants = [checked_suffix(v, "train_collect_variants") for v in variants]
-        twice = sorted({v for v in variants if variants.count(v) > 1})
-        if twice:  # the same log twice would weigh its samples double and pass them off as independent data
-            raise ConfigError(
-                "train_collect_variants", f"names {twice} more than once", "list each collect variant once"
-            )
+        # the same log twice would weigh its samples double and pass them off as independent data
+        refuse_repeats(variants, "train_collect_variants", "list each collect variant once")
     logs = [_collect_log(cfg, exp, None)] if variants is None else [_collect_log(cfg, exp, v) for v in variants]
     parts = [dataset_from_log(log, float(cfg.sim.control_period)) for log in logs]
     first = parts[0]
