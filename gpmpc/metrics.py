@@ -1,16 +1,41 @@
-"""Error and timing metrics of closed-loop runs (thesis eq. 6.3 and Table 6.5 columns)."""
+"""Error and timing metrics of closed-loop runs (thesis eq. 6.3 and Table 6.5 columns).
+
+Two normalisations: the tracking RMSEs (6.3, 6.7, 6.8) sum over the N_T + 1 logged samples k = 0..N_T of a run of
+N_T steps and divide by N_T, as printed in the thesis (:func:`rmse_tracking`); every other RMSE (the one-step
+prediction, GP training and cross-validation errors) is the plain root mean square over its rows
+(:func:`rmse_rows`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 
-def rmse_rows(a: np.ndarray, b: np.ndarray) -> float:
-    """sqrt( 1/N_T sum_k ||a_k - b_k||^2 ) over rows k (eq. 6.3 when a = q, b = r^q)."""
+def _same_shape(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a, b = np.asarray(a, float), np.asarray(b, float)
     if a.shape != b.shape:
         raise ValueError(f"shape mismatch {a.shape} vs {b.shape}")
+    return a, b
+
+
+def rmse_rows(a: np.ndarray, b: np.ndarray) -> float:
+    """sqrt( 1/n sum_k ||a_k - b_k||^2 ) over the n rows k (prediction, training and CV errors)."""
+    a, b = _same_shape(a, b)
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=-1))))
+
+
+def _over_steps(err: np.ndarray) -> float:
+    """sqrt( 1/N_T sum_{k=0}^{N_T} ||e_k||^2 ) of the N_T + 1 rows e_0..e_{N_T} of a run of N_T steps (6.3)."""
+    n_steps = err.shape[0] - 1
+    if n_steps < 1:
+        raise ValueError(f"a tracking RMSE needs a run of at least one step (N_T + 1 >= 2 samples), got {err.shape[0]}")
+    return float(np.sqrt(np.sum(err**2) / n_steps))
+
+
+def rmse_tracking(a: np.ndarray, b: np.ndarray) -> float:
+    """Eq. 6.3 / 6.7: sqrt( 1/N_T sum_{k=0}^{N_T} ||a_k - r_k||^2 ) over the N_T + 1 samples of a run of N_T steps
+    (a = q, b = r^q; or the tool position and r^p)."""
+    a, b = _same_shape(a, b)
+    return _over_steps(a - b)
 
 
 def rmse_prediction(x_pred: np.ndarray, x_meas: np.ndarray) -> float:
@@ -38,9 +63,7 @@ def wrap_deg(a: np.ndarray) -> np.ndarray:
 
 
 def rmse_orientation_deg(euler_deg: np.ndarray, euler_ref_deg: np.ndarray) -> float:
-    """Eq. 6.8: sqrt( 1/N_T sum_k ||Theta_k - r^Theta_k||^2 ) [deg] over Euler-angle rows, each difference wrapped
-    to [-180, 180) (the reference roll of 180 deg sits on the wrap point)."""
-    a, b = np.asarray(euler_deg, float), np.asarray(euler_ref_deg, float)
-    if a.shape != b.shape:
-        raise ValueError(f"shape mismatch {a.shape} vs {b.shape}")
-    return float(np.sqrt(np.mean(np.sum(wrap_deg(a - b) ** 2, axis=-1))))
+    """Eq. 6.8: sqrt( 1/N_T sum_{k=0}^{N_T} ||Theta_k - r^Theta_k||^2 ) [deg] over the Euler-angle samples of a run,
+    each difference wrapped to [-180, 180) (the reference roll of 180 deg sits on the wrap point)."""
+    a, b = _same_shape(euler_deg, euler_ref_deg)
+    return _over_steps(wrap_deg(a - b))

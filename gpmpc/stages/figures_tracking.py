@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 
 from gpmpc import closed_loop as ch
 from gpmpc.logs.reader import LogData
-from gpmpc.metrics import rmse_orientation_deg, rmse_rows, wrap_deg
+from gpmpc.metrics import rmse_orientation_deg, rmse_tracking, wrap_deg
 from gpmpc.stages import common
 from gpmpc.stages.figures_common import orientation_tracked, plt, run_config, save, thesis_value, title
 
@@ -29,11 +29,11 @@ def _tracking_errors(log: LogData) -> tuple[np.ndarray, list[str], list[tuple[st
     if not log.has_field(ch.T_REFERENCE, "p"):
         r = log.vector(ch.T_REFERENCE, "q")
         names = [f"$q_{j + 1} - r^q_{j + 1}$ [rad]" for j in range(q.shape[1])]
-        return q - r, names, [("rmse_q", "RMSE_q", rmse_rows(q, r), "rad")]
+        return q - r, names, [("rmse_q", "RMSE_q", rmse_tracking(q, r), "rad")]
     p, euler = common.logged_tool_pose(_robot(log), log)
     rp = log.vector(ch.T_REFERENCE, "p")
     err, names = [1e3 * (p - rp)], [f"$e_{a}$ [mm]" for a in "xyz"]
-    rmses = [("rmse_p", "RMSE_p", rmse_rows(p, rp), "mm")]
+    rmses = [("rmse_p", "RMSE_p", rmse_tracking(p, rp), "mm")]
     if orientation_tracked(run_config(log)):
         re = common.quat_to_euler_deg(log.vector(ch.T_REFERENCE, "quat"))
         err.append(wrap_deg(euler - re))
@@ -84,7 +84,7 @@ def ee_path(exp: str, runs: dict[str, LogData], out: Path, thesis: pd.DataFrame 
     for ctrl, log in runs.items():
         p = _robot(log).prior_model.forward_kinematics(log.vector(ch.T_MEASURED, "q"))
         t = log.topic(ch.T_MEASURED)["t"].to_numpy()
-        rmse = rmse_rows(p, common.task_reference(OmegaConf.create(run_config(log)), t))
+        rmse = rmse_tracking(p, common.task_reference(OmegaConf.create(run_config(log)), t))
         theirs = thesis_value(thesis, exp, ctrl, "rmse_p")
         ax.plot(
             p[:, 0],
@@ -135,7 +135,7 @@ def tool_path(exp: str, runs: dict[str, LogData], out: Path, thesis: pd.DataFram
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference")
     for ctrl, log in runs.items():
         p, _ = common.logged_tool_pose(_robot(log), log)
-        rmse = rmse_rows(p, log.vector(ch.T_REFERENCE, "p"))
+        rmse = rmse_tracking(p, log.vector(ch.T_REFERENCE, "p"))
         theirs = thesis_value(thesis, exp, ctrl, "rmse_p")
         ax.plot(
             p[:, 0],

@@ -13,7 +13,7 @@ from gpmpc import closed_loop as ch
 from gpmpc.atomic import atomic_write_text
 from gpmpc.errors import ConfigError
 from gpmpc.logs.reader import LogData, read_log
-from gpmpc.metrics import rmse_orientation_deg, rmse_prediction, rmse_rows, timing_stats
+from gpmpc.metrics import rmse_orientation_deg, rmse_prediction, rmse_tracking, timing_stats
 from gpmpc.resources import known_choice, known_experiment, shipped_path
 from gpmpc.stages import common, figures, report
 from gpmpc.stages.run_log_checks import check_evaluation_stage, check_run_log_layout
@@ -50,15 +50,15 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     if log.has_field(ch.T_REFERENCE, "p"):  # task space
         p, euler = common.logged_tool_pose(robot, log)
         rp, rquat = log.vector(ch.T_REFERENCE, "p"), log.vector(ch.T_REFERENCE, "quat")
-        out["rmse_p"] = rmse_rows(p, rp)
+        out["rmse_p"] = rmse_tracking(p, rp)
         w = OmegaConf.select(run_cfg, "controller.mpc.task_space.pose_weight")
         if w is None or any(float(v) > 0 for v in list(w)[3:]):  # position-only tracking (D.1): no RMSE_o
             out["rmse_o_deg"] = rmse_orientation_deg(euler, common.quat_to_euler_deg(rquat))
     else:
-        out["rmse_q"] = rmse_rows(q, log.vector(ch.T_REFERENCE, "q"))
+        out["rmse_q"] = rmse_tracking(q, log.vector(ch.T_REFERENCE, "q"))
         if common.trajectory_kind(run_cfg) == "planar":
             t = log.topic(ch.T_MEASURED)["t"].to_numpy()
-            out["rmse_p"] = rmse_rows(robot.prior_model.forward_kinematics(q), common.task_reference(run_cfg, t))
+            out["rmse_p"] = rmse_tracking(robot.prior_model.forward_kinematics(q), common.task_reference(run_cfg, t))
     stats = log.topic(ch.T_SOLVER)
     tot = timing_stats(stats["t_total_ms"].to_numpy())
     return {

@@ -16,9 +16,12 @@ from tests.conftest import compose_cfg
 
 from .test_known_answers import T, _write_run
 
+_PER_OFFSET = np.sqrt(2 * (T + 1) / T)  # RMSE_q of a unit offset on both joints over the T + 1 samples (6.3)
+
 
 def _run(tmp, seed: int, offset: float):
-    """A hand-made planar2_train linear MPC run with a constant joint offset (RMSE_q = offset * sqrt(2))."""
+    """A hand-made planar2_train linear MPC run of T steps with a constant joint offset: RMSE_q (6.3) =
+    offset * sqrt(2 (T + 1) / T)."""
     cfg = compose_cfg(["experiment=planar2_train", "controller=linear_mpc", f"seed={seed}"], tmp)
     t = np.arange(T + 1) * 0.01
     ref = np.stack([np.sin(t), np.cos(t)], axis=1)
@@ -58,8 +61,8 @@ def test_sweep_rows_metrics_and_failed_jobs(sweep):
     out = aggregate.run(compose_cfg([f"aggregate.sweep={folder}", "aggregate.by=[seed]"], tmp))
     runs = out["runs"].set_index("seed")
     assert list(runs.index) == [0, 1]
-    np.testing.assert_allclose(runs.loc[0, "rmse_q"], 0.01 * np.sqrt(2), rtol=1e-9)
-    np.testing.assert_allclose(runs.loc[1, "rmse_q"], 0.02 * np.sqrt(2), rtol=1e-9)
+    np.testing.assert_allclose(runs.loc[0, "rmse_q"], 0.01 * _PER_OFFSET, rtol=1e-9)
+    np.testing.assert_allclose(runs.loc[1, "rmse_q"], 0.02 * _PER_OFFSET, rtol=1e-9)
     assert {f["job"]: f["status"] for f in out["failed"]} == {2: "FAILED", 3: "NOT_FINISHED"}
     agg = tmp / "results" / "aggregate"
     pd.testing.assert_frame_equal(
@@ -68,7 +71,7 @@ def test_sweep_rows_metrics_and_failed_jobs(sweep):
         rtol=1e-5,
     )
     summary = pd.read_csv(agg / "summary.csv").set_index("seed")
-    np.testing.assert_allclose(summary.loc[1, "rmse_q_median"], 0.02 * np.sqrt(2), rtol=1e-5)
+    np.testing.assert_allclose(summary.loc[1, "rmse_q_median"], 0.02 * _PER_OFFSET, rtol=1e-5)
     assert set(pd.read_csv(agg / "failed.csv")["job"]) == {2, 3}
 
 

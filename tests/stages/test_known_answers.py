@@ -21,6 +21,9 @@ from gpmpc.stages.train import dataset_from_log
 from tests.conftest import compose_cfg, tabulate_only
 
 T = 200  # steps of a hand-made run
+#: a constant error e over the T + 1 samples of a run gives the tracking RMSE (6.3) |e| sqrt((T + 1) / T): the sum
+#: runs over k = 0..N_T and is divided by N_T, as printed
+_STEPS_FACTOR = np.sqrt((T + 1) / T)
 
 
 def _write_run(path, cfg, t, measured_q, measured_qd, reference, x_pred, failed, stage="evaluate", reference_rows=None):
@@ -72,7 +75,7 @@ def joint_tables(tmp_path_factory):
         failed[rng.choice(T, n_failed, replace=False)] = True
         _write_run(common.evaluation_log_path(cfg), cfg, t, q, qd, {"q": ref_q, "qd": ref_qd}, x[1:] + delta, failed)
         answers[ctrl] = {
-            "rmse_q": np.linalg.norm(c),
+            "rmse_q": np.linalg.norm(c) * _STEPS_FACTOR,
             "rmse_pred": np.linalg.norm(delta),
             "qp_failure_share": n_failed / T,
         }
@@ -140,8 +143,8 @@ def test_task_space_metrics_equal_their_closed_form(tmp_path):
     path = common.evaluation_log_path(cfg)
     _write_run(path, cfg, t, q, qd, ref, np.hstack([q, qd])[1:], np.zeros(T, bool))
     m = tabulate.metrics_from_log(read_log(path))
-    assert m["rmse_p"] == pytest.approx(5e-3, rel=1e-9)
-    assert m["rmse_o_deg"] == pytest.approx(2.0, rel=1e-6)
+    assert m["rmse_p"] == pytest.approx(5e-3 * _STEPS_FACTOR, rel=1e-9)
+    assert m["rmse_o_deg"] == pytest.approx(2.0 * _STEPS_FACTOR, rel=1e-6)
     assert m["rmse_pred"] == pytest.approx(0.0, abs=1e-15) and np.isnan(m["rmse_q"])
 
 

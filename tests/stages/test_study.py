@@ -21,11 +21,13 @@ from gpmpc.stages import common, study
 from tests.conftest import compose_cfg
 
 T = 50  # steps of a hand-made run
+STEPS = np.sqrt((T + 1) / T)  # RMSE_q (6.3) of a unit offset held over the T + 1 samples of a run
 SYSTEM = ["study.include=[planar2]", "study.n_references=4", "study.controllers=[linear_mpc,gp_mpc]"]
 # the thesis variant only: every other variant scoped to a system outside include
 SYSTEM += [f"++study.variant_scope.{v}.systems=[ur10e_joint]" for v in ("multi", "online", "multi_online")]
-# seed -> (linear RMSE_q, GP-MPC / linear RMSE ratio, GP-MPC RMSE_pred [linear: 1e-3], GP-MPC torque amplitude
-# [linear: 1], GP-MPC failed steps, GP-MPC step time [ms; linear: 1]); GP-MPC's seed 3 is not run
+# seed -> (linear joint offset [RMSE_q = offset * STEPS], GP-MPC / linear RMSE ratio, GP-MPC RMSE_pred
+# [linear: 1e-3], GP-MPC torque amplitude [linear: 1], GP-MPC failed steps, GP-MPC step time [ms; linear: 1]);
+# GP-MPC's seed 3 is not run
 RUNS = {
     0: (0.01, 0.5, 0.5e-3, 0.5, 0, 2.0),
     1: (0.02, 2.0, 1.0e-3, 3.0, 5, 4.0),
@@ -36,8 +38,9 @@ RUNS = {
 
 def _write(base, seed: int, rmse: float, d_pred: float, amp: float, n_failed: int, t_ms: float,
            logged_seed: int | None = None):  # fmt: skip
-    """A study_planar2 run of ``base``'s controller: q = r + [rmse, 0], one-step prediction off by [d_pred, 0, 0, 0],
-    tau alternating +-amp; its log records ``logged_seed`` (default: seed) as its reference seed."""
+    """A study_planar2 run of ``base``'s controller: q = r + [rmse, 0] (so RMSE_q = rmse * STEPS), one-step
+    prediction off by [d_pred, 0, 0, 0], tau alternating +-amp; its log records ``logged_seed`` (default: seed) as
+    its reference seed."""
     cfg = OmegaConf.create(OmegaConf.to_container(base, resolve=False))
     cfg.trajectory.seed = seed if logged_seed is None else logged_seed
     cfg.paths.variant = f"_r{seed}"
@@ -82,10 +85,10 @@ def test_summary_equals_its_closed_form(studied):
     assert gp.system == "planar2" and gp.variant == "thesis" and gp.metric == "rmse_q"
     assert (gp.n_runs, gp.n_missing, gp.n_paired) == (3, 1, 3)
     assert (lin.n_runs, lin.n_missing, lin.n_paired) == (3, 1, 3)
-    gp_rmse = [0.005, 0.04, 0.024]
-    np.testing.assert_allclose(gp.rmse_median, 0.024, rtol=1e-5)
+    gp_rmse = STEPS * np.array([0.005, 0.04, 0.024])
+    np.testing.assert_allclose(gp.rmse_median, 0.024 * STEPS, rtol=1e-5)
     np.testing.assert_allclose(gp.rmse_iqr, np.percentile(gp_rmse, 75) - np.percentile(gp_rmse, 25), rtol=1e-5)
-    np.testing.assert_allclose(gp.rmse_iqr, 0.032 - 0.0145, rtol=1e-5)
+    np.testing.assert_allclose(gp.rmse_iqr, (0.032 - 0.0145) * STEPS, rtol=1e-5)
     np.testing.assert_allclose(gp.rmse_ratio_to_linear_median, 0.8, rtol=1e-5)
     np.testing.assert_allclose(gp.rmse_ratio_to_linear_max, 2.0, rtol=1e-5)
     np.testing.assert_allclose(gp.win_rate_vs_linear, 2 / 3, rtol=1e-5)
@@ -93,14 +96,14 @@ def test_summary_equals_its_closed_form(studied):
     np.testing.assert_allclose(gp.chatter_ratio_median, 1.0, rtol=1e-5)  # ratios 0.5, 3, 1
     np.testing.assert_allclose(gp.qp_failure_share, (0 + 5 + 10) / T / 3, rtol=1e-5)
     np.testing.assert_allclose(gp.t_step_median_ms, 3.0, rtol=1e-5)
-    np.testing.assert_allclose(lin.rmse_median, 0.02, rtol=1e-5)
+    np.testing.assert_allclose(lin.rmse_median, 0.02 * STEPS, rtol=1e-5)
     assert lin.rmse_ratio_to_linear_median == 1.0 and lin.win_rate_vs_linear == 0.0
 
 
 def test_per_run_rows_and_chatter(studied):
     _, out = studied
     runs = out["runs"].set_index(["controller", "seed"])
-    np.testing.assert_allclose(runs.loc[("gp_mpc", 1), "rmse"], 0.04, rtol=1e-9)
+    np.testing.assert_allclose(runs.loc[("gp_mpc", 1), "rmse"], 0.04 * STEPS, rtol=1e-9)
     np.testing.assert_allclose(runs.loc[("gp_mpc", 1), "rmse_ratio"], 2.0, rtol=1e-9)
     np.testing.assert_allclose(runs.loc[("gp_mpc", 1), "chatter"], 6.0, rtol=1e-12)  # |(+3) - (-3)|
     np.testing.assert_allclose(runs.loc[("linear_mpc", 0), "chatter"], 2.0, rtol=1e-12)
