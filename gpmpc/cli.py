@@ -5,8 +5,10 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from contextlib import nullcontext
 
 from gpmpc.errors import ConfigError
+from gpmpc.process_tree import workers_stop_with_us
 from gpmpc.resources import conf_dir, version
 
 STAGES = {  # stage -> (what it does, what it writes)
@@ -20,6 +22,8 @@ STAGES = {  # stage -> (what it does, what it writes)
     "bench": ("benchmarks: `gpmpc bench solver` | `gpmpc bench gp`", "results/bench/{solver,gp_training}.json"),
 }
 BENCH_TARGETS = ("solver", "gp")
+#: seconds a sweep interrupted by SIGINT / SIGTERM waits for its workers' stages to unwind before it kills them
+SWEEP_STOP_GRACE_S = 30.0
 
 
 def usage() -> str:
@@ -79,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     # load (a --config-dir file that is no YAML), which the command-line check above steps aside for
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")
     try:
-        importlib.import_module(f"pipeline.{stage}").main()
+        with workers_stop_with_us(f"gpmpc {stage}", SWEEP_STOP_GRACE_S) if sweep else nullcontext():
+            importlib.import_module(f"pipeline.{stage}").main()
     except Exception as err:
         from pipeline._entry import StageFailed
 

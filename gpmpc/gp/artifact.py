@@ -108,9 +108,27 @@ def _member(path: Path, zf: zipfile.ZipFile, name: str, limit: int, missing: str
     with zf.open(info) as fh:
         data = fh.read(limit + 1)
     try:
+        _check_npy_header(data)  # before np.load allocates what the header claims
         return np.load(io.BytesIO(data), allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
         raise ArtifactError(path, f"member '{name}' is not a readable array ({exc})", RETRAIN_FIX) from exc
+
+
+def _check_npy_header(data: bytes) -> None:
+    """ValueError when the .npy header of ``data`` declares more array bytes than follow it, or an object dtype."""
+    fh = io.BytesIO(data)
+    version = np.lib.format.read_magic(fh)
+    read_header = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}.get(
+        version
+    )
+    if read_header is None:
+        raise ValueError(f"unsupported .npy format version {version}")
+    shape, _, dtype = read_header(fh)
+    if dtype.hasobject:
+        raise ValueError("an object array (pickled Python objects are never loaded)")
+    declared = math.prod(shape) * dtype.itemsize
+    if declared > len(data) - fh.tell():
+        raise ValueError(f"its header declares shape {shape} ({declared} bytes) but {len(data) - fh.tell()} follow")
 
 
 def _open(path: Path) -> zipfile.ZipFile:

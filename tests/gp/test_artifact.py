@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -177,3 +178,32 @@ def test_a_member_larger_than_its_shape_needs_is_refused(models, tmp_path):
     )
     with pytest.raises(ArtifactError, match="meta declares arrays of"):
         load_gp(huge)
+
+
+@pytest.mark.parametrize("shape", [(10**12,), (3 * 10**9,), (7,)])
+def test_a_header_that_claims_more_than_its_bytes_is_refused_before_allocating(models, tmp_path, shape):
+    """A member whose .npy header declares a huge shape over the real few bytes: refused from the header, in bounded
+    memory (np.load would first allocate what the header claims: 7 TiB for the first)."""
+    import zipfile
+
+    src = models["svgp"].save(tmp_path / "m.npz")
+    bad = tmp_path / "bad.npz"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "z_mean.npy":
+                body = io.BytesIO()
+                np.lib.format.write_array_header_1_0(body, {"descr": "<f8", "fortran_order": False, "shape": shape})
+                arr = np.load(io.BytesIO(data))
+                data = body.getvalue() + arr.tobytes()[: 8 * min(arr.size, shape[0] - 1)]
+            zout.writestr(item, data)
+    errors: list[ArtifactError] = []
+
+    def load() -> None:
+        try:
+            load_gp(bad)
+        except ArtifactError as err:
+            errors.append(err)
+
+    assert _tracemalloc_peak(load) < 20_000_000
+    assert errors and "member 'z_mean' is not a readable array (its header declares shape" in str(errors[0])
