@@ -3,9 +3,10 @@
 - Location: ``codegen.cache_dir``; null (the default) is a per-user folder, ``$XDG_CACHE_HOME/gpmpc/codegen`` or
   ``~/.cache/gpmpc/codegen``, never the working directory (a checkout cannot bring libraries along).
 - The folder is created owner-only (0700); one owned by another user or writable by group/others is refused.
-- A library is loaded only when the SHA-256 digest written beside it at build time (``<lib>.sha256``, owner-only)
-  matches its content and both files are the user's and not writable by others; anything else (a planted file, an
-  overwritten library, a lost digest) is rebuilt, with a warning.
+- A library is loaded only when the seal written beside it at build time (``<lib>.sha256``: HMAC-SHA256 over its
+  cache name and bytes with the cache folder's secret, :mod:`gpmpc.ocp.library_seal`) matches and both files are
+  the user's and not writable by others; anything else (a planted file, an overwritten library, another key's
+  library copied in with its sidecar, a sidecar recomputed by hand, a lost one) is rebuilt, with a warning.
 - Compiler and flags are allow-listed: a known C compiler, and flags that only set optimisation, target, warnings
   or macros (nothing like ``-wrapper``, ``-fplugin=``, ``-B``, ``-specs=`` or ``@file`` that runs or reads other
   programs).
@@ -20,7 +21,6 @@ import contextlib
 import ctypes
 import fcntl
 import functools
-import hashlib
 import logging
 import os
 import platform
@@ -38,6 +38,7 @@ from pathlib import Path
 
 from gpmpc.atomic import pid_alive
 from gpmpc.errors import ConfigError, SolverError
+from gpmpc.ocp.library_seal import seal, sidecar_of, verified
 
 log = logging.getLogger(__name__)
 
@@ -126,33 +127,6 @@ def _cpu_signature() -> str:
         if key in ("model name", "flags", "Features", "CPU part") and key not in keep:
             keep[key] = line
     return "\n".join(keep.values()) or f"{platform.machine()} {platform.processor()}"
-
-
-def digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _ours(path: Path) -> bool:
-    try:
-        st = path.lstat()
-    except FileNotFoundError:
-        return False
-    return stat.S_ISREG(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o022
-
-
-def verified(lib: Path) -> bool:
-    """True when ``lib`` and its digest file are ours, not writable by others, and the digest matches."""
-    sidecar = lib.with_name(lib.name + ".sha256")
-    if not (_ours(lib) and _ours(sidecar)):
-        return False
-    try:
-        return sidecar.read_text().strip() == digest(lib)
-    except OSError:
-        return False
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
@@ -262,7 +236,7 @@ def build_library(
     this call does not return normally; ``timeout_s`` bounds the whole build."""
     cache = lib.parent
     remove_stale_builds(cache)
-    if lib.exists() or lib.with_name(lib.name + ".sha256").exists():
+    if lib.exists() or sidecar_of(lib).exists():
         log.warning(
             "codegen: %s in the cache is not verified (planted, changed or without its digest): rebuilding", lib.name
         )
@@ -291,10 +265,10 @@ def build_library(
             raise SolverError("codegen", f"{Path(argv[0]).name} wrote no library for {what}", f"check the flags; {fix}")
         os.chmod(out, 0o700)
         sidecar = tmp / "out.sha256"
-        sidecar.write_text(digest(out) + "\n")
+        sidecar.write_text(seal(out, lib.name, cache) + "\n")
         os.chmod(sidecar, 0o600)
         os.replace(out, lib)  # atomic: concurrent builds of the same key are harmless
-        os.replace(sidecar, lib.with_name(lib.name + ".sha256"))
+        os.replace(sidecar, sidecar_of(lib))
         log.info("[codegen] compiled %s in %.1f s", what, time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

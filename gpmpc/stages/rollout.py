@@ -58,6 +58,12 @@ def _build_controller(cfg: DictConfig, robot: Any) -> tuple[Any, Any]:
     if cfg.controller.get("needs_model", False):  # plans with the prior dynamics object (NMPC)
         model_kwargs["prior_model"] = robot.prior_model
     if cfg.controller.mpc.get("task_space") is not None:  # pose-error cost (5.11-5.15): prior kinematics
+        if getattr(robot, "kinematics", None) is None:
+            raise ConfigError(
+                "controller.mpc.task_space",
+                f"robot {cfg.robot.name} has no tool-pose kinematics, so it cannot track a pose",
+                "use a joint-space experiment (tuning.task_space=null) or a robot with a tool frame (ur10e, space3)",
+            )
         model_kwargs["kinematics"] = robot.kinematics
     if not cfg.controller.get("needs_gp", False):
         return make(**model_kwargs), None
