@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import math
 import time
 from collections.abc import Callable
@@ -112,6 +113,8 @@ def white_excitation(std: float, nu: int, seed: int, field: str) -> Callable[[in
 def rollout(
     cfg: DictConfig, out_path: Path, stage: str, excitation: Callable[[int], np.ndarray] | None = None
 ) -> dict[str, Any]:
+    if out_path.is_dir():  # found before the run, not when its log is renamed into place
+        raise IsADirectoryError(errno.EISDIR, "a folder stands where the run's log belongs", str(out_path))
     robot = common.build_robot(cfg)
     sim = common.build_simulator(cfg, robot)
     steps = common.n_steps(cfg, stage)
