@@ -84,8 +84,8 @@ mpc:
     # space3 0.334 -> 0.276 ms, planar2 and GP-MPC unchanged
     flags: [-O2, -march=native]
     inline_limit: 20000       # stages above this many inlined instructions are looped over in the C (gcc time)
-    split_instructions: 30000 # a looped stage above this many operations is generated as a chain of smaller C functions
-    unit_lines: 5000          # a generated C function above this many lines is its own translation unit, compiled in parallel
+    split_instructions: 30000 # a looped stage above this many operations is generated as a chain of smaller C functions (null: never split)
+    unit_lines: 5000          # a generated C function above this many lines is its own translation unit, compiled in parallel (null: one unit)
   qp:                         # OSQP settings, as for linear_mpc
     eps_abs: 1.0e-5
     eps_rel: 1.0e-5

@@ -13,7 +13,7 @@ experiments:
   space_task: [linear_mpc, gp_mpc, nmpc]       # Table D.4
 # Experiments whose runs emulate the thesis' lab tests in simulation: their rows get source `gpmpc (emulated)`.
 emulated: [ur10e_lab_joint, ur10e_lab_task]
-reference_table: data/reference/thesis_tables.csv  # thesis values, shown as source=thesis rows
+reference_table: data/reference/thesis_tables.csv  # thesis values, shown as source=thesis rows; null: no thesis rows
 # The sections of results/tables.md, one per thesis table, in this order: the experiments it holds and the tracking
 # error (rmse_q | rmse_p) by which its generated Conclusions line orders the controllers (and by rmse_pred where the
 # thesis reports it). Experiments no entry lists go to a last section.

@@ -232,8 +232,8 @@ def build_from_config(s: Any, robot: Any, common: dict[str, Any]) -> PyBulletVel
         kv=list(kv) if hasattr(kv, "__len__") else float(kv),
         ki=list(ki) if hasattr(ki, "__len__") else float(ki),
         joint_names=true.joint_names,
-        command_latency=float(s.get("command_latency", 0.0)),
-        measurement_latency=float(s.get("measurement_latency", 0.0)),
+        command_latency=float(s.get("command_latency") or 0.0),  # null: none (conf/sim/pybullet_velocity.yaml)
+        measurement_latency=float(s.get("measurement_latency") or 0.0),
         speedj_acceleration=None if ramp is None else float(ramp),
         coulomb_friction=list(coulomb) if hasattr(coulomb, "__len__") else coulomb,
     )

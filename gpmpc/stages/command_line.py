@@ -3,7 +3,8 @@
 
 Sweep values (``a,b``, ``choice(...)``, ``glob(...)``, ``range(...)``) and ``hydra.*`` settings are left to Hydra and
 its launcher, which check them as they expand the sweep; every other override is composed once with the schema
-(:mod:`gpmpc.config_schema`) and compared with the defaults of its config groups (:mod:`gpmpc.stages.config_check`).
+(:mod:`gpmpc.config_schema`) and compared with the defaults of its config groups (:mod:`gpmpc.stages.config_check`;
+null only where conf/ allows it, :mod:`gpmpc.stages.conf_keys`).
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def check_command_line(args: list[str]) -> None:
     with_hydra = OmegaConf.to_container(cfg, resolve=False)
     hydra_part = with_hydra.pop("hydra", None)
     check_config_targets(with_hydra, hydra_part)
-    check_against_defaults(OmegaConf.create(with_hydra), reference)
+    check_against_defaults(OmegaConf.create(with_hydra), reference, OmegaConf.to_container(choices))
 
 
 def _siblings_of(err: Exception, overrides: list[str]) -> list[str]:

@@ -5,12 +5,19 @@ traceback, the second is silently ignored. :func:`check_against_defaults` compar
 with the same leaf of the *reference*: the composition of the same config-group choices without value overrides.
 A leaf the reference does not have is an unknown key (with the nearest known name as the fix), a value whose type
 does not fit the reference's (a string for a number, a scalar for a list, ...) is a type error; both name the field.
+
+Null is a value like any other: it is taken only where the reference is null, the setting is a mapping, or a file of
+this composition under conf/ sets it to null or says what null does there (the rule and how conf/ is read:
+:mod:`gpmpc.stages.conf_keys`); ``sim.dt=null`` is refused ("needs a number (like 0.001), got null"), and so is
+``controller.mpc.tighten=null`` ("needs true or false"), which was taken as false. A composition that lacks a key every
+shipped option of its group sets (a ``--config-dir`` experiment without ``q0_deg``) is refused naming that key.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -18,6 +25,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from gpmpc.errors import ConfigError
 from gpmpc.stages.code_targets import check_config_targets
+from gpmpc.stages.conf_keys import default_choices, nullable_paths, required_keys
 from gpmpc.stages.variants import compose_config
 
 #: The largest root ``seed``.
@@ -61,8 +69,9 @@ def _kind(v: Any) -> str:
 
 
 def _fits(value: Any, reference: Any) -> bool:
-    """Whether a value may replace the reference's value of a leaf (null always; numbers for numbers)."""
-    if reference is None or value is None:
+    """Whether a non-null value may replace the reference's value of a leaf (numbers for numbers, ...; anything for a
+    null reference). Null is decided by :func:`_null_refused`."""
+    if reference is None:
         return True
     if isinstance(reference, bool):
         return isinstance(value, bool)
@@ -86,10 +95,18 @@ def _fits(value: Any, reference: Any) -> bool:
     return True
 
 
-def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
-    """Raise ConfigError for the first unknown key or ill-typed value of ``cfg`` against ``reference``."""
-    mine = _flat(OmegaConf.to_container(cfg, resolve=False))
+def check_against_defaults(cfg: DictConfig, reference: DictConfig, choices: Mapping[str, Any] | None = None) -> None:
+    """Raise ConfigError for the first unknown key, ill-typed value, null where null is not documented, or missing
+    key of ``cfg`` against ``reference``. ``choices``: the config-group choices both were composed with (Hydra's
+    ``hydra.runtime.choices``); None: those of ``cfg``'s experiment with the default groups
+    (:func:`gpmpc.stages.conf_keys.default_choices`)."""
+    data = OmegaConf.to_container(cfg, resolve=False)
+    mine = _flat(data)
     ref = _resolved_leaves(reference)
+    if choices is None:
+        experiment = OmegaConf.select(cfg, "experiment.name", default=None)
+        choices = default_choices(None if experiment is None else str(experiment))
+    nullable = nullable_paths(choices)
     for path, value in mine.items():
         if _non_finite(value):
             raise ConfigError(
@@ -99,6 +116,10 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
                 "switches it off)",
             )
         if path in ref:
+            if value is None:
+                if ref[path] is None or isinstance(ref[path], dict) or path in nullable:
+                    continue
+                raise _null_refused(path, ref[path])
             if not _fits(value, ref[path]) and not _interpolation(value):
                 kind = _kind(ref[path])
                 raise ConfigError(
@@ -130,6 +151,63 @@ def check_against_defaults(cfg: DictConfig, reference: DictConfig) -> None:
         raise ConfigError(
             path, f"unknown setting '{key}'" + (f" under '{parent}'" if parent else ""), unknown_key_fix(key, siblings)
         )
+    check_required_keys(data, choices)
+
+
+def _cli_value(value: Any) -> str:
+    """``value`` as a command-line override writes it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list):
+        return "[" + ",".join(_cli_value(v) for v in value) + "]"
+    if value is None:
+        return "null"
+    return str(value)
+
+
+def _null_refused(path: str, reference: Any) -> ConfigError:
+    """The error of ``path=null`` where the reference holds ``reference`` and conf/ does not say what null does."""
+    rule = "null is taken only where the default is null or conf/ says what null does"
+    if isinstance(reference, bool):
+        return ConfigError(path, "needs true or false, got null", f"give a value: {path}=true or {path}=false ({rule})")
+    kind, value = _kind(reference), _cli_value(reference)
+    override = f"'{path}={value}'" if isinstance(reference, list) else f"{path}={value}"
+    return ConfigError(
+        path,
+        f"needs {'an' if kind[0] in 'aeiou' else 'a'} {kind} (like {value}), got null",
+        f"give a value: {override} ({rule})",
+    )
+
+
+def _present(data: Any, path: str) -> bool:
+    """Whether ``path`` is in the container ``data`` (or a value other than a mapping stands above it: a mapping
+    set to null has no keys to miss)."""
+    node = data
+    for part in path.split("."):
+        if not isinstance(node, dict):
+            return True
+        if part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def check_required_keys(data: dict, choices: Mapping[str, Any]) -> None:
+    """ConfigError naming the config paths that every shipped option of a group sets and the composition ``data`` (a
+    container) lacks, the first as the field (:func:`gpmpc.stages.conf_keys.required_keys`)."""
+    for group, keys in required_keys(OPEN_MAPS).items():
+        missing = [k for k in keys if not _present(data, k.path)]
+        missing = [k for k in missing if not any(k.path.startswith(m.path + ".") for m in missing)]
+        if missing:
+            chosen = choices.get(group)
+            others = ", ".join(k.path for k in missing[1:])
+            raise ConfigError(
+                missing[0].path,
+                f"missing: every shipped {group} option sets it (conf/{group}/*.yaml)"
+                + (f", {group}={chosen} does not" if chosen is not None else "")
+                + (f"; missing as well: {others}" if others else ""),
+                f"set {'them' if others else 'it'} in that {group} file, as {missing[0].example}",
+            )
 
 
 def unknown_key_fix(name: str, known: list[str], listed: bool = True) -> str:
@@ -209,7 +287,7 @@ def check_cli_config(cfg: DictConfig) -> None:
         for g, c in choices.items()
         if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
     )
-    check_against_defaults(cfg, compose_config(overrides))
+    check_against_defaults(cfg, compose_config(overrides), dict(choices))
     check_root_values(cfg)
     chosen, name = choices.get("experiment"), OmegaConf.select(cfg, "experiment.name", default=None)
     if chosen is not None and name is not None and str(name) != str(chosen):  # the logs would claim another one
