@@ -26,7 +26,7 @@ from gpmpc.logs.clock import offset_from_metadata
 from gpmpc.logs.integrity import MAGIC, check_envelope, parse_records
 from gpmpc.logs.schema import ARRAY_KIND, TIME_COLUMN, FieldSpec, LogSchemaError, TopicSchema, fields_from_jsonschema
 
-__all__ = ["MAGIC", "LogData", "read_log"]  # MAGIC re-exported from gpmpc.logs.integrity
+__all__ = ["MAGIC", "META_KINDS", "LogData", "lookup", "read_log"]  # MAGIC re-exported from gpmpc.logs.integrity
 
 
 @dataclass
@@ -87,21 +87,98 @@ class LogData:
         names = [s.name for s in self.layouts[topic]] if topic in self.layouts else list(df.columns)
         raise LogError(self.path, f"topic '{topic}' has no field '{field}'; fields: {names}")
 
-    def meta_json(self, name: str, key: str) -> Any:
-        """``json.loads(metadata[name][key])``; LogError when missing or not JSON."""
+    def scalar(self, topic: str, field: str, kind: str = "number") -> np.ndarray:
+        """Scalar field ``field`` of ``topic`` as a 1-D array: floats for ``kind`` "number" (an integer field too),
+        bools for "boolean", objects for "string"; LogError naming the topic and field when it is missing, a vector
+        or of another type."""
+        df = self.topic(topic)
+        cols = self._columns(topic, field, df)
+        spec = next((s for s in self.layouts.get(topic, ()) if s.name == field), None)
+        length = spec.length if spec is not None else (None if cols == [field] else len(cols))
+        have = spec.kind if spec is not None else _dtype_kind(df[cols[0]])
+        if have == "integer" and kind == "number":
+            have = "number"
+        if length is not None or have != kind:
+            shown = f"a vector of length {length}" if length is not None else f"of type {have}"
+            raise LogError(
+                self.path,
+                f"field '{topic}.{field}' is {shown}, expected one {kind} per message",
+                f"log '{field}' as one {kind} per message on '{topic}' (re-run the stage that writes it)",
+            )
+        col = df[cols[0]]
+        if kind == "number":
+            return col.to_numpy(dtype=float)
+        return col.to_numpy(dtype=bool) if kind == "boolean" else col.to_numpy()
+
+    def width(self, topic: str, field: str) -> int:
+        """The number of columns of field ``field`` of ``topic`` (a vector's length, 1 for a scalar); LogError
+        when it is missing."""
+        return len(self._columns(topic, field, self.topic(topic)))
+
+    def meta_json(self, name: str, key: str, kind: type | tuple[type, ...] | None = None) -> Any:
+        """``json.loads(metadata[name][key])``; LogError when missing, not JSON or not of type ``kind`` (None: the
+        type :data:`META_KINDS` gives the key, any type for other keys; ``object``: any type)."""
         if name not in self.metadata:
             raise LogError(self.path, f"no metadata '{name}'; present: {sorted(self.metadata)}")
         entry = self.metadata[name]
         if key not in entry:
             raise LogError(self.path, f"metadata '{name}' has no key '{key}'; keys: {sorted(entry)}")
         try:
-            return json.loads(entry[key])
+            value = json.loads(entry[key])
         except ValueError as exc:
             raise LogError(
                 self.path,
                 f"metadata '{name}.{key}' is not JSON ({exc})",
                 f"read plain strings as .metadata['{name}']['{key}']",
             ) from exc
+        kind = META_KINDS.get((name, key), object) if kind is None else kind
+        if not _is_kind(value, kind):
+            stage = entry.get("stage") if name == "run" else None
+            raise LogError(
+                self.path,
+                f"metadata '{name}.{key}' is JSON {_json_type(value)}, expected {_kind_names(kind)}",
+                f"re-create the log with `gpmpc {stage}`" if stage else "re-create it with the stage that writes it",
+            )
+        return value
+
+
+#: (metadata name, key) -> the JSON type of its value (gpmpc.stages.common.run_metadata): a dict is a JSON object
+META_KINDS: dict[tuple[str, str], type] = {("run", "config"): dict, ("run", "config_diff"): dict}
+_JSON_NAMES = {dict: "an object", list: "an array", str: "a string", bool: "a boolean", int: "an integer",
+               float: "a number", type(None): "null"}  # fmt: skip
+
+
+def _is_kind(value: Any, kind: type | tuple[type, ...]) -> bool:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if isinstance(value, bool) and bool not in kinds and object not in kinds:  # JSON true is no number
+        return False
+    return isinstance(value, kinds) or (isinstance(value, int) and float in kinds)
+
+
+def _json_type(value: Any) -> str:
+    return next((n for t, n in _JSON_NAMES.items() if type(value) is t), type(value).__name__)
+
+
+def _kind_names(kind: type | tuple[type, ...]) -> str:
+    return " or ".join(_JSON_NAMES.get(k, k.__name__) for k in (kind if isinstance(kind, tuple) else (kind,)))
+
+
+def _dtype_kind(col: pd.Series) -> str:
+    if pd.api.types.is_bool_dtype(col):
+        return "boolean"
+    if pd.api.types.is_integer_dtype(col):
+        return "integer"
+    return "number" if pd.api.types.is_float_dtype(col) else "string"
+
+
+def lookup(node: Any, *keys: str, default: Any = None) -> Any:
+    """``node[k0][k1]...`` of nested JSON objects (e.g. a logged run config), ``default`` where a key is missing or a
+    value on the way is no object."""
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return default
+        node = node[key]
+    return node
 
 
 def read_log(path: str | Path, *, producer: str = "", require_topics: Sequence[str] = ()) -> LogData:

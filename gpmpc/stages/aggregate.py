@@ -22,7 +22,7 @@ from omegaconf import DictConfig, ListConfig
 from gpmpc import closed_loop as ch
 from gpmpc.atomic import atomic_path, atomic_write_text, output_group
 from gpmpc.errors import ConfigError, GpmpcError
-from gpmpc.logs.reader import read_log
+from gpmpc.logs.reader import lookup, read_log
 from gpmpc.stages import common
 from gpmpc.stages.config_check import refuse_repeats
 from gpmpc.stages.sweep_index import read_index
@@ -68,10 +68,10 @@ def log_row(path: Path) -> dict[str, Any]:
     """The row of one run: what it ran (experiment, controller, stage, variant), its metrics."""
     log = read_log(path, require_topics=NEEDED)
     run = log.metadata.get("run", {})
-    cfg = log.meta_json("run", "config") if "config" in run else {}
+    cfg = log.meta_json("run", "config", kind=dict) if "config" in run else {}
     return {
         "experiment": run.get("experiment", ""),
-        "controller": cfg.get("controller", {}).get("name", ""),
+        "controller": lookup(cfg, "controller", "name", default=""),
         "stage": run.get("stage", ""),
         "variant": run.get("variant", ""),
         "log": str(path),
@@ -114,7 +114,8 @@ def _glob_rows(pattern: str) -> tuple[list[dict], list[dict]]:
     for path in paths:
         try:
             log = read_log(path, require_topics=NEEDED)
-            swept = log.meta_json("run", "config_diff") if "config_diff" in log.metadata.get("run", {}) else {}
+            run = log.metadata.get("run", {})
+            swept = log.meta_json("run", "config_diff", kind=dict) if "config_diff" in run else {}
             rows.append({**{k: str(v) if isinstance(v, list | dict) else v for k, v in swept.items()}, **log_row(path)})
         except GpmpcError as err:
             failed.append({"log": str(path), "status": "UNREADABLE", "error": str(err)})

@@ -11,7 +11,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from gpmpc.atomic import atomic_write_text
-from gpmpc.errors import ConfigError
+from gpmpc.errors import ConfigError, LogError
 from gpmpc.gp.training import OBJECTIVE_REVISIONS
 from gpmpc.stages import common
 from gpmpc.stages.provenance import check_collect_log
@@ -20,7 +20,7 @@ from gpmpc.stages.provenance import check_collect_log
 def _bench_dataset(cfg: DictConfig, name: str):
     from gpmpc.gp import GPDataset
     from gpmpc.gp.synthetic import synthetic_arm_dataset
-    from gpmpc.logs.reader import read_log
+    from gpmpc.logs.reader import lookup, read_log
     from gpmpc.stages.train import dataset_from_log
 
     if name == "ur10e_synthetic":
@@ -35,7 +35,10 @@ def _bench_dataset(cfg: DictConfig, name: str):
     )
     check_collect_log(cfg, log, name, same_settings=False)  # a data set with its own settings
     if "config" in log.metadata.get("run", {}):  # the collect run's own sampling time
-        ts = float(log.meta_json("run", "config")["sim"]["control_period"])
+        ts = lookup(log.meta_json("run", "config", kind=dict), "sim", "control_period")
+        if not isinstance(ts, int | float) or isinstance(ts, bool) or not ts > 0:
+            raise LogError(log.path, f"its run config's sim.control_period is {ts!r}, not a positive number")
+        ts = float(ts)
     else:  # a log written without the run config (e.g. by hand): this configuration's
         ts = float(cfg.sim.control_period)
         common.progress(f"[bench] {name}: the collect log records no config; sim.control_period = {ts} s assumed")

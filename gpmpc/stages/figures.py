@@ -12,13 +12,20 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from gpmpc import closed_loop as ch
-from gpmpc.logs.reader import LogData, read_log
+from gpmpc.logs.reader import LogData, lookup, read_log
 from gpmpc.stages import common
 from gpmpc.stages.figures_common import plt, run_config, thesis_figure
 from gpmpc.stages.figures_common import save as _save
 from gpmpc.stages.figures_solver import solver_time
 from gpmpc.stages.figures_tracking import base_motion, ee_path, tool_path, tracking_error
-from gpmpc.stages.figures_training import D_UNIT, gp_disturbance, gp_test_posterior, hyperparameters, training_curve
+from gpmpc.stages.figures_training import (
+    D_UNIT,
+    check_training_log,
+    gp_disturbance,
+    gp_test_posterior,
+    hyperparameters,
+    training_curve,
+)
 from gpmpc.stages.train import T_TRAINING
 
 __all__ = [
@@ -59,7 +66,7 @@ def make_all(
         for log in runs.values():
             if ch.T_GP in log.topics:
                 paths.append(gp_disturbance(exp, log, out))
-                source = str((run_config(log).get("experiment") or {}).get("gp_source") or exp)
+                source = str(lookup(run_config(log), "experiment", "gp_source") or exp)
                 if source != exp:  # the GP predicts on a trajectory it was not trained on
                     paths.append(gp_test_posterior(exp, source, log, out))
     drawn: set[Path] = set()
@@ -68,7 +75,7 @@ def make_all(
             continue  # optional input; a corrupt one is an error like any other log
         drawn.add(train_log)
         log = read_log(train_log, require_topics=(T_TRAINING,))
-        trained_on = str(run_config(log)["experiment"]["name"])
+        trained_on = check_training_log(log)
         paths.append(training_curve(trained_on, log, out))
         paths.append(hyperparameters(trained_on, log, out))
     return paths

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from gpmpc import closed_loop as ch
-from gpmpc.logs.reader import LogData
+from gpmpc.errors import LogError
+from gpmpc.logs.reader import LogData, lookup
 from gpmpc.stages.figures_common import plt, run_config, save, title
 from gpmpc.stages.train import T_TRAINING, dataset_from_log
 
@@ -25,9 +26,18 @@ OBJECTIVES = {
 
 def _disturbances(log: LogData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, true d, GP mean, GP std) of a GP-MPC run, true d from the log's own states and inputs."""
-    ts = float(run_config(log)["sim"]["control_period"])  # the run's own t_s
-    data = dataset_from_log(log, ts)
+    ts = lookup(run_config(log), "sim", "control_period")  # the run's own t_s
+    if not isinstance(ts, int | float) or isinstance(ts, bool):
+        raise LogError(log.path, f"its run config (metadata 'run.config') has no number sim.control_period: {ts!r}")
+    data = dataset_from_log(log, float(ts))
     mean, var = log.vector(ch.T_GP, "mean"), log.vector(ch.T_GP, "var")
+    for name, arr in (("mean", mean), ("var", var)):
+        if arr.shape[1] != data.Y.shape[1]:
+            raise LogError(
+                log.path,
+                f"'{ch.T_GP}.{name}' has length {arr.shape[1]}, expected {data.Y.shape[1]} (one per joint)",
+                "re-create it with `gpmpc evaluate` (controller=gp_mpc)",
+            )
     t = log.topic(ch.T_GP)["t"].to_numpy()
     n = min(len(t), data.Y.shape[0])
     return t[:n], data.Y[:n], mean[:n], np.sqrt(np.maximum(var[:n], 0.0))
@@ -75,21 +85,44 @@ def gp_test_posterior(exp: str, source: str, log: LogData, out: Path) -> Path:
 
 
 def _method(log: LogData) -> str:
-    return str((run_config(log).get("gp") or {}).get("method", "?"))
+    return str(lookup(run_config(log), "gp", "method", default="?"))
+
+
+def check_training_log(log: LogData) -> str:
+    """The experiment a GP training log (`gpmpc train`, /gp/training) was trained on, after checking the fields its
+    figures read: iteration and objective (numbers), rmse, noise_var and signal_var (vectors of one length P, the
+    outputs), lengthscales_out1..P; LogError naming the log and the field otherwise."""
+    fix = "re-create it with `gpmpc train experiment=<e>`, or delete it (the training figures are then left out)"
+    trained_on = lookup(run_config(log), "experiment", "name")
+    if not isinstance(trained_on, str) or not trained_on:
+        raise LogError(log.path, "its run config (metadata 'run.config') names no experiment.name", fix)
+    try:
+        if len(log.topic(T_TRAINING)) == 0:
+            raise LogError(log.path, f"topic '{T_TRAINING}' has no messages (no training iteration)", fix)
+        for field in ("iteration", "objective"):
+            log.scalar(T_TRAINING, field)
+        P = log.width(T_TRAINING, "rmse")
+        for field in ("noise_var", "signal_var", *(f"lengthscales_out{j + 1}" for j in range(P))):
+            n = log.width(T_TRAINING, field)
+            if field in ("noise_var", "signal_var") and n != P:
+                raise LogError(log.path, f"'{T_TRAINING}.{field}' has length {n}, but 'rmse' has {P} (outputs)", fix)
+    except LogError as err:
+        raise LogError(err.path, err.problem, fix) from None
+    return trained_on
 
 
 def training_curve(exp: str, log: LogData, out: Path) -> Path:
     """Fig. 6.11: the training objective and the training-set RMSE per output over the iterations, for the method
     the GP was trained with (read from the training log)."""
-    df = log.topic(T_TRAINING)
+    it = log.scalar(T_TRAINING, "iteration")
     rmse = log.vector(T_TRAINING, "rmse")
     method = _method(log)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.4))
-    a1.plot(df["iteration"], df["objective"])
+    a1.plot(it, log.scalar(T_TRAINING, "objective"))
     a1.set_xlabel("iteration [-]")
     a1.set_ylabel(f"{OBJECTIVES.get(method, 'objective')} [nats]\n(+ log prior when set)", fontsize=8)
     for j in range(rmse.shape[1]):
-        a2.plot(df["iteration"], rmse[:, j], label=f"$d_{j + 1}$")
+        a2.plot(it, rmse[:, j], label=f"$d_{j + 1}$")
     a2.set_xlabel("iteration [-]")
     a2.set_ylabel(f"training RMSE [{D_UNIT}]")
     a2.set_yscale("log")
@@ -102,7 +135,7 @@ def training_curve(exp: str, log: LogData, out: Path) -> Path:
 def hyperparameters(exp: str, log: LogData, out: Path) -> Path:
     """Fig. 6.12: noise variance (top row), signal variance (middle) and length scales (bottom) per output
     (columns) over the training iterations."""
-    it = log.topic(T_TRAINING)["iteration"].to_numpy()
+    it = log.scalar(T_TRAINING, "iteration")
     noise, signal = log.vector(T_TRAINING, "noise_var"), log.vector(T_TRAINING, "signal_var")
     P = noise.shape[1]
     fig, axes = plt.subplots(3, P, sharex=True, figsize=(max(6.0, 2.4 * P), 6.5), squeeze=False)

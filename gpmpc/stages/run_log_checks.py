@@ -8,6 +8,9 @@ misaligned samples, or fail deep in numpy; it is refused here with the log file 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 from gpmpc import closed_loop as ch
@@ -30,9 +33,10 @@ def remake_fix(log: LogData, default_stage: str) -> str:
     return f"re-create it with `gpmpc {stage} experiment={run.get('experiment', '<experiment>')}`"
 
 
-def check_run_log_layout(log: LogData) -> int:
-    """The number of steps T of a closed-loop run's log; LogError for an empty topic or topic lengths off the layout
-    of the module docstring."""
+def check_run_log_layout(log: LogData, nq: int | None = None) -> int:
+    """The number of steps T of a closed-loop run's log; LogError for an empty topic, topic lengths off the layout
+    of the module docstring, or fields off :func:`check_run_log_fields` (``nq``: the joint count of the robot the
+    run's config names, None: not checked)."""
     steps = len(log.topic(ch.T_SOLVER))
     fix = remake_fix(log, "evaluate")
     if steps == 0:
@@ -46,7 +50,55 @@ def check_run_log_layout(log: LogData) -> int:
                 f"{steps + extra} (the log was cut or edited)",
                 fix,
             )
+    check_run_log_fields(log, nq)
     return steps
+
+
+#: /solver/stats fields the metrics read -> their kind (:meth:`LogData.scalar`)
+SOLVER_FIELDS = {"t_prep_ms": "number", "t_feedback_ms": "number", "t_total_ms": "number", "failed": "boolean"}
+#: topic -> field -> (fixed vector length, what it is) of a task-space reference and of the floating base's state
+#: (closed_loop._pose_message, _base_message)
+_POSE = {"p": (3, "a position [m]"), "quat": (4, "a unit quaternion [w, x, y, z]")}
+POSE_WIDTHS = {
+    ch.T_REFERENCE: _POSE,
+    ch.T_BASE: {**_POSE, "v": (3, "a linear velocity [m/s]"), "w": (3, "an angular velocity [rad/s]")},
+}
+
+
+def check_run_log_fields(log: LogData, nq: int | None = None) -> None:
+    """LogError naming the topic and field unless the fields of a closed-loop log are those
+    :func:`gpmpc.closed_loop.run_closed_loop` writes for a robot of nq joints: /state/measured q, qd and (joint
+    space) /reference q, qd of one width nq (``nq`` when given), /prediction/one_step x = [q, qd] of width 2 nq (the
+    joint state for every controller: the input-rate state of a jerk cost is not logged), a task-space /reference
+    p (3), quat (4), /base/state p (3), quat (4), v (3), w (3) where logged, and the /solver/stats fields the
+    metrics read (:data:`SOLVER_FIELDS`)."""
+    fix = remake_fix(log, "evaluate")
+    width = _with_fix(log.width, fix, ch.T_MEASURED, "q")
+    if nq is not None and width != nq:
+        raise LogError(
+            log.path, f"'{ch.T_MEASURED}.q' has length {width}, but the robot of the run's config has {nq} joints", fix
+        )
+    joints = f"'{ch.T_MEASURED}.q' has {width} joints"
+    want = {(ch.T_MEASURED, "qd"): (width, joints), (ch.T_PRED, "x"): (2 * width, f"[q, qd]: {joints}")}
+    if not log.has_field(ch.T_REFERENCE, "p"):  # joint space
+        want.update({(ch.T_REFERENCE, "q"): (width, joints), (ch.T_REFERENCE, "qd"): (width, joints)})
+    for topic, widths in POSE_WIDTHS.items():
+        if topic in log.topics and (topic != ch.T_REFERENCE or log.has_field(topic, "p")):
+            want.update({(topic, field): spec for field, spec in widths.items()})
+    for (topic, field), (n, why) in want.items():
+        have = _with_fix(log.width, fix, topic, field)
+        if have != n:
+            raise LogError(log.path, f"'{topic}.{field}' has length {have}, expected {n} ({why})", fix)
+    for field, kind in SOLVER_FIELDS.items():
+        _with_fix(log.scalar, fix, ch.T_SOLVER, field, kind)
+
+
+def _with_fix(read: Callable[..., Any], fix: str, *args: Any) -> Any:
+    """``read(*args)``, a LogError it raises (a missing field, another type) with ``fix``."""
+    try:
+        return read(*args)
+    except LogError as err:
+        raise LogError(err.path, err.problem, fix) from None
 
 
 def check_evaluation_stage(log: LogData) -> None:

@@ -32,7 +32,7 @@ from omegaconf import DictConfig
 from gpmpc import closed_loop as ch
 from gpmpc.atomic import atomic_write_text, outside_group
 from gpmpc.errors import ConfigError, GpmpcError
-from gpmpc.logs.reader import LogData, read_log
+from gpmpc.logs.reader import LogData, lookup, read_log
 from gpmpc.stages import common
 from gpmpc.stages.study_plan import StudyPlan as StudyPlan  # re-exported: the plan is read there
 from gpmpc.stages.study_plan import plan_from_config
@@ -96,11 +96,11 @@ def _provenance_problem(log: LogData, record: dict[str, Any]) -> str:
     variant (the file-stem suffix the run wrote to, `common.run_metadata`): a log copied onto another variant's
     file name is of another run."""
     run = log.metadata.get("run", {}) or {}
-    cfg = log.meta_json("run", "config") if "config" in run else {}
+    cfg = log.meta_json("run", "config", kind=dict) if "config" in run else {}
     have = {
         "experiment": run.get("experiment"),
-        "controller": (cfg.get("controller") or {}).get("name"),
-        "trajectory.seed": (cfg.get("trajectory") or {}).get("seed"),
+        "controller": lookup(cfg, "controller", "name"),
+        "trajectory.seed": lookup(cfg, "trajectory", "seed"),
         "variant": run.get("variant"),
     }
     want = {

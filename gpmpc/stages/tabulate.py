@@ -8,15 +8,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from gpmpc import closed_loop as ch
 from gpmpc.atomic import atomic_write_text
-from gpmpc.errors import ConfigError
-from gpmpc.logs.reader import LogData, read_log
+from gpmpc.errors import ConfigError, LogError
+from gpmpc.logs.reader import LogData, lookup, read_log
 from gpmpc.metrics import rmse_orientation_deg, rmse_prediction, rmse_tracking, timing_stats
 from gpmpc.resources import known_choice, known_experiment, shipped_path
 from gpmpc.stages import common, figures, report
-from gpmpc.stages.run_log_checks import check_evaluation_stage, check_run_log_layout
+from gpmpc.stages.run_log_checks import check_evaluation_stage, check_run_log_layout, remake_fix
 from gpmpc.stages.variants import expected_config, recorded_config_diff
 
 COLUMNS = [
@@ -40,10 +41,24 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
 
     Joint-space runs (/reference has q, qd): RMSE_q (6.3), and RMSE_p of the planar arm's end effector. Task-space
     runs (/reference has p, quat): RMSE_p (6.7) and RMSE_o (6.8, Euler ZYX, deg) of the tool frame; RMSE_o is left
-    empty when the run's task-space cost weights orientation with 0 (position-only references, Table D.4)."""
-    check_run_log_layout(log)
-    run_cfg = OmegaConf.create(log.meta_json("run", "config"))
-    robot = common.build_robot(run_cfg)
+    empty when the run's task-space cost weights orientation with 0 (position-only references, Table D.4).
+    LogError (the log named) for a log off the layout of :func:`check_run_log_layout` (for the robot its config
+    names) and for a logged config the metrics cannot be computed from."""
+    run_cfg = OmegaConf.create(log.meta_json("run", "config", kind=dict))
+    try:
+        robot = common.build_robot(run_cfg)
+        check_run_log_layout(log, robot.limits.nq)
+        return {**_tracking_metrics(log, run_cfg, robot), **_solver_metrics(log)}
+    except (ConfigError, OmegaConfBaseException) as err:  # the config the log records, not this run's
+        raise LogError(
+            log.path,
+            f"cannot compute its metrics from the run config it records (metadata 'run.config'): "
+            f"{str(err).splitlines()[0]}",
+            remake_fix(log, "evaluate"),
+        ) from err
+
+
+def _tracking_metrics(log: LogData, run_cfg: DictConfig, robot: Any) -> dict[str, float]:
     q = log.vector(ch.T_MEASURED, "q")
     x = np.hstack([q, log.vector(ch.T_MEASURED, "qd")])
     out = {"rmse_q": np.nan, "rmse_p": np.nan, "rmse_o_deg": np.nan}
@@ -59,16 +74,17 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
         if common.trajectory_kind(run_cfg) == "planar":
             t = log.topic(ch.T_MEASURED)["t"].to_numpy()
             out["rmse_p"] = rmse_tracking(robot.prior_model.forward_kinematics(q), common.task_reference(run_cfg, t))
-    stats = log.topic(ch.T_SOLVER)
-    tot = timing_stats(stats["t_total_ms"].to_numpy())
+    return {**out, "rmse_pred": rmse_prediction(log.vector(ch.T_PRED, "x"), x)}
+
+
+def _solver_metrics(log: LogData) -> dict[str, float]:
+    tot = timing_stats(log.scalar(ch.T_SOLVER, "t_total_ms"))
     return {
-        **out,
-        "rmse_pred": rmse_prediction(log.vector(ch.T_PRED, "x"), x),
         "t_solver_mean_ms": tot["mean"],
         "t_solver_median_ms": tot["median"],
         "t_solver_p99_ms": tot["p99"],
-        "t_prep_median_ms": float(np.median(stats["t_prep_ms"])),
-        "t_feedback_median_ms": float(np.median(stats["t_feedback_ms"])),
+        "t_prep_median_ms": float(np.median(log.scalar(ch.T_SOLVER, "t_prep_ms"))),
+        "t_feedback_median_ms": float(np.median(log.scalar(ch.T_SOLVER, "t_feedback_ms"))),
     }
 
 
@@ -127,7 +143,7 @@ def tabulation_plan(tcfg: DictConfig) -> dict[str, list[str]]:
 
 def qp_failure_share(log: LogData) -> float:
     """Share of the run's steps whose QP failed (the step kept the shifted previous plan)."""
-    failed = log.topic(ch.T_SOLVER)["failed"].to_numpy(bool)
+    failed = log.scalar(ch.T_SOLVER, "failed", "boolean")
     return float(np.mean(failed)) if failed.size else float("nan")
 
 
@@ -148,7 +164,7 @@ def gather_logs(cfg: DictConfig, plan: dict[str, list[str]]) -> tuple[dict, dict
                 require_topics=(ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER),
             )
             check_evaluation_stage(log)
-            recorded = log.meta_json("run", "config")
+            recorded = log.meta_json("run", "config", kind=dict)
             diff = recorded_config_diff(recorded, expected)
             if diff:
                 shown = ", ".join(f"{k}: logged {v!r}" for k, v in list(diff.items())[:5])
@@ -239,7 +255,7 @@ def _training_log(cfg: DictConfig, exp: str, recorded: dict[str, Any]) -> Path:
     """The training log of the GP the GP-MPC run of ``exp`` used: the gp_source and GP method its log recorded
     (e.g. VFE on ur10e_joint), the train variant of its expected config."""
     expected = expected_config(cfg, exp, "gp_mpc")
-    source = str((recorded.get("experiment") or {}).get("gp_source") or expected.experiment.get("gp_source", exp))
+    source = str(lookup(recorded, "experiment", "gp_source") or expected.experiment.get("gp_source", exp))
     path = common.gp_training_log_path(expected, source)
-    method, default = str((recorded.get("gp") or {}).get("method") or expected.gp.method), str(expected.gp.method)
+    method, default = str(lookup(recorded, "gp", "method") or expected.gp.method), str(expected.gp.method)
     return path if method == default else path.with_name(path.name.replace(f"gp_{default}", f"gp_{method}", 1))
