@@ -30,5 +30,6 @@ tables:
 allow_config_mismatch: false
 # Hydra overrides the tabulated runs were made with (each run is expected at the path and with the config that
 # `experiment=<e> controller=<c>` plus these give). null: the overrides given to this `gpmpc tabulate` call (e.g.
-# `make reproduce-tables ARGS="seed=1"` passes seed=1 to every stage, tabulate included).
+# `make reproduce-tables ARGS="seed=1"` passes seed=1 to every stage, tabulate included). A list: each entry is
+# checked as a command-line override (type, NaN, unknown key); experiment=, controller= and hydra.* are refused.
 run_overrides: null

@@ -217,7 +217,7 @@ def run_overrides(cfg: DictConfig) -> tuple[str, ...]:
     keys in NOT_IDENTITY), else none."""
     given = OmegaConf.select(cfg, "tabulate.run_overrides", default=None)
     if given is not None:
-        return tuple(str(o) for o in given)
+        return checked_run_overrides(given)
     from hydra.core.hydra_config import HydraConfig
 
     if not HydraConfig.initialized():
@@ -229,6 +229,31 @@ def run_overrides(cfg: DictConfig) -> tuple[str, ...]:
             continue
         kept.append(str(o))
     return tuple(kept)
+
+
+def checked_run_overrides(given: Any) -> tuple[str, ...]:
+    """``tabulate.run_overrides`` as a tuple of override strings, each checked as the command line is
+    (:func:`gpmpc.stages.command_line.check_command_line`: types, NaN, unknown keys, code names); ConfigError naming
+    ``tabulate.run_overrides`` otherwise."""
+    from gpmpc.stages.command_line import check_command_line
+
+    field = "tabulate.run_overrides"
+    if not OmegaConf.is_list(given) and not isinstance(given, list | tuple):
+        raise ConfigError(field, f"expected a list of overrides, got {given!r}", f"e.g. '{field}=[seed=1]' (or null)")
+    entries = [str(o) for o in given]
+    for i, entry in enumerate(entries):
+        key = entry.lstrip("+~").split("=", 1)[0]
+        if key in ("experiment", "controller") or key.split(".", 1)[0] == "hydra":
+            raise ConfigError(
+                f"{field}[{i}]",
+                f"{entry!r} selects what tabulate sets itself (experiment, controller) or Hydra's own settings",
+                "list only content overrides, e.g. seed=1 or gp.iterations=2000",
+            )
+    try:
+        check_command_line(entries)
+    except ConfigError as err:
+        raise ConfigError(f"{field} ({err.field})", err.problem, err.fix) from None
+    return tuple(entries)
 
 
 def expected_config(cfg: DictConfig, experiment: str, controller: str) -> DictConfig:
