@@ -35,4 +35,10 @@ variant_scope:
 # The variant whose baseline runs the ratios are taken against (null: the baseline of the same variant): every
 # variant is compared with the same linear MPC runs of the thesis variant.
 baseline_variant: thesis
+# Variants made with nothing but experiment, controller, trajectory.seed and paths.variant (plus the content
+# overrides given to this `gpmpc study` call, as for tabulate): each run's recorded config is compared with that
+# composition and a run made with other settings (another horizon, weights or duration) is listed as a mismatch, not
+# paired (gpmpc/stages/study_configs.py). The other variants carry settings of their own and are not checked.
+# null or []: none checked.
+config_checked_variants: [thesis]
 out: ${paths.results_dir}/study   # writes <out>/runs.csv, summary.csv, missing.csv and the figures

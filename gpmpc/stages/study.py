@@ -34,6 +34,7 @@ from gpmpc.atomic import atomic_write_text, outside_group
 from gpmpc.errors import ConfigError, GpmpcError
 from gpmpc.logs.reader import LogData, lookup, read_log
 from gpmpc.stages import common
+from gpmpc.stages.study_configs import ExpectedConfigs
 from gpmpc.stages.study_plan import StudyPlan as StudyPlan  # re-exported: the plan is read there
 from gpmpc.stages.study_plan import plan_from_config
 
@@ -113,14 +114,18 @@ def _provenance_problem(log: LogData, record: dict[str, Any]) -> str:
     return "; ".join(diff)
 
 
-def read_run(record: dict[str, Any]) -> dict[str, Any]:
-    """The runs.csv row of one expected run: its metrics, or its status and error when it cannot be used."""
+def read_run(record: dict[str, Any], configs: ExpectedConfigs | None = None) -> dict[str, Any]:
+    """The runs.csv row of one expected run: its metrics, or its status and error when it cannot be used
+    (``configs``: the expected configs of the variants whose recorded config is checked)."""
     path = Path(record["log"])
     if not path.exists():
         return {**record, "status": "missing", "error": "no log file (the run was not made or wrote nothing)"}
     try:
         log = read_log(path, require_topics=NEEDED)
         problem = _provenance_problem(log, record)
+        if not problem and configs is not None:
+            suffix = path.stem[len(record["controller"]) :]
+            problem = configs.mismatch(record, suffix, log.meta_json("run", "config", kind=dict))
         if problem:
             return {**record, "status": "mismatch", "error": f"the log is of another run: {problem}"}
         return {**record, "status": "ok", "error": "", **log_metrics(log)}
@@ -227,10 +232,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             f"no run left to read: every variant's scope leaves out the systems {sorted(plan.systems)}",
             "widen study.include or study.variant_scope",
         )
+    configs = ExpectedConfigs(cfg, plan.variants)
     clock = common.ProgressClock()
     rows = []
     for i, record in enumerate(expected, 1):
-        rows.append(read_run(record))
+        rows.append(read_run(record, configs))
         if i % 20 == 0 or i == len(expected):
             common.progress(f"[study] {clock.line(i, len(expected), 'logs')}")
     frame = pd.DataFrame(rows)

@@ -292,3 +292,21 @@ def test_the_study_stage_is_grouped(monkeypatch, tmp_path):
     monkeypatch.setattr(pipeline.study, "run_stage", lambda *a, **k: calls.append((a, k)))
     pipeline.study.main.__wrapped__(compose_cfg([], tmp_path))
     assert calls and calls[0][0][:2] == ("study", "gpmpc.stages.study:run") and calls[0][1] == {"grouped": True}
+
+
+def test_a_run_made_with_other_settings_is_a_mismatch_not_a_pair(tmp_path):
+    """A baseline made with another horizon (recorded in its log) is not paired with the GP-MPC run of the same
+    reference: listed as a mismatch naming the setting; with the check switched off it would be used."""
+    lin, gp = (compose_cfg(["experiment=study_planar2", f"controller={c}"], tmp_path) for c in ("linear_mpc", "gp_mpc"))
+    crippled = lin.copy()
+    crippled.controller.mpc.horizon = 2
+    for seed in range(2):
+        _write(crippled if seed == 0 else lin, seed, 0.02, 1e-3, 1.0, 0, 1.0)
+        _write(gp, seed, 0.01, 1e-3, 1.0, 0, 1.0)
+    two = [o.replace("n_references=4", "n_references=2") for o in SYSTEM]
+    runs = study.run(compose_cfg(two, tmp_path))["runs"].set_index(["controller", "seed"])
+    assert runs.loc[("linear_mpc", 0), "status"] == "mismatch"
+    assert "controller.mpc.horizon 2" in runs.loc[("linear_mpc", 0), "error"]
+    assert runs.loc[("linear_mpc", 1), "status"] == "ok" and np.isnan(runs.loc[("gp_mpc", 0), "rmse_ratio"])
+    unchecked = study.run(compose_cfg([*two, "study.config_checked_variants=[]"], tmp_path))["runs"]
+    assert (unchecked.status == "ok").all()
