@@ -26,7 +26,8 @@ from gpmpc.logs.clock import offset_from_metadata
 from gpmpc.logs.integrity import MAGIC, check_envelope, parse_records
 from gpmpc.logs.schema import ARRAY_KIND, TIME_COLUMN, FieldSpec, LogSchemaError, TopicSchema, fields_from_jsonschema
 
-__all__ = ["MAGIC", "META_KINDS", "LogData", "lookup", "read_log"]  # MAGIC re-exported from gpmpc.logs.integrity
+# MAGIC re-exported from gpmpc.logs.integrity
+__all__ = ["MAGIC", "META_KINDS", "LogData", "lookup", "lookup_number", "read_log"]
 
 
 @dataclass
@@ -179,6 +180,13 @@ def lookup(node: Any, *keys: str, default: Any = None) -> Any:
             return default
         node = node[key]
     return node
+
+
+def lookup_number(node: Any, *keys: str) -> float | None:
+    """:func:`lookup` of a number (e.g. a logged run config's sim.control_period); None where it is missing or no
+    number (a JSON boolean included)."""
+    value = lookup(node, *keys)
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def read_log(path: str | Path, *, producer: str = "", require_topics: Sequence[str] = ()) -> LogData:

@@ -68,7 +68,7 @@ def log_row(path: Path) -> dict[str, Any]:
     """The row of one run: what it ran (experiment, controller, stage, variant), its metrics."""
     log = read_log(path, require_topics=NEEDED)
     run = log.metadata.get("run", {})
-    cfg = log.meta_json("run", "config", kind=dict) if "config" in run else {}
+    cfg = log.meta_json("run", "config") if "config" in run else {}
     return {
         "experiment": run.get("experiment", ""),
         "controller": lookup(cfg, "controller", "name", default=""),
@@ -115,7 +115,7 @@ def _glob_rows(pattern: str) -> tuple[list[dict], list[dict]]:
         try:
             log = read_log(path, require_topics=NEEDED)
             run = log.metadata.get("run", {})
-            swept = log.meta_json("run", "config_diff", kind=dict) if "config_diff" in run else {}
+            swept = log.meta_json("run", "config_diff") if "config_diff" in run else {}
             rows.append({**{k: str(v) if isinstance(v, list | dict) else v for k, v in swept.items()}, **log_row(path)})
         except GpmpcError as err:
             failed.append({"log": str(path), "status": "UNREADABLE", "error": str(err)})

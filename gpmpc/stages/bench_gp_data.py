@@ -20,7 +20,7 @@ from gpmpc.stages.provenance import check_collect_log
 def _bench_dataset(cfg: DictConfig, name: str):
     from gpmpc.gp import GPDataset
     from gpmpc.gp.synthetic import synthetic_arm_dataset
-    from gpmpc.logs.reader import lookup, read_log
+    from gpmpc.logs.reader import lookup_number, read_log
     from gpmpc.stages.train import dataset_from_log
 
     if name == "ur10e_synthetic":
@@ -35,10 +35,9 @@ def _bench_dataset(cfg: DictConfig, name: str):
     )
     check_collect_log(cfg, log, name, same_settings=False)  # a data set with its own settings
     if "config" in log.metadata.get("run", {}):  # the collect run's own sampling time
-        ts = lookup(log.meta_json("run", "config", kind=dict), "sim", "control_period")
-        if not isinstance(ts, int | float) or isinstance(ts, bool) or not ts > 0:
+        ts = lookup_number(log.meta_json("run", "config"), "sim", "control_period")
+        if ts is None or not ts > 0:
             raise LogError(log.path, f"its run config's sim.control_period is {ts!r}, not a positive number")
-        ts = float(ts)
     else:  # a log written without the run config (e.g. by hand): this configuration's
         ts = float(cfg.sim.control_period)
         common.progress(f"[bench] {name}: the collect log records no config; sim.control_period = {ts} s assumed")

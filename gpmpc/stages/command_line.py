@@ -18,7 +18,7 @@ from gpmpc.config_schema import RootSchema, register_schema
 from gpmpc.errors import ConfigError
 from gpmpc.resources import conf_dir
 from gpmpc.stages.code_targets import check_config_targets, check_override_targets
-from gpmpc.stages.config_check import check_against_defaults, unknown_key_fix
+from gpmpc.stages.config_check import check_against_defaults, group_overrides, unknown_key_fix
 
 #: what OmegaConf raises for a key the config does not have (``Key 'x' is not in struct``)
 UNKNOWN_KEY = (ConfigKeyError, ConfigAttributeError)
@@ -71,12 +71,7 @@ def check_command_line(args: list[str]) -> None:
         except ConfigCompositionException as err:
             raise _composition_error(err, _siblings_of(err, overrides)) from err
         choices = cfg.hydra.runtime.choices
-        groups = [
-            f"{g}={c}"
-            for g, c in choices.items()
-            if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
-        ]
-        reference = compose(config_name="config", overrides=groups)
+        reference = compose(config_name="config", overrides=list(group_overrides(choices)))
     with_hydra = OmegaConf.to_container(cfg, resolve=False)
     hydra_part = with_hydra.pop("hydra", None)
     check_config_targets(with_hydra, hydra_part)

@@ -272,6 +272,16 @@ def check_root_values(cfg: DictConfig) -> None:
             raise ConfigError(key, f"must lie in [0, 1], got {value}", f"a share of the run ({meaning})")
 
 
+def group_overrides(choices: Mapping[str, Any]) -> tuple[str, ...]:
+    """The ``group=option`` overrides of a run's config-group choices (Hydra's ``hydra.runtime.choices``) that
+    compose its reference: Hydra's own groups and groups placed elsewhere (``a@b``, ``a/b``) left out."""
+    return tuple(
+        f"{g}={c}"
+        for g, c in choices.items()
+        if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
+    )
+
+
 def check_cli_config(cfg: DictConfig) -> None:
     """:func:`check_against_defaults` against the composition of this Hydra run's config-group choices (a no-op
     outside a Hydra app), then :func:`check_root_values`."""
@@ -282,12 +292,7 @@ def check_cli_config(cfg: DictConfig) -> None:
     hydra = HydraConfig.get()  # a --config-dir config was not seen by the command-line check: its code names now
     check_config_targets(OmegaConf.to_container(cfg, resolve=False), OmegaConf.to_container(hydra, resolve=False))
     choices = hydra.runtime.choices
-    overrides = tuple(
-        f"{g}={c}"
-        for g, c in choices.items()
-        if c is not None and not str(g).startswith("hydra") and "@" not in str(g) and "/" not in str(g)
-    )
-    check_against_defaults(cfg, compose_config(overrides), dict(choices))
+    check_against_defaults(cfg, compose_config(group_overrides(choices)), dict(choices))
     check_root_values(cfg)
     chosen, name = choices.get("experiment"), OmegaConf.select(cfg, "experiment.name", default=None)
     if chosen is not None and name is not None and str(name) != str(chosen):  # the logs would claim another one

@@ -106,7 +106,7 @@ def save(fig: plt.Figure, path: Path) -> Path:
 
 def run_config(log: Any) -> dict[str, Any]:
     """The resolved config a log's run recorded."""
-    return log.meta_json("run", "config", kind=dict)
+    return log.meta_json("run", "config")
 
 
 def orientation_tracked(run_cfg: Mapping[str, Any]) -> bool:

@@ -10,7 +10,7 @@ import numpy as np
 
 from gpmpc import closed_loop as ch
 from gpmpc.errors import LogError
-from gpmpc.logs.reader import LogData, lookup
+from gpmpc.logs.reader import LogData, lookup, lookup_number
 from gpmpc.stages.figures_common import plt, run_config, save, title
 from gpmpc.stages.train import T_TRAINING, dataset_from_log
 
@@ -26,10 +26,10 @@ OBJECTIVES = {
 
 def _disturbances(log: LogData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, true d, GP mean, GP std) of a GP-MPC run, true d from the log's own states and inputs."""
-    ts = lookup(run_config(log), "sim", "control_period")  # the run's own t_s
-    if not isinstance(ts, int | float) or isinstance(ts, bool):
-        raise LogError(log.path, f"its run config (metadata 'run.config') has no number sim.control_period: {ts!r}")
-    data = dataset_from_log(log, float(ts))
+    ts = lookup_number(run_config(log), "sim", "control_period")  # the run's own t_s
+    if ts is None:
+        raise LogError(log.path, "its run config (metadata 'run.config') has no number sim.control_period")
+    data = dataset_from_log(log, ts)
     mean, var = log.vector(ch.T_GP, "mean"), log.vector(ch.T_GP, "var")
     for name, arr in (("mean", mean), ("var", var)):
         if arr.shape[1] != data.Y.shape[1]:

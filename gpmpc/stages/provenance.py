@@ -18,7 +18,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from gpmpc.errors import ArtifactError, LogError
-from gpmpc.logs.reader import LogData, lookup
+from gpmpc.logs.reader import LogData, lookup, lookup_number
 from gpmpc.stages import common
 
 
@@ -42,14 +42,12 @@ def collect_log_problems(
     if str(run.get("experiment", "?")) != experiment:
         problems.append(f"it is a log of experiment '{run.get('experiment', '?')}', not '{experiment}'")
     config = run.get("config") if "config" in run else None
-    config = log.meta_json("run", "config", kind=dict) if config is not None else {}
+    config = log.meta_json("run", "config") if config is not None else {}
     logged_robot = lookup(config, "robot", "name", default="?")
     if robot is not None and str(logged_robot) != robot:
         problems.append(f"its robot is '{logged_robot}', not '{robot}'")
-    logged_ts = lookup(config, "sim", "control_period")
-    if not isinstance(logged_ts, int | float) or isinstance(logged_ts, bool):
-        logged_ts = None
-    if control_period is not None and (logged_ts is None or abs(float(logged_ts) - control_period) > 1e-12):
+    logged_ts = lookup_number(config, "sim", "control_period")
+    if control_period is not None and (logged_ts is None or abs(logged_ts - control_period) > 1e-12):
         problems.append(f"its sampling time is {logged_ts} s, not {control_period} s")
     if nq is not None and "/state/measured" in log.topics:
         width = log.vector("/state/measured", "q").shape[1]

@@ -97,7 +97,7 @@ def _provenance_problem(log: LogData, record: dict[str, Any]) -> str:
     variant (the file-stem suffix the run wrote to, `common.run_metadata`): a log copied onto another variant's
     file name is of another run."""
     run = log.metadata.get("run", {}) or {}
-    cfg = log.meta_json("run", "config", kind=dict) if "config" in run else {}
+    cfg = log.meta_json("run", "config") if "config" in run else {}
     have = {
         "experiment": run.get("experiment"),
         "controller": lookup(cfg, "controller", "name"),
@@ -125,7 +125,7 @@ def read_run(record: dict[str, Any], configs: ExpectedConfigs | None = None) -> 
         problem = _provenance_problem(log, record)
         if not problem and configs is not None:
             suffix = path.stem[len(record["controller"]) :]
-            problem = configs.mismatch(record, suffix, log.meta_json("run", "config", kind=dict))
+            problem = configs.mismatch(record, suffix, log.meta_json("run", "config"))
         if problem:
             return {**record, "status": "mismatch", "error": f"the log is of another run: {problem}"}
         return {**record, "status": "ok", "error": "", **log_metrics(log)}
@@ -232,7 +232,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             f"no run left to read: every variant's scope leaves out the systems {sorted(plan.systems)}",
             "widen study.include or study.variant_scope",
         )
-    configs = ExpectedConfigs(cfg, plan.variants)
+    configs = ExpectedConfigs(cfg, plan.config_checked)
     clock = common.ProgressClock()
     rows = []
     for i, record in enumerate(expected, 1):

@@ -14,24 +14,14 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from gpmpc.errors import ConfigError
 from gpmpc.stages.variants import compose_config, recorded_config_diff, run_overrides
 
 
 class ExpectedConfigs:
     """The expected config of each checked run, one composition per (experiment, controller)."""
 
-    def __init__(self, cfg: DictConfig, variants: dict[str, str]) -> None:
-        checked = OmegaConf.select(cfg, "study.config_checked_variants", default=None)
-        names = [] if checked is None else [str(v) for v in checked]
-        unknown = [v for v in names if v not in variants]
-        if unknown:
-            raise ConfigError(
-                "study.config_checked_variants",
-                f"unknown variants {unknown}",
-                f"choose among {sorted(variants)} (study.variants), e.g. [thesis]",
-            )
-        self.checked = set(names)
+    def __init__(self, cfg: DictConfig, checked: frozenset[str]) -> None:
+        self.checked = checked
         self.overrides = run_overrides(cfg)
         self.paths = OmegaConf.to_container(cfg.paths, resolve=True)
         self._base: dict[tuple[str, str], DictConfig] = {}

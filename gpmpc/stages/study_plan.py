@@ -18,7 +18,8 @@ from gpmpc.stages.config_check import refuse_repeats
 class StudyPlan:
     """The runs a study reads: ``systems`` label -> experiment, ``controllers``, ``baseline`` (one of them),
     ``seeds``, ``variants`` label -> file-stem suffix pattern with ``{seed}``, ``baseline_variant`` (None: same),
-    ``scope`` variant label -> (systems, controllers) it is run for (a label not in it: every one)."""
+    ``scope`` variant label -> (systems, controllers) it is run for (a label not in it: every one),
+    ``config_checked`` the variants whose runs' recorded configs are compared with their composition."""
 
     systems: dict[str, str]
     controllers: list[str]
@@ -27,6 +28,7 @@ class StudyPlan:
     variants: dict[str, str]
     baseline_variant: str | None
     scope: dict[str, tuple[list[str], list[str]]] = field(default_factory=dict)
+    config_checked: frozenset[str] = frozenset()
 
     def in_scope(self, label: str, system: str, controller: str) -> bool:
         systems, controllers = self.scope.get(label, (list(self.systems), self.controllers))
@@ -120,9 +122,21 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
     bv = s.get("baseline_variant")
     if bv is not None and str(bv) not in variants:
         raise ConfigError("study.baseline_variant", f"'{bv}' is not a label of study.variants", "null or e.g. thesis")
+    checked = s.get("config_checked_variants")
+    if checked is not None and not (OmegaConf.is_list(checked) or isinstance(checked, list)):
+        raise ConfigError("study.config_checked_variants", f"expected a list, got {checked!r}", "e.g. [thesis]")
+    checked = [str(v) for v in checked or []]
+    unknown = [v for v in checked if v not in variants]
+    if unknown:
+        raise ConfigError(
+            "study.config_checked_variants",
+            f"unknown variants {unknown}",
+            f"choose among {sorted(variants)} (study.variants), e.g. [thesis]",
+        )
     seeds = list(range(first, first + n))
     scope = _variant_scope(s, variants, systems, controllers)
-    return StudyPlan(systems, controllers, baseline, seeds, variants, None if bv is None else str(bv), scope)
+    bv = None if bv is None else str(bv)
+    return StudyPlan(systems, controllers, baseline, seeds, variants, bv, scope, frozenset(checked))
 
 
 def _variant_scope(

@@ -44,7 +44,7 @@ def metrics_from_log(log: LogData) -> dict[str, float]:
     empty when the run's task-space cost weights orientation with 0 (position-only references, Table D.4).
     LogError (the log named) for a log off the layout of :func:`check_run_log_layout` (for the robot its config
     names) and for a logged config the metrics cannot be computed from."""
-    run_cfg = OmegaConf.create(log.meta_json("run", "config", kind=dict))
+    run_cfg = OmegaConf.create(log.meta_json("run", "config"))
     try:
         robot = common.build_robot(run_cfg)
         check_run_log_layout(log, robot.limits.nq)
@@ -164,7 +164,7 @@ def gather_logs(cfg: DictConfig, plan: dict[str, list[str]]) -> tuple[dict, dict
                 require_topics=(ch.T_MEASURED, ch.T_REFERENCE, ch.T_PRED, ch.T_SOLVER),
             )
             check_evaluation_stage(log)
-            recorded = log.meta_json("run", "config", kind=dict)
+            recorded = log.meta_json("run", "config")
             diff = recorded_config_diff(recorded, expected)
             if diff:
                 shown = ", ".join(f"{k}: logged {v!r}" for k, v in list(diff.items())[:5])
