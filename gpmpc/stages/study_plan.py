@@ -65,6 +65,16 @@ def _mapping(s: DictConfig, key: str, example: str) -> dict[str, str]:
     return out
 
 
+def _names(s: DictConfig, key: str, example: str, null_ok: bool = False) -> list[str]:
+    """The list ``study.<key>`` as strings (null: [] where ``null_ok``); ConfigError for anything else."""
+    node = s.get(key)
+    if node is None and null_ok:
+        return []
+    if not (OmegaConf.is_list(node) or isinstance(node, list)):
+        raise ConfigError(f"study.{key}", f"expected a list, got {node!r}", f"e.g. {example}")
+    return [str(v) for v in node]
+
+
 def plan_from_config(s: DictConfig) -> StudyPlan:
     """The study of ``cfg.study``; a malformed setting is a ConfigError naming its field."""
     systems = _mapping(s, "systems", "{planar2: study_planar2}")
@@ -84,10 +94,7 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
             raise ConfigError(
                 f"study.systems.{label}", f"no experiment '{exp}' (conf/experiment/)", "e.g. study_planar2"
             )
-    controllers = s.get("controllers")
-    if not (OmegaConf.is_list(controllers) or isinstance(controllers, list)):
-        raise ConfigError("study.controllers", f"expected a list, got {controllers!r}", "e.g. [linear_mpc, gp_mpc]")
-    controllers = [str(c) for c in controllers]
+    controllers = _names(s, "controllers", "[linear_mpc, gp_mpc]")
     if not controllers:
         raise ConfigError("study.controllers", "is empty", "e.g. [linear_mpc, gp_mpc]")
     refuse_repeats(controllers, "study.controllers", "list each once, e.g. [linear_mpc, gp_mpc]")
@@ -122,10 +129,7 @@ def plan_from_config(s: DictConfig) -> StudyPlan:
     bv = s.get("baseline_variant")
     if bv is not None and str(bv) not in variants:
         raise ConfigError("study.baseline_variant", f"'{bv}' is not a label of study.variants", "null or e.g. thesis")
-    checked = s.get("config_checked_variants")
-    if checked is not None and not (OmegaConf.is_list(checked) or isinstance(checked, list)):
-        raise ConfigError("study.config_checked_variants", f"expected a list, got {checked!r}", "e.g. [thesis]")
-    checked = [str(v) for v in checked or []]
+    checked = _names(s, "config_checked_variants", "[thesis]", null_ok=True)
     unknown = [v for v in checked if v not in variants]
     if unknown:
         raise ConfigError(
